@@ -1,0 +1,249 @@
+"""The CTC step: backward Euler on the DAE with servo constraints (seed eqs. 4-7).
+
+Given the measured state ``(q0, y0)`` at ``t_{i-1}`` and ``t = t_i``, the step
+solves for ``y = y_i``, ``lam = lam_i`` and ``u = u_i`` with ``q = q0 + h y``
+(eq. 4 eliminated) the residuals
+
+    R5 = M (y - y0)/h - F(q, y) + Phi_q(q)^T lam - H(q) u            (n)   eq. 5
+    R6 = phi(q) / h^2                                                 (m)   eq. 6
+    R7 = G_q (y - y0)/h + G_q' y + c' + D (G_q y + c) + P phi_s(q, t) (l)   eq. 7
+
+(``F = Q - C``; the scalings make every row an acceleration or a force.)  In a
+reduced step, inputs flagged ``held`` are fixed and eq. 7 is replaced by
+``S R7`` with ``S`` of shape (l_c, l), l_c the number of free inputs.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._linalg import solve
+
+#: Newton tolerance on the residual's infinity norm (N and m/s^2 rows).
+TOL = 1e-9
+#: Newton iteration limit per step.
+MAX_ITER = 25
+
+
+@dataclass(frozen=True)
+class StepResult:
+    """Outcome of one CTC step.
+
+    Attributes
+    ----------
+    converged : bool
+    iterations : int
+        Newton iterations taken.
+    residual : float
+        Final residual infinity norm.
+    q, y : ndarray, shape (n,)
+        Positions (m) and velocities (m/s) at ``t_i``.
+    lam : ndarray, shape (m,)
+    u : ndarray, shape (l,)
+        Inputs (N m), held ones included.
+    history : tuple of float
+        Residual norm before each iteration and after the last.
+    message : str
+    """
+
+    converged: bool
+    iterations: int
+    residual: float
+    q: np.ndarray
+    y: np.ndarray
+    lam: np.ndarray
+    u: np.ndarray
+    history: tuple
+    message: str = ""
+
+
+class CTCStep:
+    """Backward-Euler CTC step for a model and its servo constraints.
+
+    Parameters
+    ----------
+    model : dynamics.model.ConstrainedModel
+    servo : servo-constraint object (see :mod:`dynamics.servo`)
+    P : float
+        Position gain (1/s^2).
+    D : float
+        Velocity gain (1/s).
+    h : float
+        Time step (s).
+    tol : float
+        Newton tolerance on the residual infinity norm.
+    max_iter : int
+        Newton iteration limit.
+    """
+
+    def __init__(self, model, servo, P, D, h, tol=TOL, max_iter=MAX_ITER):
+        self.model, self.servo = model, servo
+        self.P, self.D, self.h = float(P), float(D), float(h)
+        self.tol, self.max_iter = tol, max_iter
+        self.n, self.m, self.l = model.n, model.m, model.l
+        self._M_h = model.mass / self.h
+
+    # -- residual and Jacobian ----------------------------------------------
+
+    def residual_jacobian(self, q0, y0, t, y, lam, u, jacobian=True):
+        """Residuals and Jacobian of the full step (all inputs free, S = I).
+
+        Returns
+        -------
+        R : ndarray, shape (n + m + l,)
+            ``[R5, R6, R7]``.
+        J : ndarray, shape (n + m + l, n + m + l), or None if not ``jacobian``
+            Derivatives with respect to ``[y, lam, u]``.
+        """
+        model, servo, h, n, m = self.model, self.servo, self.h, self.n, self.m
+        P, D = self.P, self.D
+        q = q0 + h * y
+        dy = y - y0
+        Phi_q = model.constraint_jacobian(q)
+        H = model.input_matrix(q)
+        F = model.forces(q, y)
+        phi_s, c, bias = servo.terms(q, t)
+        G_q = servo.jacobian(q, t)
+
+        R = np.concatenate(
+            [
+                self._M_h @ dy - F + Phi_q.T @ lam - H @ u,
+                model.constraints(q) / (h * h),
+                G_q @ dy / h + bias + D * (G_q @ y + c) + P * phi_s,
+            ]
+        )
+        if not jacobian:
+            return R, None
+        F_q, F_y = model.forces_jacobian(q, y)
+        bias_q, bias_y = servo.bias_jacobian(q, y, t)
+        J = np.empty((R.size, R.size))
+        J[:n, :n] = (
+            self._M_h
+            - F_y
+            + h * (model.constraint_hessian_product(q, lam) - F_q - model.input_matrix_jacobian(q, u))
+        )
+        J[:n, n : n + m] = Phi_q.T
+        J[:n, n + m :] = -H
+        J[n : n + m, :n] = Phi_q / h
+        J[n:, n:] = 0.0
+        J[n + m :, :n] = (
+            G_q * (1.0 / h + D + P * h)
+            + servo.jacobian_product_jacobian(q, dy + D * h * y, t)
+            + bias_y
+            + h * bias_q
+        )
+        return R, J
+
+    # -- solve -----------------------------------------------------------------
+
+    def solve(self, q0, y0, t, guess=None, held=None, held_values=None, S=None):
+        """Solve the (reduced) CTC step by Newton-Raphson.
+
+        Parameters
+        ----------
+        q0, y0 : ndarray, shape (n,)
+            Measured state at ``t_{i-1}`` (m, m/s).
+        t : float
+            ``t_i`` (s), the time the servo targets refer to.
+        guess : tuple (y, lam, u) or None
+            Warm start; defaults to ``(y0, 0, 0)``.
+        held : ndarray of bool, shape (l,) or None
+            Inputs fixed at ``held_values`` (N m).
+        held_values : ndarray, shape (l,) or None
+        S : ndarray, shape (l_c, l) or None
+            Reduction matrix; ``l_c`` must equal the number of free inputs.
+            ``None`` means the identity (classical CTC).
+
+        Returns
+        -------
+        StepResult
+            Never raises for numerical trouble: a singular Jacobian or a
+            non-finite or non-converging iteration gives ``converged=False``
+            with a message.
+        """
+        n, m, l = self.n, self.m, self.l
+        if guess is None:
+            y, lam, u = y0.copy(), np.zeros(m), np.zeros(l)
+        else:
+            y, lam, u = (np.array(g, dtype=float) for g in guess)
+        reduced = held is not None and held.any()
+        if reduced:
+            free = ~held
+            u = np.where(held, held_values, u)
+        else:
+            free = slice(None)
+        history = []
+        message = ""
+        converged = False
+        it = 0
+        for it in range(self.max_iter + 1):
+            R, _ = self.residual_jacobian(q0, y0, t, y, lam, u, jacobian=False)
+            if S is not None or reduced:
+                R = self._reduce_rows(R, S)
+            norm = float(np.max(np.abs(R)))
+            history.append(norm)
+            if not np.isfinite(norm):
+                message = f"non-finite residual at t={t:.6g} s"
+                break
+            if norm <= self.tol:
+                converged = True
+                break
+            if it == self.max_iter:
+                message = (
+                    f"Newton did not converge in {self.max_iter} iterations at "
+                    f"t={t:.6g} s (residual {norm:.3g})"
+                )
+                break
+            R, J = self.residual_jacobian(q0, y0, t, y, lam, u)
+            if S is not None or reduced:
+                R, J = self._reduce_rows(R, S), self._reduce_rows(J, S)[:, self._columns(free)]
+            try:
+                dx = solve(J, R)
+            except np.linalg.LinAlgError:
+                message = f"singular Newton Jacobian at t={t:.6g} s"
+                break
+            y = y - dx[:n]
+            lam = lam - dx[n : n + m]
+            if reduced:
+                u = u.copy()
+                u[free] -= dx[n + m :]
+            else:
+                u = u - dx[n + m :]
+        return StepResult(
+            converged=converged,
+            iterations=it,
+            residual=history[-1],
+            q=q0 + self.h * y,
+            y=y,
+            lam=lam,
+            u=u,
+            history=tuple(history),
+            message=message,
+        )
+
+    def _reduce_rows(self, X, S):
+        """Replace the servo rows of ``X`` (residual or Jacobian) by ``S X_7``."""
+        if S is None:
+            return X
+        nm = self.n + self.m
+        return np.concatenate([X[:nm], S @ X[nm:]])
+
+    def _columns(self, free):
+        """Column mask of ``[y, lam, u_free]`` in the full Jacobian."""
+        return np.concatenate([np.ones(self.n + self.m, dtype=bool), np.broadcast_to(free, (self.l,))])
+
+    # -- task linearization ------------------------------------------------------
+
+    def servo_sensitivity(self, q0, y0, t, step):
+        """``B = d r_s / d u`` (l, l) at the step's solution.
+
+        ``r_s(u)`` is the residual ``R7`` (m/s^2) when eqs. 4-6 are solved for
+        the given ``u``; by the implicit function theorem on the Newton
+        Jacobian, ``B = -J_7w J_56w^{-1} J_56u`` with ``w = [y, lam]``.
+        Units: (m/s^2) per (N m).
+        """
+        nm = self.n + self.m
+        _, J = self.residual_jacobian(q0, y0, t, step.y, step.lam, step.u)
+        return -J[nm:, :nm] @ solve(J[:nm, :nm], J[:nm, nm:])

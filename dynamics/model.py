@@ -1,0 +1,331 @@
+"""Constrained multibody models in descriptor coordinates (seed eqs. 1-2).
+
+The equations of motion are
+
+    M qdd + C(q, qd) + Phi_q(q)^T lam = Q(q) + H(q) u,        phi(q) = 0,
+
+with ``q`` (n) descriptor coordinates, ``phi`` (m) geometric constraints,
+``u`` (l) inputs.  :class:`ConstrainedModel` is the interface the CTC step and
+the plant use; :class:`NaturalCoordinateModel` implements it for planar
+systems in natural coordinates, where every term has a closed form:
+
+* ``M`` is constant;
+* every constraint is a quadratic polynomial
+  ``phi_k(q) = 1/2 q^T A_k q + b_k^T q + c_k``, so ``Phi_q = A q + b`` and the
+  Hessians ``A_k`` are constant;
+* every input column is linear in ``q``: ``H(q)[:, j] = E_j q``;
+* ``C = 0`` and ``Q`` is constant (gravity).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from reduction.errors import SpecError
+
+from ._linalg import solve
+
+
+class ConstrainedModel:
+    """Interface of a constrained system for the CTC step and the plant.
+
+    A subclass must provide, for ``q``, ``y`` of shape (n,) and ``u`` (l,):
+
+    1. attributes ``n``, ``m``, ``l``, ``input_names`` (l,) and ``mass``
+       (n, n), constant, kg or kg m^2;
+    2. ``constraints(q)`` -> ``phi`` (m,);
+    3. ``constraint_jacobian(q)`` -> ``Phi_q`` (m, n);
+    4. ``constraint_hessian_product(q, lam)`` -> ``d(Phi_q^T lam)/dq`` (n, n);
+    5. ``constraint_velocity_term(q, y)`` -> ``(d Phi_q/dt) y`` (m,);
+    6. ``forces(q, y)`` -> ``Q - C`` (n,) and ``forces_jacobian(q, y)`` ->
+       ``(dF/dq, dF/dy)`` each (n, n);
+    7. ``input_matrix(q)`` -> ``H`` (n, l) and
+       ``input_matrix_jacobian(q, u)`` -> ``d(H u)/dq`` (n, n);
+    8. ``check_reachable(points, times)`` raising
+       :class:`~reduction.errors.WorkspaceError` for a path point the
+       tracked point cannot reach.
+    """
+
+    n: int
+    m: int
+    l: int
+    mass: np.ndarray
+    input_names: tuple[str, ...]
+
+    def accelerations(self, q, y, u):
+        """Forward dynamics of the index-3 DAE at acceleration level.
+
+        Solves ``M qdd + Phi_q^T lam = F + H u``, ``Phi_q qdd = -Phi_q' y``.
+
+        Parameters
+        ----------
+        q, y : ndarray, shape (n,)
+            Positions (m) and velocities (m/s), consistent with the
+            constraints.
+        u : ndarray, shape (l,)
+            Inputs (N m).
+
+        Returns
+        -------
+        qdd : ndarray, shape (n,)
+            Accelerations (m/s^2).
+        lam : ndarray, shape (m,)
+            Lagrange multipliers.
+        """
+        M_inv = self._mass_inverse()
+        Phi_q = self.constraint_jacobian(q)
+        f = self.forces(q, y) + self.input_matrix(q) @ u
+        M_inv_Phi_T = M_inv @ Phi_q.T
+        lam = solve(
+            Phi_q @ M_inv_Phi_T,
+            Phi_q @ (M_inv @ f) + self.constraint_velocity_term(q, y),
+        )
+        return M_inv @ f - M_inv_Phi_T @ lam, lam
+
+    def _mass_inverse(self):
+        M_inv = getattr(self, "_M_inv", None)
+        if M_inv is None:
+            M_inv = np.linalg.inv(self.mass)
+            object.__setattr__(self, "_M_inv", M_inv)
+        return M_inv
+
+
+@dataclass(frozen=True, eq=False)
+class NaturalCoordinateModel(ConstrainedModel):
+    """A planar system in natural coordinates with quadratic constraints.
+
+    Parameters
+    ----------
+    mass : ndarray, shape (n, n)
+        Constant mass matrix ``M``.
+    A : ndarray, shape (m, n, n)
+        Constraint Hessians; ``phi_k = 1/2 q^T A_k q + b_k^T q + c_k``.
+    b : ndarray, shape (m, n)
+    c : ndarray, shape (m,)
+    E : ndarray, shape (l, n, n)
+        Input tensors: column ``j`` of ``H(q)`` is ``E_j q``.
+    gravity_force : ndarray, shape (n,)
+        Constant generalized gravity force ``Q`` (N).
+    input_names : tuple of str, length l
+    point_names : tuple of str, length n // 2
+        Names of the points whose (x, y) make up ``q``.
+    reach : callable or None
+        ``reach(points) -> (ok, reason)`` for an end-point path ``points``
+        (T, 2): ``ok`` (T,) bool and ``reason(k)`` a text for point k; used
+        by :meth:`check_reachable`.
+    name : str
+    """
+
+    mass: np.ndarray
+    A: np.ndarray
+    b: np.ndarray
+    c: np.ndarray
+    E: np.ndarray
+    gravity_force: np.ndarray
+    input_names: tuple
+    point_names: tuple
+    reach: object = None
+    name: str = "natural"
+    parameters: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        n = self.mass.shape[0]
+        if self.A.shape[1:] != (n, n) or self.E.shape[1:] != (n, n):
+            raise SpecError(f"{self.name}: tensor shapes disagree with n={n}")
+        m, l = self.A.shape[0], self.E.shape[0]
+        # flat views for cheap products: A q -> (m n, n) @ q ; lam . A -> lam @ (m, n n)
+        object.__setattr__(self, "_A_rows", self.A.reshape(m * n, n))
+        object.__setattr__(self, "_A_flat", self.A.reshape(m, n * n))
+        object.__setattr__(self, "_E_rows", self.E.reshape(l * n, n))
+        object.__setattr__(self, "_E_flat", self.E.reshape(l, n * n))
+
+    @property
+    def n(self):
+        return self.mass.shape[0]
+
+    @property
+    def m(self):
+        return self.A.shape[0]
+
+    @property
+    def l(self):
+        return self.E.shape[0]
+
+    def constraints(self, q):
+        return 0.5 * (self.constraint_jacobian(q) + self.b) @ q + self.c
+
+    def constraint_jacobian(self, q):
+        return (self._A_rows @ q).reshape(self.b.shape) + self.b
+
+    def constraint_hessian_product(self, q, lam):
+        n = q.size
+        return (lam @ self._A_flat).reshape(n, n)
+
+    def constraint_velocity_term(self, q, y):
+        return (self._A_rows @ y).reshape(self.b.shape) @ y
+
+    def forces(self, q, y):
+        return self.gravity_force
+
+    def forces_jacobian(self, q, y):
+        z = np.zeros((self.n, self.n))
+        return z, z
+
+    def input_matrix(self, q):
+        return (self._E_rows @ q).reshape(self.l, q.size).T
+
+    def input_matrix_jacobian(self, q, u):
+        n = q.size
+        return (u @ self._E_flat).reshape(n, n)
+
+    def point(self, q, name):
+        """Coordinates (x, y) in m of the point ``name``; ``q`` (..., n)."""
+        k = self.point_names.index(name)
+        return q[..., 2 * k : 2 * k + 2]
+
+    def check_reachable(self, points, times):
+        """Raise WorkspaceError at the first path point that is unreachable.
+
+        Parameters
+        ----------
+        points : ndarray, shape (T, 2)
+            Required positions (m) of the tracked point.
+        times : ndarray, shape (T,)
+            Times (s) of those positions.
+        """
+        from reduction.errors import WorkspaceError
+
+        if self.reach is None:
+            return
+        ok, reason = self.reach(points)
+        if not np.all(ok):
+            k = int(np.argmin(ok))
+            x, y = points[k]
+            raise WorkspaceError(
+                f"reference path leaves the workspace of {self.name} at "
+                f"t={times[k]:.4g} s: point ({x:.4g}, {y:.4g}) m {reason(k)}"
+            )
+
+
+# --- natural-coordinate primitives -----------------------------------------
+
+
+def bar_mass(n, a, b, mass):
+    """Mass matrix (n, n) of a homogeneous bar between points a and b.
+
+    ``T = 1/2 int_0^1 mass |(1-s) r_a' + s r_b'|^2 ds`` gives
+    ``mass * [[1/3, 1/6], [1/6, 1/3]]`` per coordinate direction.
+    """
+    M = np.zeros((n, n))
+    for d in range(2):
+        ia, ib = 2 * a + d, 2 * b + d
+        M[ia, ia] += mass / 3
+        M[ib, ib] += mass / 3
+        M[ia, ib] += mass / 6
+        M[ib, ia] += mass / 6
+    return M
+
+
+def length_constraint(n, a, b, length):
+    """Quadratic data ``(A, b, c)`` of ``|r_b - r_a|^2 - length^2 = 0``."""
+    A = np.zeros((n, n))
+    for d in range(2):
+        ia, ib = 2 * a + d, 2 * b + d
+        A[ia, ia] += 2
+        A[ib, ib] += 2
+        A[ia, ib] -= 2
+        A[ib, ia] -= 2
+    return A, np.zeros(n), -(length**2)
+
+
+def fixed_coordinate_constraint(n, index, value):
+    """Quadratic data ``(A, b, c)`` of ``q[index] - value = 0``."""
+    b = np.zeros(n)
+    b[index] = 1.0
+    return np.zeros((n, n)), b, -value
+
+
+def bar_torque_tensor(n, a, b, length):
+    """Tensor ``E`` (n, n) with ``E q = d(omega)/d(qd)`` for the bar a -> b.
+
+    ``omega = ((xb-xa)(yb'-ya') - (yb-ya)(xb'-xa')) / L^2`` is the bar's
+    angular velocity (rad/s); a torque T on the bar does the generalized
+    force ``T d(omega)/d(qd)`` (DESIGN.md).
+    """
+    E = np.zeros((n, n))
+    xa, ya, xb, yb = 2 * a, 2 * a + 1, 2 * b, 2 * b + 1
+    inv = 1.0 / length**2
+    # d omega / d xa' = (yb - ya)/L^2 ;  d omega / d ya' = -(xb - xa)/L^2
+    # d omega / d xb' = -(yb - ya)/L^2 ; d omega / d yb' = (xb - xa)/L^2
+    for row, sign in ((xa, 1.0), (xb, -1.0)):
+        E[row, yb] += sign * inv
+        E[row, ya] -= sign * inv
+    for row, sign in ((ya, -1.0), (yb, 1.0)):
+        E[row, xb] += sign * inv
+        E[row, xa] -= sign * inv
+    return E
+
+
+def two_link_arm(m1=0.2, m2=0.2, L1=0.4, L2=0.4, gravity=0.0):
+    """The seed's two-link arm (seed eq. 8) in natural coordinates.
+
+    ``q = [x1, y1, x2, y2, x3, y3]`` (m): base joint, elbow, end point.
+    Inputs ``u = [T1, T2]`` (N m): T1 between ground and bar 1, T2 between
+    bar 1 and bar 2 (on bar 2, reaction on bar 1).
+
+    Parameters
+    ----------
+    m1, m2 : float
+        Bar masses (kg).
+    L1, L2 : float
+        Bar lengths (m).
+    gravity : float
+        Gravitational acceleration (m/s^2) along -y; 0 for a horizontal arm.
+    """
+    for name, value in (("m1", m1), ("m2", m2), ("L1", L1), ("L2", L2)):
+        if not (np.isfinite(value) and value > 0):
+            raise SpecError(f"two_link.{name}: expected a positive number, got {value!r}")
+    if not np.isfinite(gravity):
+        raise SpecError(f"two_link.gravity: expected a finite number, got {gravity!r}")
+    n = 6
+    M = bar_mass(n, 0, 1, m1) + bar_mass(n, 1, 2, m2)
+    cons = [
+        fixed_coordinate_constraint(n, 0, 0.0),
+        fixed_coordinate_constraint(n, 1, 0.0),
+        length_constraint(n, 0, 1, L1),
+        length_constraint(n, 1, 2, L2),
+    ]
+    E1 = bar_torque_tensor(n, 0, 1, L1)
+    E2 = bar_torque_tensor(n, 1, 2, L2)
+    Q = np.zeros(n)
+    Q[[1, 3]] -= m1 * gravity / 2
+    Q[[3, 5]] -= m2 * gravity / 2
+    r_min, r_max = abs(L1 - L2), L1 + L2
+
+    def reach(points, margin=1e-3):
+        d = np.hypot(points[:, 0], points[:, 1])
+        ok = (d <= r_max * (1 - margin)) & (d >= r_min + margin * r_max)
+        def reason(k):
+            return (
+                f"is {d[k]:.4g} m from the base; the arm reaches "
+                f"({r_min + margin * r_max:.4g}, {r_max * (1 - margin):.4g}) m "
+                "without a singular configuration"
+            )
+
+        return ok, reason
+
+    return NaturalCoordinateModel(
+        mass=M,
+        A=np.array([c[0] for c in cons]),
+        b=np.array([c[1] for c in cons]),
+        c=np.array([c[2] for c in cons]),
+        E=np.array([E1, E2 - E1]),
+        gravity_force=Q,
+        input_names=("T1", "T2"),
+        point_names=("base", "elbow", "end"),
+        reach=reach,
+        name="two_link",
+        parameters=dict(m1=m1, m2=m2, L1=L1, L2=L2, gravity=gravity),
+    )

@@ -1,0 +1,207 @@
+"""Servo constraints ``phi_s(q, t) = 0`` (seed eq. 3) and reference paths.
+
+A servo-constraint object provides, for ``q``, ``y`` (n,) and time ``t`` (s):
+
+* ``value(q, t)`` -> ``phi_s`` (l,);
+* ``jacobian(q, t)`` -> ``G_q`` (l, n);
+* ``velocity_term(t)`` -> ``c = d phi_s / dt`` (l,);
+* ``bias(q, y, t)`` -> ``G_q'(q, y) y + c'(t)`` (l,), the acceleration-level
+  terms of seed eq. 7 that do not multiply the acceleration;
+* ``bias_jacobian(q, y, t)`` -> ``(d bias/dq, d bias/dy)`` each (l, n);
+* ``jacobian_product_jacobian(q, v, t)`` -> ``d(G_q v)/dq`` (l, n).
+
+Reference trajectories give the required point ``r_d(t)`` with its first two
+derivatives and are checked against the model's workspace before a run.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from reduction.errors import SpecError
+
+
+@dataclass(frozen=True)
+class ArctanPath:
+    """The seed's path: ``x_d = x_center + (width/pi) atan(speed (t - t_center))``.
+
+    ``y_d = y`` is constant.  Lengths in m, ``speed`` in 1/s, times in s.
+    """
+
+    width: float = 0.4
+    speed: float = 3.0
+    t_center: float = 5.0
+    x_center: float = 0.0
+    y: float = -0.6
+
+    def __post_init__(self):
+        _require_positive("trajectory.speed", self.speed)
+
+    def evaluate(self, t):
+        """Return ``r_d, r_d', r_d''`` each of shape (2,) or (T, 2) at ``t`` (s), scalar or (T,)."""
+        t = np.asarray(t, dtype=float)
+        a = self.width / np.pi
+        z = self.speed * (t - self.t_center)
+        w = 1.0 + z * z
+        x = self.x_center + a * np.arctan(z)
+        xd = a * self.speed / w
+        xdd = -2.0 * a * self.speed**2 * z / (w * w)
+        zero = 0.0 * t
+        return np.array([x, zero + self.y]).T, np.array([xd, zero]).T, np.array([xdd, zero]).T
+
+
+@dataclass(frozen=True)
+class QuinticPath:
+    """Minimum-jerk point-to-point move from ``start`` to ``end`` (m).
+
+    ``r_d = start + (end - start) s(tau)``, ``s = 10 tau^3 - 15 tau^4 + 6 tau^5``,
+    ``tau = (t - t_start) / (t_end - t_start)`` clipped to [0, 1].
+    """
+
+    start: tuple = (-0.2, -0.6)
+    end: tuple = (0.2, -0.6)
+    t_start: float = 1.0
+    t_end: float = 4.0
+
+    def __post_init__(self):
+        _require_pair("trajectory.start", self.start)
+        _require_pair("trajectory.end", self.end)
+        if not self.t_end > self.t_start:
+            raise SpecError(
+                f"trajectory.t_end: expected a time after t_start={self.t_start}, got {self.t_end}"
+            )
+
+    def evaluate(self, t):
+        t = np.asarray(t, dtype=float)
+        T = self.t_end - self.t_start
+        tau = np.clip((t - self.t_start) / T, 0.0, 1.0)[..., None]
+        inside = ((t > self.t_start) & (t < self.t_end))[..., None]
+        s = tau**3 * (10 - 15 * tau + 6 * tau**2)
+        sd = 30 * tau**2 * (1 - tau) ** 2 / T
+        sdd = 60 * tau * (1 - tau) * (1 - 2 * tau) / T**2
+        d = np.asarray(self.end) - np.asarray(self.start)
+        return np.asarray(self.start) + d * s, d * sd * inside, d * sdd * inside
+
+
+@dataclass(frozen=True)
+class SinusoidPath:
+    """``r_d = center + amplitude * sin(2 pi frequency t + phase)`` per axis.
+
+    ``center``, ``amplitude`` (m) and ``phase`` (rad) are (x, y) pairs;
+    ``frequency`` in Hz.
+    """
+
+    center: tuple = (0.0, -0.6)
+    amplitude: tuple = (0.1, 0.0)
+    frequency: float = 0.2
+    phase: tuple = (0.0, 0.0)
+
+    def __post_init__(self):
+        for name in ("center", "amplitude", "phase"):
+            _require_pair(f"trajectory.{name}", getattr(self, name))
+        _require_positive("trajectory.frequency", self.frequency)
+
+    def evaluate(self, t):
+        t = np.asarray(t, dtype=float)[..., None]
+        w = 2 * np.pi * self.frequency
+        arg = w * t + np.asarray(self.phase)
+        A = np.asarray(self.amplitude)
+        return (
+            np.asarray(self.center) + A * np.sin(arg),
+            A * w * np.cos(arg),
+            -A * w * w * np.sin(arg),
+        )
+
+
+PATHS = {"arctan": ArctanPath, "quintic": QuinticPath, "sinusoid": SinusoidPath}
+
+
+def make_path(kind, **params):
+    """Build a reference path by name (``arctan``, ``quintic``, ``sinusoid``)."""
+    if kind not in PATHS:
+        raise SpecError(f"trajectory.kind: expected one of {sorted(PATHS)}, got {kind!r}")
+    try:
+        return PATHS[kind](**params)
+    except TypeError as exc:
+        raise SpecError(f"trajectory ({kind}): {exc}") from None
+
+
+@dataclass(frozen=True, eq=False)
+class PointTracking:
+    """Servo constraints ``phi_s = r_p(q) - r_d(t)`` for one point p (l = 2).
+
+    ``G_q`` is a constant selection of the point's coordinates, so
+    ``G_q' = 0``, ``c = -r_d'`` and ``c' = -r_d''``.
+
+    Parameters
+    ----------
+    n : int
+        Number of descriptor coordinates of the model.
+    point : int
+        Index of the tracked point (its coordinates are ``q[2p], q[2p+1]``).
+    path : ArctanPath | QuinticPath | SinusoidPath
+    """
+
+    n: int
+    point: int
+    path: object
+
+    def __post_init__(self):
+        G = np.zeros((2, self.n))
+        G[0, 2 * self.point] = G[1, 2 * self.point + 1] = 1.0
+        object.__setattr__(self, "G", G)
+        object.__setattr__(self, "_zeros", np.zeros((2, self.n)))
+        object.__setattr__(self, "_cache", [None, None, None, None])
+
+    l = 2
+    names = ("s1", "s2")
+
+    def value(self, q, t):
+        r, _, _ = self.path.evaluate(t)
+        return q[2 * self.point : 2 * self.point + 2] - r
+
+    def jacobian(self, q, t):
+        return self.G
+
+    def velocity_term(self, t):
+        return -self.path.evaluate(t)[1]
+
+    def terms(self, q, t):
+        """``(phi_s, c, bias)`` at once: one evaluation of the path per ``t``."""
+        if t != self._cache[0]:  # Newton iterations of a step share t
+            r, rd, rdd = self.path.evaluate(t)
+            self._cache[:] = [t, r, -rd, -rdd]
+        _, r, c, bias = self._cache
+        return q[2 * self.point : 2 * self.point + 2] - r, c, bias
+
+    def bias(self, q, y, t):
+        return -self.path.evaluate(t)[2]
+
+    def bias_jacobian(self, q, y, t):
+        return self._zeros, self._zeros
+
+    def jacobian_product_jacobian(self, q, v, t):
+        return self._zeros
+
+    def errors(self, q, t):
+        """Servo errors for a time series: ``q`` (T, n), ``t`` (T,) -> (T, 2)."""
+        r, _, _ = self.path.evaluate(t)
+        return q[:, 2 * self.point : 2 * self.point + 2] - r
+
+    def check(self, model, t0, t1, samples=2001):
+        """Refuse before a run a path the model's tracked point cannot reach."""
+        times = np.linspace(t0, t1, samples)
+        model.check_reachable(self.path.evaluate(times)[0], times)
+
+
+def _require_positive(field, value):
+    if not (np.isfinite(value) and value > 0):
+        raise SpecError(f"{field}: expected a positive number, got {value!r}")
+
+
+def _require_pair(field, value):
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != (2,) or not np.all(np.isfinite(arr)):
+        raise SpecError(f"{field}: expected two finite numbers [x, y] in m, got {value!r}")

@@ -1,0 +1,191 @@
+"""The contract between the CTC core and a reduction strategy.
+
+When the unconstrained CTC torque ``u*`` leaves the torque box, the core hands
+the strategy a :class:`ServoTask` (the task linearization ``B = d r_s/d u`` at
+``u*``, bounds, row weights and priorities, what is already held) and receives
+a :class:`Reduction`: the inputs to hold with their values and the matrix
+``S`` (l_c, l) that turns the servo constraints ``phi_s`` (l) into
+``phi_sc = S phi_s`` (l_c), l_c being the number of free inputs.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import SpecError, StrategyError
+
+#: Slack (N m) below which a torque counts as within its bound.
+BOUND_TOL = 1e-9
+
+
+@dataclass(frozen=True, eq=False)
+class ServoTask:
+    """What a strategy sees at one saturated step.
+
+    Attributes
+    ----------
+    B : ndarray, shape (l, l)
+        ``d r_s / d u`` at ``u_star``: sensitivity of the servo rows of eq. 7
+        (m/s^2) to the inputs (N m), eqs. 4-6 solved for each ``u``.
+    u_star : ndarray, shape (l,)
+        Unconstrained CTC torque (all l rows of eq. 7 hold), N m.
+    u_trial : ndarray, shape (l,)
+        Torque of the latest reduced solve (``u_star`` in round 0), N m.
+    lower, upper : ndarray, shape (l,)
+        Torque bounds (N m); ``-inf``/``inf`` where unbounded.
+    weights : ndarray, shape (l,)
+        Servo row weights (>= 0).
+    priority : tuple of int
+        Servo row indices, most important first.
+    u_prev : ndarray, shape (l,)
+        Torque applied in the previous step (N m).
+    held : ndarray of bool, shape (l,)
+        Inputs held by the previous round's reduction.
+    held_values : ndarray, shape (l,)
+        Their values (N m); meaningless where not held.
+    t : float
+        Time of the step, ``t_i`` (s).
+    round : int
+        0 for the first call of a step, then 1, 2, ... (at most l - 1).
+    input_names, servo_names : tuple of str
+    """
+
+    B: np.ndarray
+    u_star: np.ndarray
+    u_trial: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    weights: np.ndarray
+    priority: tuple
+    u_prev: np.ndarray
+    held: np.ndarray
+    held_values: np.ndarray
+    t: float = 0.0
+    round: int = 0
+    input_names: tuple = ()
+    servo_names: tuple = ()
+
+    @property
+    def l(self):
+        return self.u_star.size
+
+    def violating(self, u=None):
+        """Mask (l,) of free inputs whose torque ``u`` is outside its bounds."""
+        u = self.u_trial if u is None else u
+        return ~self.held & ((u > self.upper + BOUND_TOL) | (u < self.lower - BOUND_TOL))
+
+
+@dataclass(frozen=True, eq=False)
+class Reduction:
+    """A strategy's answer.
+
+    Attributes
+    ----------
+    held : ndarray of bool, shape (l,)
+        Inputs fixed at ``values``.
+    values : ndarray, shape (l,)
+        Held torques (N m); entries of free inputs are ignored.
+    S : ndarray, shape (l_c, l)
+        Reduction matrix, ``phi_sc = S phi_s``; ``l_c = (~held).sum()``.
+    info : dict
+        Free-form diagnostics (e.g. ``{"qp_solves": 1}``).
+    """
+
+    held: np.ndarray
+    values: np.ndarray
+    S: np.ndarray
+    info: dict = field(default_factory=dict)
+
+    @classmethod
+    def keep_all(cls, l):
+        """No input held, ``S = I``: the classical CTC step."""
+        return cls(np.zeros(l, dtype=bool), np.zeros(l), np.eye(l))
+
+    @classmethod
+    def keep_rows(cls, held, values, rows, l):
+        """Hold ``held`` at ``values`` and keep the servo rows ``rows``."""
+        return cls(np.asarray(held, dtype=bool), np.asarray(values, dtype=float), np.eye(l)[list(rows)])
+
+    @property
+    def is_identity(self):
+        return not self.held.any() and self.S.shape[0] == self.S.shape[1] and np.array_equal(
+            self.S, np.eye(self.S.shape[0])
+        )
+
+    def same_as(self, other):
+        return (
+            other is not None
+            and np.array_equal(self.held, other.held)
+            and np.array_equal(self.values[self.held], other.values[other.held])
+            and self.S.shape == other.S.shape
+            and np.array_equal(self.S, other.S)
+        )
+
+
+class ReductionStrategy:
+    """Base class of reduction strategies.
+
+    A subclass provides:
+
+    1. ``name``: the registry key used in study specs;
+    2. ``parameters``: a dict of defaults that studies may sweep; the
+       constructor accepts exactly these keywords;
+    3. ``reduce(task) -> Reduction``: the strategy's mathematics.
+
+    Callers use ``strategy(task)``, which calls ``reduce`` and checks the
+    answer (shapes, finiteness, ``l_c`` rows), raising
+    :class:`~reduction.errors.StrategyError` that names the strategy.
+    ``handles_limits = False`` declares a strategy that leaves every limit to
+    the actuator (the core then does not call it).
+    """
+
+    name = "base"
+    parameters: dict = {}
+    handles_limits = True
+
+    def __init__(self, **params):
+        unknown = sorted(set(params) - set(self.parameters))
+        if unknown:
+            raise SpecError(
+                f"strategy {self.name!r}: unknown parameter(s) {unknown}; "
+                f"expected some of {sorted(self.parameters)}"
+            )
+        self.params = {**self.parameters, **params}
+
+    def reduce(self, task: ServoTask) -> Reduction:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def __call__(self, task: ServoTask) -> Reduction:
+        try:
+            red = self.reduce(task)
+        except Exception as exc:  # a plugin may raise anything
+            raise StrategyError(f"strategy {self.name!r} raised {type(exc).__name__}: {exc}") from exc
+        return self._checked(red, task)
+
+    def _checked(self, red, task):
+        l = task.l
+        where = f"strategy {self.name!r} at t={task.t:.6g} s"
+        if not isinstance(red, Reduction):
+            raise StrategyError(f"{where}: returned {type(red).__name__}, expected a Reduction")
+        held = np.asarray(red.held)
+        values = np.asarray(red.values, dtype=float)
+        S = np.asarray(red.S, dtype=float)
+        if held.shape != (l,) or values.shape != (l,):
+            raise StrategyError(
+                f"{where}: held and values must have shape ({l},), got {held.shape} and {values.shape}"
+            )
+        held = held.astype(bool)
+        l_c = int((~held).sum())
+        if S.shape != (l_c, l):
+            raise StrategyError(f"{where}: S must have shape ({l_c}, {l}) for {l_c} free inputs, got {S.shape}")
+        if not (np.all(np.isfinite(values[held])) and np.all(np.isfinite(S))):
+            raise StrategyError(f"{where}: returned non-finite values")
+        if l_c and np.linalg.matrix_rank(S) < l_c:
+            raise StrategyError(f"{where}: S has rank {np.linalg.matrix_rank(S)} < l_c = {l_c}")
+        return Reduction(held, values, S, dict(red.info))
+
+    def __repr__(self):
+        args = ", ".join(f"{k}={v!r}" for k, v in self.params.items())
+        return f"{type(self).__name__}({args})"

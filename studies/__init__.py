@@ -1,0 +1,1 @@
+"""Study specs, sweeps, runner, metrics, storage, reports and the CLI."""

@@ -1,0 +1,138 @@
+"""From a resolved :class:`~studies.spec.Scenario` to a stored run."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+import traceback
+
+import numpy as np
+import pandas as pd
+
+from dynamics import Measurement, PointTracking, make_path, simulate
+from dynamics.systems import get_system
+from reduction.errors import ServoreduceError
+from reduction.registry import get_strategy, strategy_identity
+
+from .metrics import run_metrics
+
+
+def scenario_params(scenario):
+    """The resolved parameters of a run as a JSON-able dict (label excluded)."""
+    params = scenario.model_dump(mode="json")
+    params.pop("label")
+    return params
+
+
+def run_id(scenario):
+    """Deterministic id: hash of the resolved parameters and the strategy's identity."""
+    payload = scenario_params(scenario)
+    try:
+        payload["strategy_identity"] = strategy_identity(get_strategy(scenario.strategy))
+    except ServoreduceError:
+        payload["strategy_identity"] = scenario.strategy
+    text = json.dumps(payload, sort_keys=True, allow_nan=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def build(scenario):
+    """Objects for :func:`dynamics.simulate` from a scenario.
+
+    Returns
+    -------
+    dict
+        Keyword arguments of ``simulate`` (model and servo included).
+    """
+    system = get_system(scenario.system)
+    model = system.build(**scenario.system_params)
+    plant_model = system.build(**{**scenario.system_params, **scenario.plant.mismatch}) if scenario.plant.mismatch else None
+    traj = dict(scenario.trajectory)
+    path = make_path(traj.pop("kind"), **traj)
+    servo = PointTracking(model.n, model.point_names.index(system.tracked_point), path)
+    q0 = np.asarray(scenario.initial_state.q, dtype=float)
+    y0 = None if scenario.initial_state.y is None else np.asarray(scenario.initial_state.y, dtype=float)
+    for name, arr in (("q", q0), ("y", y0)):
+        if arr is not None and arr.shape != (model.n,):
+            raise ServoreduceError(f"initial_state.{name}: expected {model.n} numbers, got {arr.size}")
+    m = scenario.measurement
+    return dict(
+        model=model,
+        servo=servo,
+        q0=q0,
+        y0=y0,
+        h=scenario.h,
+        duration=scenario.duration,
+        P=scenario.gains.P,
+        D=scenario.gains.D,
+        limits=scenario.limits,
+        strategy=get_strategy(scenario.strategy)(**scenario.strategy_params),
+        measurement=Measurement(m.kind, m.noise, m.quantization, m.seed),
+        plant_model=plant_model,
+        plant_substeps=scenario.plant.substeps,
+        weights=scenario.weights,
+        priority=scenario.priority,
+    )
+
+
+def flat_parameters(scenario):
+    """Run parameters as flat columns for ``runs.parquet``."""
+    p = scenario_params(scenario)
+    flat = {"label": scenario.label}
+    for key, value in p.items():
+        if isinstance(value, dict):
+            for k, v in value.items():
+                flat[f"{key}.{k}"] = json.dumps(v) if isinstance(v, (list, dict)) else v
+        elif isinstance(value, list):
+            flat[key] = json.dumps(value)
+        else:
+            flat[key] = value
+    return flat
+
+
+def execute(scenario):
+    """Run one scenario; never raises for a failing run.
+
+    Returns
+    -------
+    record : dict
+        One row of ``runs.parquet``: id, parameters, status, message,
+        metrics, timings.
+    timeseries : pandas.DataFrame
+        Tidy ``run_id, t, signal, value`` rows (empty if nothing ran).
+    """
+    rid = run_id(scenario)
+    record = {"run_id": rid, **flat_parameters(scenario)}
+    wall0 = time.perf_counter()
+    try:
+        res = simulate(**build(scenario))
+    except ServoreduceError as exc:
+        record.update(status="invalid", message=str(exc), wall_time=time.perf_counter() - wall0)
+        return record, empty_timeseries()
+    except Exception as exc:  # a bug or a plugin's failure must not stop the sweep
+        msg = f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=3)}"
+        record.update(status="error", message=msg, wall_time=time.perf_counter() - wall0)
+        return record, empty_timeseries()
+    record.update(status=res.status, message=res.message)
+    record.update(run_metrics(res))
+    record.update(
+        wall_time=time.perf_counter() - wall0,
+        controller_time=res.timings["controller"],
+        plant_time=res.timings["plant"],
+    )
+    return record, tidy_timeseries(rid, res)
+
+
+def empty_timeseries():
+    return pd.DataFrame(
+        {"run_id": pd.Series(dtype=str), "t": pd.Series(dtype=float), "signal": pd.Series(dtype=str), "value": pd.Series(dtype=float)}
+    )
+
+
+def tidy_timeseries(rid, res):
+    """Tidy rows of a result: signals s*, u*, u*_cmd, held*, q*, y*, newton_iterations."""
+    wide = res.to_frame()
+    long = wide.reset_index().melt(id_vars="t", var_name="signal", value_name="value")
+    long["value"] = long["value"].astype(float)
+    long.insert(0, "run_id", rid)
+    return long

@@ -1,0 +1,160 @@
+"""Study specs: TOML validated into frozen typed objects.
+
+A spec has a ``[scenario]`` table (the base run) and optional ``[[cases]]``
+(explicit runs, each overriding scenario fields; a ``label`` names it).
+Errors name the field path, the bad value and what is expected.
+"""
+
+from __future__ import annotations
+
+import copy
+import tomllib
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+from reduction.errors import SpecError
+
+
+class _Frozen(BaseModel):
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+
+class Gains(_Frozen):
+    """Servo-constraint gains of seed eq. 7."""
+
+    P: float = Field(gt=0, description="position gain, 1/s^2")
+    D: float = Field(ge=0, description="velocity gain, 1/s")
+
+
+class MeasurementSpec(_Frozen):
+    kind: Literal["backward_difference", "exact"] = "backward_difference"
+    noise: float = Field(0.0, ge=0, description="position noise std, m")
+    quantization: float = Field(0.0, ge=0, description="position quantization step, m")
+    seed: int = 0
+
+
+class InitialState(_Frozen):
+    q: list[float] = Field(description="descriptor coordinates, m")
+    y: list[float] | None = Field(None, description="velocities, m/s; rest if omitted")
+
+
+class PlantSpec(_Frozen):
+    substeps: int = Field(1, ge=1, description="RK4 substeps per controller step")
+    mismatch: dict[str, float] = Field(default_factory=dict, description="plant system parameters")
+
+
+class Scenario(_Frozen):
+    """One fully resolved run configuration."""
+
+    label: str = ""
+    system: str = "two_link"
+    system_params: dict[str, float] = Field(default_factory=dict)
+    trajectory: dict[str, float | str | list[float]] = Field(default_factory=lambda: {"kind": "arctan"})
+    limits: float | list[float] = Field(np.inf, description="|u_j| <= limits_j, N m; inf for none")
+    gains: Gains = Gains(P=25.0, D=10.0)
+    h: float = Field(0.002, gt=0, description="controller time step, s")
+    duration: float = Field(10.0, gt=0, description="simulated time, s")
+    measurement: MeasurementSpec = MeasurementSpec()
+    initial_state: InitialState
+    strategy: str = "none"
+    strategy_params: dict[str, float | str | bool | list[float] | list[int]] = Field(default_factory=dict)
+    weights: list[float] | None = None
+    priority: list[int] | None = None
+    plant: PlantSpec = PlantSpec()
+
+    @field_validator("limits")
+    @classmethod
+    def _positive_limits(cls, v):
+        vals = np.atleast_1d(np.asarray(v, dtype=float))
+        if np.any(np.isnan(vals)) or np.any(vals <= 0):
+            raise ValueError("expected positive limits in N m (inf for none)")
+        return v
+
+    @field_validator("trajectory")
+    @classmethod
+    def _has_kind(cls, v):
+        if "kind" not in v:
+            raise ValueError("expected a 'kind' (arctan, quintic or sinusoid)")
+        return v
+
+
+class ReportSpec(_Frozen):
+    show: list[str] = Field(default_factory=list, description="labels or run ids of runs to plot")
+
+
+class StudySpec(_Frozen):
+    name: str = Field(pattern=r"^[A-Za-z0-9_.-]+$")
+    description: str = ""
+    scenario: dict
+    cases: list[dict] = Field(default_factory=list)
+    plugins: list[str] = Field(default_factory=list)
+    report: ReportSpec = ReportSpec()
+
+
+def _format_errors(exc: ValidationError, prefix=""):
+    lines = []
+    for err in exc.errors():
+        path = ".".join(str(p) for p in (prefix, *err["loc"]) if p != "")
+        value = err.get("input")
+        shown = "" if isinstance(value, dict) else f" (got {value!r})"
+        lines.append(f"{path}: {err['msg']}{shown}")
+    return "; ".join(lines)
+
+
+def deep_merge(base, override):
+    """``base`` updated by ``override``, merging nested tables."""
+    out = copy.deepcopy(base)
+    for key, value in override.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = deep_merge(out[key], value)
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+def resolve_scenario(data, where="scenario"):
+    """Validate a scenario dict into a :class:`Scenario` (SpecError on bad input)."""
+    try:
+        return Scenario.model_validate(data)
+    except ValidationError as exc:
+        raise SpecError(_format_errors(exc, where)) from None
+
+
+def load_spec(path):
+    """Read and validate a study spec.
+
+    Returns
+    -------
+    spec : StudySpec
+    scenarios : list of Scenario
+        The resolved runs (one per case, or the scenario alone).
+    """
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise SpecError(f"{path}: no such spec file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise SpecError(f"{path}: not valid TOML: {exc}") from None
+    return parse_spec(data)
+
+
+def parse_spec(data):
+    """Validate spec data (a dict as read from TOML); see :func:`load_spec`."""
+    try:
+        spec = StudySpec.model_validate(data)
+    except ValidationError as exc:
+        raise SpecError(_format_errors(exc)) from None
+    resolve_scenario(spec.scenario)  # the base alone must be complete
+    if not spec.cases:
+        return spec, [resolve_scenario(spec.scenario)]
+    scenarios = [
+        resolve_scenario(deep_merge(spec.scenario, case), f"cases[{k}]") for k, case in enumerate(spec.cases)
+    ]
+    labels = [s.label for s in scenarios if s.label]
+    if len(set(labels)) != len(labels):
+        raise SpecError(f"cases: labels must be unique, got {labels}")
+    return spec, scenarios

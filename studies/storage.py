@@ -1,0 +1,87 @@
+"""Results of a study on disk: ``runs.parquet``, ``timeseries.parquet``, ``manifest.json``.
+
+Each finished run is written at once as two part files under ``parts/``
+(time series first, then the run row, each by an atomic rename), so an
+interrupted sweep keeps every finished run.  :meth:`ResultStore.consolidate`
+merges the parts into the two study files and removes them.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import pandas as pd
+
+RUNS = "runs.parquet"
+TIMESERIES = "timeseries.parquet"
+MANIFEST = "manifest.json"
+
+
+def _atomic_parquet(frame, path):
+    tmp = path.with_name(path.name + ".tmp")
+    frame.to_parquet(tmp, index=False, compression="zstd")
+    os.replace(tmp, path)
+
+
+class ResultStore:
+    """The results folder of one study.
+
+    Parameters
+    ----------
+    root : path-like
+        Folder (created if missing).
+    """
+
+    def __init__(self, root):
+        self.root = Path(root)
+        self.parts = self.root / "parts"
+        self.parts.mkdir(parents=True, exist_ok=True)
+
+    def save_run(self, record, timeseries):
+        """Persist one finished run atomically."""
+        rid = record["run_id"]
+        _atomic_parquet(timeseries, self.parts / f"{rid}.ts.parquet")
+        _atomic_parquet(pd.DataFrame([record]), self.parts / f"{rid}.run.parquet")
+
+    def finished_ids(self):
+        """Ids of runs stored, consolidated or as parts."""
+        ids = {p.name.split(".")[0] for p in self.parts.glob("*.run.parquet")}
+        if (self.root / RUNS).exists():
+            ids |= set(pd.read_parquet(self.root / RUNS, columns=["run_id"])["run_id"])
+        return ids
+
+    def consolidate(self):
+        """Merge part files into ``runs.parquet`` and ``timeseries.parquet``."""
+        run_parts = sorted(self.parts.glob("*.run.parquet"))
+        if not run_parts:
+            return
+        runs = [pd.read_parquet(p) for p in run_parts]
+        ts = [pd.read_parquet(p.with_name(p.name.replace(".run.", ".ts."))) for p in run_parts]
+        if (self.root / RUNS).exists():
+            old = pd.read_parquet(self.root / RUNS)
+            new_ids = set(pd.concat(runs)["run_id"])
+            runs.insert(0, old[~old["run_id"].isin(new_ids)])
+            if (self.root / TIMESERIES).exists():
+                old_ts = pd.read_parquet(self.root / TIMESERIES)
+                ts.insert(0, old_ts[~old_ts["run_id"].isin(new_ids)])
+        _atomic_parquet(pd.concat(runs, ignore_index=True), self.root / RUNS)
+        ts = [t for t in ts if len(t)]
+        if ts:
+            _atomic_parquet(pd.concat(ts, ignore_index=True), self.root / TIMESERIES)
+        for p in run_parts:
+            p.with_name(p.name.replace(".run.", ".ts.")).unlink(missing_ok=True)
+            p.unlink()
+
+    def runs(self):
+        return pd.read_parquet(self.root / RUNS)
+
+    def timeseries(self, run_ids=None):
+        filters = [("run_id", "in", list(run_ids))] if run_ids is not None else None
+        return pd.read_parquet(self.root / TIMESERIES, filters=filters)
+
+    def write_manifest(self, manifest):
+        tmp = self.root / (MANIFEST + ".tmp")
+        tmp.write_text(json.dumps(manifest, indent=2, default=str))
+        os.replace(tmp, self.root / MANIFEST)

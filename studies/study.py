@@ -1,0 +1,96 @@
+"""Run a study: expand the spec, execute the runs, persist, summarise."""
+
+from __future__ import annotations
+
+import datetime as _dt
+import platform
+import subprocess
+import sys
+from importlib import metadata
+from pathlib import Path
+
+import pandas as pd
+
+from .figures import time_histories
+from .runner import execute, run_id
+from .spec import load_spec
+from .storage import ResultStore
+
+PACKAGES = ("numpy", "scipy", "pandas", "pyarrow", "matplotlib", "cvxpy", "osqp", "clarabel", "pydantic")
+
+
+def provenance():
+    """Versions of Python and the numeric packages, and the git state."""
+    versions = {"python": platform.python_version()}
+    for pkg in PACKAGES:
+        try:
+            versions[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            versions[pkg] = None
+    git = {"commit": None, "dirty": None}
+    root = Path(__file__).resolve().parent.parent
+    try:
+        git["commit"] = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True
+        ).stdout.strip()
+        git["dirty"] = bool(
+            subprocess.run(["git", "status", "--porcelain"], cwd=root, capture_output=True, text=True).stdout.strip()
+        )
+    except (OSError, subprocess.CalledProcessError):
+        pass
+    return {"versions": versions, "git": git, "platform": platform.platform()}
+
+
+def run_study(spec_path, out=None, resume=False, log=print):
+    """Run every run of a spec and write the results folder.
+
+    Returns
+    -------
+    out : Path
+        The results folder.
+    runs : pandas.DataFrame
+        ``runs.parquet`` after the study.
+    """
+    spec, scenarios = load_spec(spec_path)
+    out = Path(out) if out else Path("results") / spec.name
+    store = ResultStore(out)
+    started = _dt.datetime.now(_dt.timezone.utc).isoformat()
+    done = store.finished_ids() if resume else set()
+    for sc in scenarios:
+        if run_id(sc) in done:
+            log(f"skip {sc.label or run_id(sc)} (stored)")
+            continue
+        record, ts = execute(sc)
+        store.save_run(record, ts)
+        log(f"{record['status']:>14}  {sc.label or record['run_id']}  {record['wall_time']:.2f} s  {record['message']}")
+    store.consolidate()
+    store.write_manifest(
+        {
+            "study": spec.name,
+            "description": spec.description,
+            "spec": spec.model_dump(mode="json"),
+            "spec_path": str(spec_path),
+            "command": sys.argv,
+            "started": started,
+            "finished": _dt.datetime.now(_dt.timezone.utc).isoformat(),
+            **provenance(),
+        }
+    )
+    runs = store.runs()
+    figures(spec, scenarios, store, runs)
+    return out, runs
+
+
+def figures(spec, scenarios, store, runs):
+    """Figure-2 style time histories of the runs the spec selects (all, if few)."""
+    ids = [run_id(s) for s in scenarios]
+    labels = {run_id(s): s.label for s in scenarios}
+    show = spec.report.show or [s.label or run_id(s) for s in scenarios][:4]
+    chosen = [rid for rid in ids if labels[rid] in show or rid in show]
+    sel = runs.set_index("run_id").loc[[r for r in chosen if r in set(runs["run_id"])]].reset_index()
+    sel = sel[sel["status"] == "ok"]
+    if sel.empty:
+        return
+    (store.root / "figures").mkdir(exist_ok=True)
+    ts = store.timeseries(sel["run_id"])
+    time_histories(sel, ts, store.root / "figures" / "time_histories.png", title=spec.description or spec.name)
