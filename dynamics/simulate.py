@@ -11,7 +11,7 @@ from reduction.base import BOUND_TOL, ServoTask
 from reduction.errors import StrategyError
 
 from .ctc import CTCStep
-from .plant import Measurement, Plant, actuator_bounds
+from .plant import Measurement, Plant, actuator_bounds, project
 
 
 @dataclass(frozen=True, eq=False)
@@ -205,7 +205,9 @@ def simulate(
         The controller's model (and the plant's, unless ``plant_model``).
     servo : servo-constraint object
     q0, y0 : ndarray, shape (n,)
-        Initial state (m, m/s); ``y0`` defaults to rest.
+        Initial state (m, m/s); ``y0`` defaults to rest.  It is projected
+        onto the constraints first (a state given to 8 digits violates
+        ``phi = 0`` by ~1e-9).
     h : float
         Controller time step (s).
     duration : float
@@ -251,8 +253,7 @@ def simulate(
     held = np.zeros((T, l), dtype=bool)
     iters = np.zeros(T, dtype=int)
     rounds = np.zeros(T, dtype=int)
-    q[0] = q0
-    y[0] = np.zeros(n) if y0 is None else y0
+    q[0], y[0] = project(plant.model, np.asarray(q0, float), np.zeros(n) if y0 is None else np.asarray(y0, float))
     status, message = "ok", ""
     t_ctrl = t_plant = 0.0
     k_end = n_steps

@@ -1,0 +1,88 @@
+"""Benchmarks: ``python benchmarks/run.py`` prints the figures the issues ask for.
+
+* microseconds per CTC step (unconstrained and reduced) and per plant step;
+* seconds per seed case A, B, C (5,000 steps each), on one core.
+Timings are the best of several repeats (the minimum is the least noisy).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+
+from dynamics import CTCStep, Plant, simulate  # noqa: E402
+from studies.runner import build  # noqa: E402
+from studies.spec import load_spec  # noqa: E402
+
+SEED = os.path.join(os.path.dirname(__file__), "..", "studies", "seed_cases.toml")
+
+
+def best(fn, repeat):
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
+def bench_kernels(repeat):
+    _, scenarios = load_spec(SEED)
+    kw = build(scenarios[0])
+    model, servo = kw["model"], kw["servo"]
+    ref = simulate(**{**kw, "duration": 5.0})
+    k = 2000  # a mid-run state, warm start from the step before
+    q0, y0, t = ref.q[k], ref.y[k], ref.t[k + 1]
+    ctc = CTCStep(model, servo, kw["P"], kw["D"], kw["h"])
+    prev = ctc.solve(ref.q[k - 1], ref.y[k - 1], ref.t[k])
+    guess = (prev.y, prev.lam, prev.u)
+    n = 2000
+    held, vals = np.array([True, False]), np.array([0.04, 0.0])
+    S = np.eye(2)[[0]]
+    step_full = best(lambda: [ctc.solve(q0, y0, t, guess) for _ in range(n)], repeat) / n
+    step_red = best(lambda: [ctc.solve(q0, y0, t, guess, held, vals, S) for _ in range(n)], repeat) / n
+    sens = best(lambda: [ctc.servo_sensitivity(q0, y0, t, prev) for _ in range(n)], repeat) / n
+    plant = Plant(model)
+    u = ref.u_cmd[k]
+    plant_step = best(lambda: [plant.step(q0, y0, u, kw["h"]) for _ in range(n)], repeat) / n
+    print(f"CTC step, unconstrained (warm start, {prev.iterations} Newton it.): {1e6 * step_full:8.1f} us")
+    print(f"CTC step, reduced (T1 held, S = [1 0])                 : {1e6 * step_red:8.1f} us")
+    print(f"task linearization B                                    : {1e6 * sens:8.1f} us")
+    print(f"plant step (RK4 + projection)                           : {1e6 * plant_step:8.1f} us")
+
+
+def bench_seed_cases(repeat):
+    _, scenarios = load_spec(SEED)
+    for sc in scenarios:
+        kw = build(sc)
+        res = {}
+
+        def go():
+            res["r"] = simulate(**kw)
+
+        wall = best(go, repeat)
+        r = res["r"]
+        steps = r.t.size - 1
+        print(
+            f"seed case {sc.label} ({sc.strategy:>4}): {wall:6.3f} s for {steps} steps "
+            f"({1e6 * wall / steps:6.1f} us/step; controller {r.timings['controller']:.3f} s, "
+            f"plant {r.timings['plant']:.3f} s)"
+        )
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__)
+    p.add_argument("--repeat", type=int, default=3)
+    args = p.parse_args(argv)
+    bench_kernels(args.repeat)
+    bench_seed_cases(args.repeat)
+
+
+if __name__ == "__main__":
+    main()
