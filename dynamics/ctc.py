@@ -156,6 +156,11 @@ class CTCStep:
             Reduction matrix; ``l_c`` must equal the number of free inputs.
             ``None`` means the identity (classical CTC).
 
+        Raises
+        ------
+        ValueError
+            If ``held`` is given without an ``S`` of shape (l_c, l).
+
         Returns
         -------
         StepResult
@@ -168,19 +173,24 @@ class CTCStep:
             y, lam, u = y0.copy(), np.zeros(m), np.zeros(l)
         else:
             y, lam, u = (np.array(g, dtype=float) for g in guess)
-        reduced = held is not None and held.any()
+        held = np.zeros(l, dtype=bool) if held is None else np.asarray(held, dtype=bool)
+        free = ~held
+        reduced = S is not None or held.any()
         if reduced:
-            free = ~held
-            u = np.where(held, held_values, u)
-        else:
-            free = slice(None)
+            if S is None or np.shape(S) != (int(free.sum()), l):
+                raise ValueError(
+                    f"S: expected shape ({int(free.sum())}, {l}) for {int(free.sum())} free inputs, "
+                    f"got {None if S is None else np.shape(S)}"
+                )
+            if held.any():
+                u = np.where(held, held_values, u)
         history = []
         message = ""
         converged = False
         it = 0
         for it in range(self.max_iter + 1):
             R, _ = self.residual_jacobian(q0, y0, t, y, lam, u, jacobian=False)
-            if S is not None or reduced:
+            if reduced:
                 R = self._reduce_rows(R, S)
             norm = float(np.max(np.abs(R)))
             history.append(norm)
@@ -197,7 +207,7 @@ class CTCStep:
                 )
                 break
             R, J = self.residual_jacobian(q0, y0, t, y, lam, u)
-            if S is not None or reduced:
+            if reduced:
                 R, J = self._reduce_rows(R, S), self._reduce_rows(J, S)[:, self._columns(free)]
             try:
                 dx = solve(J, R)
@@ -225,14 +235,12 @@ class CTCStep:
 
     def _reduce_rows(self, X, S):
         """Replace the servo rows of ``X`` (residual or Jacobian) by ``S X_7``."""
-        if S is None:
-            return X
         nm = self.n + self.m
         return np.concatenate([X[:nm], S @ X[nm:]])
 
     def _columns(self, free):
         """Column mask of ``[y, lam, u_free]`` in the full Jacobian."""
-        return np.concatenate([np.ones(self.n + self.m, dtype=bool), np.broadcast_to(free, (self.l,))])
+        return np.concatenate([np.ones(self.n + self.m, dtype=bool), free])
 
     # -- task linearization ------------------------------------------------------
 

@@ -25,6 +25,7 @@ class ControlOutput:
     ok: bool
     message: str = ""
     status: str = "ok"
+    servo_cost: float = 0.0
 
 
 class Controller:
@@ -53,6 +54,7 @@ class Controller:
         self.guess = None
         self.u_prev = np.zeros(l)
         self.strategy_calls = 0
+        self.qp_solves = 0
 
     def __call__(self, q0, y0, t):
         """Torque to apply over ``[t_{i-1}, t_i]`` from the state read at ``t_{i-1}``."""
@@ -79,6 +81,7 @@ class Controller:
                     red = self.strategy(task)
                 except StrategyError as exc:
                     return ControlOutput(out.u, held, iterations, rounds, False, str(exc), "strategy_failed")
+                self.qp_solves += int(red.info.get("qp_solves", 0))
                 if red.same_as(previous) or (previous is None and red.is_identity):
                     break
                 out = ctc.solve(q0, y0, t, (full.y, full.lam, full.u), red.held, red.values, red.S)
@@ -90,7 +93,18 @@ class Controller:
                 if not _outside(out.u[~held], self.lower[~held], self.upper[~held]):
                     break
         self.u_prev = np.clip(out.u, self.lower, self.upper)
-        return ControlOutput(out.u, held, iterations, rounds, True)
+        cost = self.servo_cost(q0, y0, t, out) if out is not full else 0.0
+        return ControlOutput(out.u, held, iterations, rounds, True, servo_cost=cost)
+
+    def servo_cost(self, q0, y0, t, step):
+        """Weighted servo error ``sum_j w_j R7_j^2`` ((m/s^2)^2) of a step's solution.
+
+        ``R7`` are the l rows of eq. 7 at the solution: zero when every row
+        holds (classical CTC), what the reduction gave up otherwise.
+        """
+        R, _ = self.step.residual_jacobian(q0, y0, t, step.y, step.lam, step.u, jacobian=False)
+        r = R[self.step.n + self.step.m :]
+        return float(np.sum(self.weights * r * r))
 
 
 def _outside(u, lower, upper):
@@ -122,6 +136,9 @@ class SimulationResult:
         Newton iterations of the step (all rounds).
     reduction_rounds : ndarray of int, shape (T,)
         Strategy calls of the step.
+    servo_cost : ndarray, shape (T,)
+        Weighted servo error ``sum_j w_j R7_j^2`` ((m/s^2)^2) of the
+        controller's solution: 0 where all servo rows hold.
     lower, upper : ndarray, shape (l,)
         Actuator bounds (N m).
     status : str
@@ -141,6 +158,7 @@ class SimulationResult:
     held: np.ndarray
     newton_iterations: np.ndarray
     reduction_rounds: np.ndarray
+    servo_cost: np.ndarray
     lower: np.ndarray
     upper: np.ndarray
     status: str
@@ -168,6 +186,7 @@ class SimulationResult:
             cols[f"q{j + 1}"] = self.q[:, j]
             cols[f"y{j + 1}"] = self.y[:, j]
         cols["newton_iterations"] = self.newton_iterations
+        cols["servo_cost"] = self.servo_cost
         return pd.DataFrame(cols, index=pd.Index(self.t, name="t"))
 
 
@@ -253,6 +272,7 @@ def simulate(
     held = np.zeros((T, l), dtype=bool)
     iters = np.zeros(T, dtype=int)
     rounds = np.zeros(T, dtype=int)
+    cost = np.zeros(T)
     q[0], y[0] = project(plant.model, np.asarray(q0, float), np.zeros(n) if y0 is None else np.asarray(y0, float))
     status, message = "ok", ""
     t_ctrl = t_plant = 0.0
@@ -263,7 +283,7 @@ def simulate(
         out = controller(qm, ym, t[k + 1])
         c1 = time.perf_counter()
         t_ctrl += c1 - c0
-        held[k], iters[k], rounds[k] = out.held, out.iterations, out.rounds
+        held[k], iters[k], rounds[k], cost[k] = out.held, out.iterations, out.rounds, out.servo_cost
         if not out.ok:
             status, message, k_end = out.status, out.message, k
             break
@@ -285,11 +305,13 @@ def simulate(
         held=held[keep],
         newton_iterations=iters[keep],
         reduction_rounds=rounds[keep],
+        servo_cost=cost[keep],
         lower=lower,
         upper=upper,
         status=status,
         message=message,
         input_names=tuple(model.input_names),
         servo_names=tuple(servo.names),
-        timings={"controller": t_ctrl, "plant": t_plant, "strategy_calls": controller.strategy_calls},
+        timings={"controller": t_ctrl, "plant": t_plant, "strategy_calls": controller.strategy_calls,
+                 "qp_solves": controller.qp_solves},
     )

@@ -71,6 +71,36 @@ class ServoTask:
     def l(self):
         return self.u_star.size
 
+    def clamped(self, u=None):
+        """Hold, besides the held inputs, every free input violating its bounds.
+
+        Returns ``(held, values)``: the new held mask (l,) and the held
+        values (l,), a new one at the bound it crossed.
+        """
+        u = self.u_trial if u is None else u
+        held = self.held | self.violating(u)
+        values = np.where(self.held, self.held_values, np.clip(u, self.lower, self.upper))
+        return held, values
+
+    def predicted(self, held, values):
+        """Least-squares torque of the linearized task with ``held`` fixed.
+
+        Minimises ``||W^(1/2) B (u - u_star)||^2`` over the free inputs with
+        ``u[held] = values[held]``; returns ``u`` (l,).
+        """
+        u = np.where(held, values, self.u_star)
+        free = ~held
+        if free.any() and held.any():
+            w = np.sqrt(self.weights)[:, None]
+            rhs = -(w * self.B[:, held]) @ (values[held] - self.u_star[held])
+            u[free] += np.linalg.lstsq(w * self.B[:, free], rhs, rcond=None)[0]
+        return u
+
+    def cost(self, u):
+        """Weighted linearized servo error ``||W^(1/2) B (u - u_star)||^2`` ((m/s^2)^2)."""
+        r = self.B @ (u - self.u_star)
+        return float(np.sum(self.weights * r * r))
+
     def violating(self, u=None):
         """Mask (l,) of free inputs whose torque ``u`` is outside its bounds."""
         u = self.u_trial if u is None else u
@@ -131,7 +161,8 @@ class ReductionStrategy:
 
     1. ``name``: the registry key used in study specs;
     2. ``parameters``: a dict of defaults that studies may sweep; the
-       constructor accepts exactly these keywords;
+       constructor accepts exactly these keywords (``choices`` may list the
+       allowed values of some);
     3. ``reduce(task) -> Reduction``: the strategy's mathematics.
 
     Callers use ``strategy(task)``, which calls ``reduce`` and checks the
@@ -143,15 +174,19 @@ class ReductionStrategy:
 
     name = "base"
     parameters: dict = {}
+    choices: dict = {}
     handles_limits = True
 
     def __init__(self, **params):
         unknown = sorted(set(params) - set(self.parameters))
         if unknown:
             raise SpecError(
-                f"strategy {self.name!r}: unknown parameter(s) {unknown}; "
+                f"strategy_params: strategy {self.name!r} has no parameter(s) {unknown}; "
                 f"expected some of {sorted(self.parameters)}"
             )
+        for key, allowed in self.choices.items():
+            if key in params and params[key] not in allowed:
+                raise SpecError(f"strategy_params.{key}: expected one of {list(allowed)}, got {params[key]!r}")
         self.params = {**self.parameters, **params}
 
     def reduce(self, task: ServoTask) -> Reduction:  # pragma: no cover - abstract

@@ -1,21 +1,113 @@
-"""The strategy registry: built-ins, installed entry points, loose plugin files."""
+"""The strategy registry: built-ins, installed entry points, loose plugin files.
+
+* built-ins: :data:`BUILTINS`;
+* installed packages: entry points of the group ``servoreduce.strategies``
+  whose object is a :class:`~reduction.base.ReductionStrategy` subclass;
+* loose files: :func:`load_plugin` imports a ``.py`` file and registers every
+  strategy class it defines.
+
+A plugin that fails to import is recorded in :func:`unavailable` with the
+reason; it never raises out of discovery.
+"""
 
 from __future__ import annotations
 
-from .errors import UnknownNameError
-from .seed import IgnoreLimits, SeedClampPriority
+import hashlib
+import importlib.util
+import inspect
+import sys
+from importlib import metadata
+from pathlib import Path
 
-BUILTINS = (IgnoreLimits, SeedClampPriority)
+from .base import ReductionStrategy
+from .errors import UnknownNameError
+from .qp import BoxQP
+from .rowdrop import RowDrop
+from .seed import IgnoreLimits, SeedClampPriority
+from .wls import WeightedLeastSquares
+
+BUILTINS = (IgnoreLimits, SeedClampPriority, RowDrop, WeightedLeastSquares, BoxQP)
+ENTRY_POINT_GROUP = "servoreduce.strategies"
 
 _registry = {cls.name: (cls, "built-in") for cls in BUILTINS}
+_unavailable: dict[str, str] = {}
+_loaded_files: dict[str, list[str]] = {}
+_entry_points_done = False
+
+
+def _register(cls, origin):
+    _registry[cls.name] = (cls, origin)
+
+
+def _discover_entry_points():
+    global _entry_points_done
+    if _entry_points_done:
+        return
+    _entry_points_done = True
+    for ep in metadata.entry_points(group=ENTRY_POINT_GROUP):
+        try:
+            obj = ep.load()
+        except Exception as exc:  # a broken package must not break the CLI
+            _unavailable[ep.name] = f"entry point {ep.value}: {type(exc).__name__}: {exc}"
+            continue
+        if inspect.isclass(obj) and issubclass(obj, ReductionStrategy):
+            _register(obj, f"entry point {ep.value}")
+        else:
+            _unavailable[ep.name] = f"entry point {ep.value} is not a ReductionStrategy subclass"
+
+
+def load_plugin(path):
+    """Import a loose ``.py`` file and register the strategies it defines.
+
+    Returns
+    -------
+    list of str
+        Names registered from the file (empty if it failed; see
+        :func:`unavailable`).
+    """
+    path = Path(path).resolve()
+    key = str(path)
+    if key in _loaded_files:
+        return _loaded_files[key]
+    names = []
+    try:
+        digest = hashlib.sha256(path.read_bytes()).hexdigest()[:12]
+        mod_name = f"servoreduce_plugin_{path.stem}_{digest}"
+        spec = importlib.util.spec_from_file_location(mod_name, path)
+        if spec is None:
+            raise ImportError("not a Python file")
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[mod_name] = module
+        spec.loader.exec_module(module)
+    except Exception as exc:
+        _unavailable[path.name] = f"plugin {path}: {type(exc).__name__}: {exc}"
+        _loaded_files[key] = names
+        return names
+    for obj in vars(module).values():
+        if (
+            inspect.isclass(obj)
+            and issubclass(obj, ReductionStrategy)
+            and obj.__module__ == mod_name
+            and obj.name != ReductionStrategy.name
+        ):
+            obj.source_digest = digest
+            _register(obj, f"plugin {path}")
+            names.append(obj.name)
+    if not names:
+        _unavailable[path.name] = f"plugin {path}: defines no ReductionStrategy subclass"
+    _loaded_files[key] = names
+    return names
 
 
 def get_strategy(name):
     """The strategy class registered as ``name``; the error lists the available ones."""
+    if name not in _registry:
+        _discover_entry_points()
     try:
         return _registry[name][0]
     except KeyError:
-        raise UnknownNameError(f"unknown strategy {name!r}; available: {sorted(_registry)}") from None
+        why = f" ({_unavailable[name]})" if name in _unavailable else ""
+        raise UnknownNameError(f"unknown strategy {name!r}{why}; available: {sorted(_registry)}") from None
 
 
 def make_strategy(name, **params):
@@ -24,10 +116,24 @@ def make_strategy(name, **params):
 
 
 def strategy_identity(cls):
-    """A stable identity of a strategy class for run ids: name, module, qualname."""
+    """A stable identity of a strategy class for run ids.
+
+    Name, module and qualname; for a loose plugin file also the hash of its
+    source, so editing the plugin changes the run ids.
+    """
+    digest = getattr(cls, "source_digest", None)
+    if digest:  # a loose file: its module name is generated, its source is the identity
+        return f"{cls.name}:{cls.__qualname__}@{digest}"
     return f"{cls.name}:{cls.__module__}.{cls.__qualname__}"
 
 
 def registered():
-    """``{name: (class, origin)}`` of every registered strategy."""
+    """``{name: (class, origin)}`` of every available strategy."""
+    _discover_entry_points()
     return dict(_registry)
+
+
+def unavailable():
+    """``{name: reason}`` of plugins that could not be loaded."""
+    _discover_entry_points()
+    return dict(_unavailable)

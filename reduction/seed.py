@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import numpy as np
-
 from .base import Reduction, ReductionStrategy, ServoTask
 
 
@@ -34,8 +32,6 @@ class SeedClampPriority(ReductionStrategy):
     name = "seed"
 
     def reduce(self, task: ServoTask) -> Reduction:
-        new = task.violating()
-        held = task.held | new
-        values = np.where(task.held, task.held_values, np.clip(task.u_trial, task.lower, task.upper))
+        held, values = task.clamped()
         l_c = int((~held).sum())
         return Reduction.keep_rows(held, values, task.priority[:l_c], task.l)

@@ -51,5 +51,6 @@ def run_metrics(res, transient=TRANSIENT):
     out["newton_mean"] = float(it.mean()) if it.size else np.nan
     out["newton_max"] = int(it.max()) if it.size else 0
     out["strategy_calls"] = int(res.timings.get("strategy_calls", 0))
+    out["qp_solves"] = int(res.timings.get("qp_solves", 0))
     out["steps"] = int(t.size - 1)
     return out

@@ -13,7 +13,7 @@ import pandas as pd
 from dynamics import Measurement, PointTracking, make_path, simulate
 from dynamics.systems import get_system
 from reduction.errors import ServoreduceError
-from reduction.registry import get_strategy, strategy_identity
+from reduction.registry import get_strategy, load_plugin, strategy_identity
 
 from .metrics import run_metrics
 
@@ -90,8 +90,12 @@ def flat_parameters(scenario):
     return flat
 
 
-def execute(scenario):
+def execute(scenario, storage=None, plugins=()):
     """Run one scenario; never raises for a failing run.
+
+    ``storage`` (:class:`~studies.spec.StorageSpec`) selects and decimates
+    the stored signals; ``plugins`` are loose strategy files to load first
+    (a worker process starts without them).
 
     Returns
     -------
@@ -101,9 +105,11 @@ def execute(scenario):
     timeseries : pandas.DataFrame
         Tidy ``run_id, t, signal, value`` rows (empty if nothing ran).
     """
+    wall0 = time.perf_counter()
+    for p in plugins:
+        load_plugin(p)
     rid = run_id(scenario)
     record = {"run_id": rid, **flat_parameters(scenario)}
-    wall0 = time.perf_counter()
     try:
         res = simulate(**build(scenario))
     except ServoreduceError as exc:
@@ -120,7 +126,7 @@ def execute(scenario):
         controller_time=res.timings["controller"],
         plant_time=res.timings["plant"],
     )
-    return record, tidy_timeseries(rid, res)
+    return record, tidy_timeseries(rid, res, storage)
 
 
 def empty_timeseries():
@@ -129,9 +135,17 @@ def empty_timeseries():
     )
 
 
-def tidy_timeseries(rid, res):
-    """Tidy rows of a result: signals s*, u*, u*_cmd, held*, q*, y*, newton_iterations."""
+def tidy_timeseries(rid, res, storage=None):
+    """Tidy rows of a result: signals s*, u*, u*_cmd, held*, q*, y*, newton_iterations, servo_cost.
+
+    ``storage.signals`` keeps the signals starting with one of its prefixes
+    (``"s"`` keeps s1, s2, servo_cost); ``storage.every`` keeps every k-th sample.
+    """
     wide = res.to_frame()
+    if storage is not None:
+        if storage.signals is not None:
+            wide = wide[[c for c in wide.columns if any(c.startswith(p) for p in storage.signals)]]
+        wide = wide.iloc[:: storage.every]
     long = wide.reset_index().melt(id_vars="t", var_name="signal", value_name="value")
     long["value"] = long["value"].astype(float)
     long.insert(0, "run_id", rid)

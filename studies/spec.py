@@ -8,6 +8,7 @@ Errors name the field path, the bad value and what is expected.
 from __future__ import annotations
 
 import copy
+import itertools
 import tomllib
 from pathlib import Path
 from typing import Literal
@@ -81,6 +82,29 @@ class Scenario(_Frozen):
         return v
 
 
+class StrategyEntry(_Frozen):
+    """A strategy of the sweep; list-valued ``params`` are a grid."""
+
+    name: str
+    params: dict[str, float | str | bool | list] = Field(default_factory=dict)
+
+
+class Axes(_Frozen):
+    """Swept scenario fields by dotted path (``"trajectory.speed"``).
+
+    ``product`` axes combine as a Cartesian product; ``zip`` axes (equal
+    lengths) vary together, as one more product axis.
+    """
+
+    product: dict[str, list] = Field(default_factory=dict)
+    zip: dict[str, list] = Field(default_factory=dict)
+
+
+class StorageSpec(_Frozen):
+    signals: list[str] | None = Field(None, description="time-series signal prefixes to store; all if omitted")
+    every: int = Field(1, ge=1, description="store every k-th sample")
+
+
 class ReportSpec(_Frozen):
     show: list[str] = Field(default_factory=list, description="labels or run ids of runs to plot")
 
@@ -90,7 +114,10 @@ class StudySpec(_Frozen):
     description: str = ""
     scenario: dict
     cases: list[dict] = Field(default_factory=list)
+    axes: Axes = Axes()
+    strategies: list[StrategyEntry] = Field(default_factory=list)
     plugins: list[str] = Field(default_factory=list)
+    storage: StorageSpec = StorageSpec()
     report: ReportSpec = ReportSpec()
 
 
@@ -139,7 +166,67 @@ def load_spec(path):
         raise SpecError(f"{path}: no such spec file") from None
     except tomllib.TOMLDecodeError as exc:
         raise SpecError(f"{path}: not valid TOML: {exc}") from None
+    if isinstance(data.get("plugins"), list):  # relative to the spec's folder
+        data["plugins"] = [str((path.parent / p).resolve()) for p in data["plugins"]]
     return parse_spec(data)
+
+
+def check_strategies(scenarios, plugins=()):
+    """Load ``plugins`` and check every run's strategy name and parameters.
+
+    Raises SpecError naming the run and the field.
+    """
+    from reduction.registry import get_strategy, load_plugin, unavailable
+
+    for p in plugins:
+        if not load_plugin(p):
+            raise SpecError(f"plugins: {unavailable().get(Path(p).name, p)}")
+    seen = set()
+    for k, sc in enumerate(scenarios):
+        key = (sc.strategy, repr(sorted(sc.strategy_params.items())))
+        if key in seen:
+            continue
+        seen.add(key)
+        try:
+            get_strategy(sc.strategy)(**sc.strategy_params)
+        except SpecError as exc:
+            raise SpecError(f"run {k} ({sc.label or sc.strategy}): {exc}") from None
+        except KeyError as exc:
+            raise SpecError(f"run {k}: strategy: {exc}") from None
+
+
+def _nested(path, value):
+    """``"a.b"`` -> ``{"a": {"b": value}}``."""
+    out = value
+    for key in reversed(path.split(".")):
+        out = {key: out}
+    return out
+
+
+def _grid(params):
+    """Expand list-valued parameters into a list of dicts (their product)."""
+    keys = list(params)
+    values = [v if isinstance(v, list) else [v] for v in params.values()]
+    return [dict(zip(keys, combo)) for combo in itertools.product(*values)]
+
+
+def expand(spec):
+    """All override dicts of a spec: cases x product axes x zip axes x strategies."""
+    zipped = spec.axes.zip
+    lengths = {len(v) for v in zipped.values()}
+    if len(lengths) > 1:
+        raise SpecError(f"axes.zip: lists must have equal lengths, got { {k: len(v) for k, v in zipped.items()} }")
+    for name, values in {**spec.axes.product, **zipped}.items():
+        if not values:
+            raise SpecError(f"axes.{name}: expected a non-empty list of values")
+    zip_rows = [dict(zip(zipped, row)) for row in zip(*zipped.values())] if zipped else [{}]
+    prod_rows = _grid(spec.axes.product) if spec.axes.product else [{}]
+    strat_rows = [{"strategy": e.name, "strategy_params": p} for e in spec.strategies for p in _grid(e.params)] or [{}]
+    for case, prod, zrow, strat in itertools.product(spec.cases or [{}], prod_rows, zip_rows, strat_rows):
+        override = copy.deepcopy(case)
+        for path, value in {**prod, **zrow}.items():
+            override = deep_merge(override, _nested(path, value))
+        yield deep_merge(override, strat)
 
 
 def parse_spec(data):
@@ -149,12 +236,12 @@ def parse_spec(data):
     except ValidationError as exc:
         raise SpecError(_format_errors(exc)) from None
     resolve_scenario(spec.scenario)  # the base alone must be complete
-    if not spec.cases:
-        return spec, [resolve_scenario(spec.scenario)]
     scenarios = [
-        resolve_scenario(deep_merge(spec.scenario, case), f"cases[{k}]") for k, case in enumerate(spec.cases)
+        resolve_scenario(deep_merge(spec.scenario, override), f"run {k} ({override})")
+        for k, override in enumerate(expand(spec))
     ]
-    labels = [s.label for s in scenarios if s.label]
-    if len(set(labels)) != len(labels):
-        raise SpecError(f"cases: labels must be unique, got {labels}")
+    if spec.cases and not (spec.axes.product or spec.axes.zip or spec.strategies):
+        labels = [s.label for s in scenarios if s.label]
+        if len(set(labels)) != len(labels):
+            raise SpecError(f"cases: labels must be unique, got {labels}")
     return spec, scenarios

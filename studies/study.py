@@ -13,7 +13,7 @@ import pandas as pd
 
 from .figures import time_histories
 from .runner import execute, run_id
-from .spec import load_spec
+from .spec import check_strategies, load_spec
 from .storage import ResultStore
 
 PACKAGES = ("numpy", "scipy", "pandas", "pyarrow", "matplotlib", "cvxpy", "osqp", "clarabel", "pydantic")
@@ -41,7 +41,7 @@ def provenance():
     return {"versions": versions, "git": git, "platform": platform.platform()}
 
 
-def run_study(spec_path, out=None, resume=False, log=print):
+def run_study(spec_path, out=None, resume=False, log=print, plugins=()):
     """Run every run of a spec and write the results folder.
 
     Returns
@@ -52,6 +52,8 @@ def run_study(spec_path, out=None, resume=False, log=print):
         ``runs.parquet`` after the study.
     """
     spec, scenarios = load_spec(spec_path)
+    plugins = [*spec.plugins, *plugins]
+    check_strategies(scenarios, plugins)
     out = Path(out) if out else Path("results") / spec.name
     store = ResultStore(out)
     started = _dt.datetime.now(_dt.timezone.utc).isoformat()
@@ -60,7 +62,7 @@ def run_study(spec_path, out=None, resume=False, log=print):
         if run_id(sc) in done:
             log(f"skip {sc.label or run_id(sc)} (stored)")
             continue
-        record, ts = execute(sc)
+        record, ts = execute(sc, spec.storage, plugins)
         store.save_run(record, ts)
         log(f"{record['status']:>14}  {sc.label or record['run_id']}  {record['wall_time']:.2f} s  {record['message']}")
     store.consolidate()

@@ -7,12 +7,16 @@ The numbers are read from the bundled ``studies/seed_cases.toml`` (plain
 
 import tomllib
 from dataclasses import dataclass
-from importlib.resources import files
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 import dynamics
+
+#: The bundled seed study (read by path: the ``studies`` name can resolve to
+#: the ``tests/studies`` folder when the repository root is not on sys.path).
+SEED_TOML = Path(__file__).resolve().parents[2] / "studies" / "seed_cases.toml"
 
 
 @dataclass(frozen=True)
@@ -43,7 +47,7 @@ class SeedScenario:
 @pytest.fixture(scope="session")
 def seed():
     """The seed scenario, numbers from ``studies/seed_cases.toml``."""
-    with (files("studies") / "seed_cases.toml").open("rb") as f:
+    with SEED_TOML.open("rb") as f:
         scenario = tomllib.load(f)["scenario"]
     model = dynamics.two_link_arm(**scenario["system_params"])
     trajectory = dict(scenario["trajectory"])

@@ -108,7 +108,7 @@ def random_cases(rng, count=25):
 def test_accelerations_match_joint_angle_lagrangian(params, g):
     m1, m2, L1, L2 = params
     model = two_link_arm(m1=m1, m2=m2, L1=L1, L2=L2, gravity=g)
-    rng = np.random.default_rng(abs(hash((params, g))) % 2**32)
+    rng = np.random.default_rng([round(1000 * x) for x in (*params, g)])
     for theta, theta_d, torque in random_cases(rng):
         theta_dd = joint_angle_accelerations(theta, theta_d, torque, m1, m2, L1, L2, g)
         q, y, qdd_expected = natural_coordinates(theta, theta_d, theta_dd, L1, L2)

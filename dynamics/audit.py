@@ -1,0 +1,60 @@
+"""Compare strategies step by step on the same saturated steps of a run."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .ctc import CTCStep
+from .plant import actuator_bounds
+from .simulate import Controller, simulate
+
+
+def servo_costs_on_reference(strategies, reference, **run):
+    """Weighted servo error of each strategy on every saturated step of a reference run.
+
+    The reference run (``simulate(**run, strategy=reference)``) gives the
+    measured states; at each of its steps whose unconstrained torque leaves
+    the bounds, every strategy decides from the same measured state, and its
+    weighted servo error ``sum_j w_j R7_j^2`` ((m/s^2)^2) is recorded.
+
+    Parameters
+    ----------
+    strategies : dict of str -> ReductionStrategy
+    reference : ReductionStrategy
+        Strategy of the reference run.
+    **run
+        Keyword arguments of :func:`dynamics.simulate` (``measurement`` must
+        be ``"backward_difference"`` or ``"exact"``, noise-free).
+
+    Returns
+    -------
+    t : ndarray, shape (K,)
+        Times ``t_i`` (s) of the saturated steps.
+    costs : dict of str -> ndarray, shape (K,)
+        NaN where a strategy's step failed.
+    """
+    ref = simulate(**run, strategy=reference)
+    h = run["h"]
+    model, servo = run["model"], run["servo"]
+    lower, upper = actuator_bounds(run.get("limits", np.inf), model.l)
+    ctc = CTCStep(model, servo, run["P"], run["D"], h)
+    exact = run.get("measurement", "backward_difference") == "exact"
+    controllers = {
+        name: Controller(ctc, lower, upper, s, run.get("weights"), run.get("priority"))
+        for name, s in strategies.items()
+    }
+    times, costs = [], {name: [] for name in strategies}
+    for k in range(ref.t.size - 1):
+        q0 = ref.q[k]
+        y0 = ref.y[k] if (k == 0 or exact) else (ref.q[k] - ref.q[k - 1]) / h
+        t = ref.t[k + 1]
+        full = ctc.solve(q0, y0, t)
+        if not full.converged or not (np.any(full.u > upper) or np.any(full.u < lower)):
+            continue
+        times.append(t)
+        for name, c in controllers.items():
+            c.guess = (full.y, full.lam, full.u)
+            c.u_prev = ref.u[k - 1] if k else np.zeros(model.l)
+            out = c(q0, y0, t)
+            costs[name].append(out.servo_cost if out.ok else np.nan)
+    return np.array(times), {name: np.array(v) for name, v in costs.items()}

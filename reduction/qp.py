@@ -1,0 +1,70 @@
+"""``qp``: the torque box as a quadratic program, refined on the nonlinear step."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .base import Reduction, ReductionStrategy, ServoTask
+from .errors import StrategyError
+from .qp_backends import make_backend
+from .wls import wls_reduction
+
+#: Distance (N m) within which a QP solution counts as at its bound.
+ACTIVE_TOL = 1e-7
+
+
+def servo_qp(task, regularization):
+    """The QP of the linearized task, as ``(P, q)`` of ``1/2 x^T P x + q^T x``.
+
+    ``||W^(1/2) B (u - u*)||^2 + rho ||u - u_prev||^2`` gives
+    ``P = 2 (B^T W B + rho I)`` and ``q = -2 (B^T W B u* + rho u_prev)``.
+    """
+    BWB = task.B.T @ (task.weights[:, None] * task.B)
+    I = np.eye(task.l)
+    return 2 * (BWB + regularization * I), -2 * (BWB @ task.u_star + regularization * task.u_prev)
+
+
+class BoxQP(ReductionStrategy):
+    """Minimise the weighted servo-acceleration error within the torque box.
+
+    ``min_u ||W^(1/2) B (u - u*)||^2 + rho ||u - u_prev||^2`` subject to
+    ``lower <= u <= upper`` (inputs held by earlier rounds fixed), with
+    ``B = d r_s/d u`` the task linearization.  The QP's optimality conditions
+    then define the reduction refined on the nonlinear step: inputs at a
+    bound (within ``ACTIVE_TOL``) are held there, and for the free inputs F
+    the stationarity ``B_F^T W r_s = 0`` (``rho`` -> 0) gives ``S = B_F^T W``.
+
+    Parameters
+    ----------
+    backend : {"osqp", "clarabel", "cvxpy"}
+    regularization : float
+        ``rho`` ((m/s^2)^2 per (N m)^2), small: it only breaks ties.
+    """
+
+    name = "qp"
+    parameters = {"backend": "osqp", "regularization": 1e-6}
+    choices = {"backend": ("osqp", "clarabel", "cvxpy")}
+
+    def __init__(self, **params):
+        super().__init__(**params)
+        self._backend = make_backend(self.params["backend"])
+        self.qp_solves = 0
+
+    def reduce(self, task: ServoTask) -> Reduction:
+        P, q = servo_qp(task, float(self.params["regularization"]))
+        # later rounds: the nonlinear step pushed these out; hold them too
+        fixed, fixed_values = task.clamped() if task.round else (task.held, task.held_values)
+        lb = np.where(fixed, fixed_values, task.lower)
+        ub = np.where(fixed, fixed_values, task.upper)
+        sol = self._backend(P, q, lb, ub)
+        self.qp_solves += 1
+        if not sol.found or not np.all(np.isfinite(sol.x)):
+            raise StrategyError(f"QP backend {self._backend.name} failed: status {sol.status}")
+        u = np.clip(sol.x, task.lower, task.upper)
+        at_upper = u >= task.upper - ACTIVE_TOL
+        at_lower = u <= task.lower + ACTIVE_TOL
+        held = fixed | at_upper | at_lower
+        values = np.where(fixed, fixed_values, np.where(at_upper, task.upper, task.lower))
+        red = wls_reduction(task, held, values)
+        red.info["qp_solves"] = 1
+        return red
