@@ -23,8 +23,9 @@ def servo_costs_on_reference(strategies, reference, **run):
     reference : ReductionStrategy
         Strategy of the reference run.
     **run
-        Keyword arguments of :func:`dynamics.simulate` (``measurement`` must
-        be ``"backward_difference"`` or ``"exact"``, noise-free).
+        Keyword arguments of :func:`dynamics.simulate` (a ``strategy`` among
+        them is ignored; ``measurement`` must be ``"backward_difference"`` or
+        ``"exact"``, noise-free).
 
     Returns
     -------
@@ -33,12 +34,13 @@ def servo_costs_on_reference(strategies, reference, **run):
     costs : dict of str -> ndarray, shape (K,)
         NaN where a strategy's step failed.
     """
+    run = {k: v for k, v in run.items() if k != "strategy"}
     ref = simulate(**run, strategy=reference)
     h = run["h"]
     model, servo = run["model"], run["servo"]
     lower, upper = actuator_bounds(run.get("limits", np.inf), model.l)
     ctc = CTCStep(model, servo, run["P"], run["D"], h)
-    exact = run.get("measurement", "backward_difference") == "exact"
+    exact = getattr(run.get("measurement"), "kind", run.get("measurement")) == "exact"
     controllers = {
         name: Controller(ctc, lower, upper, s, run.get("weights"), run.get("priority"))
         for name, s in strategies.items()

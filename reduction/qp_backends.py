@@ -71,7 +71,7 @@ class OSQPBackend:
             )
             self._k = k
         self._prob.update(Px=P[rows, cols], q=q, l=lb, u=ub)
-        res = self._prob.solve()
+        res = self._prob.solve(raise_error=False)
         status = str(res.info.status)
         return QPSolution(np.array(res.x, dtype=float), status.startswith("solved") and "inaccurate" not in status, status)
 

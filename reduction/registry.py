@@ -137,3 +137,17 @@ def unavailable():
     """``{name: reason}`` of plugins that could not be loaded."""
     _discover_entry_points()
     return dict(_unavailable)
+
+
+def variants():
+    """``[(name, params)]``: every strategy with its defaults, and each listed choice.
+
+    A strategy's ``choices`` (e.g. the QP backends) each give one more
+    variant; the conformance suite and the bundled studies run them all.
+    """
+    out = []
+    for name, (cls, _) in registered().items():
+        out.append((name, {}))
+        for key, allowed in cls.choices.items():
+            out.extend((name, {key: v}) for v in allowed if v != cls.parameters.get(key))
+    return out

@@ -9,13 +9,28 @@ from __future__ import annotations
 import argparse
 import sys
 
-from reduction.errors import ServoreduceError
+from .executors import single_thread_env
+
+single_thread_env()  # before numpy loads: one BLAS thread per process
+
+from reduction.errors import ServoreduceError, SpecError  # noqa: E402
 
 
 def _cmd_run(args):
+    from .executors import make_executor
     from .study import run_study
 
-    out, runs = run_study(args.spec, args.out, resume=args.resume, log=(lambda *a: None) if args.quiet else print)
+    if args.jobs is not None and args.jobs < 1:
+        raise SpecError(f"-j: expected a number of workers >= 1, got {args.jobs}")
+    out, runs = run_study(
+        args.spec,
+        args.out,
+        resume=args.resume,
+        log=(lambda *a: None) if (args.quiet or not args.verbose) else print,
+        plugins=args.plugin,
+        executor=make_executor(args.executor, args.jobs, args.scheduler),
+        progress=not args.quiet,
+    )
     failed = runs[runs["status"] != "ok"]
     print(f"{len(runs)} runs, {len(failed)} failed -> {out}")
     return 1 if len(failed) else 0
@@ -25,9 +40,10 @@ def _cmd_validate(args):
     import pandas as pd
 
     from .runner import flat_parameters, run_id
-    from .spec import load_spec
+    from .spec import check_strategies, load_spec
 
     spec, scenarios = load_spec(args.spec)
+    check_strategies(scenarios, [*spec.plugins, *args.plugin])
     rows = [{"run_id": run_id(s), **flat_parameters(s)} for s in scenarios]
     frame = pd.DataFrame(rows)
     print(f"{spec.name}: {len(frame)} runs")
@@ -46,11 +62,16 @@ def _cmd_systems(args):
 
 
 def _cmd_strategies(args):
-    from reduction.registry import registered
+    from reduction.registry import load_plugin, registered, unavailable
 
+    for p in args.plugin:
+        load_plugin(p)
     for name, (cls, origin) in registered().items():
         params = ", ".join(f"{k}={v!r}" for k, v in cls.parameters.items()) or "-"
-        print(f"{name:<12} {origin:<10} parameters: {params}")
+        choices = "".join(f"; {k} in {list(v)}" for k, v in cls.choices.items())
+        print(f"{name:<12} parameters: {params}{choices}  [{origin}]")
+    for name, reason in unavailable().items():
+        print(f"{name:<12} UNAVAILABLE: {reason}")
     return 0
 
 
@@ -61,13 +82,20 @@ def parser():
     r.add_argument("spec", help="study spec (TOML)")
     r.add_argument("--out", help="results folder (default results/<study>)")
     r.add_argument("--resume", action="store_true", help="skip runs already stored with the same id")
-    r.add_argument("--quiet", action="store_true", help="no progress output")
+    r.add_argument("--quiet", action="store_true", help="no progress bar or output but the summary")
+    r.add_argument("--verbose", action="store_true", help="one line per finished run")
+    r.add_argument("-j", "--jobs", type=int, default=None, help="worker processes (default: all cores; 1 = serial)")
+    r.add_argument("--executor", choices=["local", "dask"], default="local", help="local process pool or Dask")
+    r.add_argument("--scheduler", default=None, metavar="ADDR", help="address of a running Dask scheduler")
+    r.add_argument("--plugin", action="append", default=[], metavar="PATH", help="load strategies from a .py file")
     r.set_defaults(func=_cmd_run)
     v = sub.add_parser("validate", help="validate a spec and print its run matrix")
     v.add_argument("spec")
     v.add_argument("--rows", type=int, default=10, help="rows of the run matrix to print")
+    v.add_argument("--plugin", action="append", default=[], metavar="PATH", help="load strategies from a .py file")
     v.set_defaults(func=_cmd_validate)
     s = sub.add_parser("strategies", help="list reduction strategies")
+    s.add_argument("--plugin", action="append", default=[], metavar="PATH", help="load strategies from a .py file")
     s.set_defaults(func=_cmd_strategies)
     y = sub.add_parser("systems", help="list systems")
     y.set_defaults(func=_cmd_systems)

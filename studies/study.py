@@ -9,8 +9,11 @@ import sys
 from importlib import metadata
 from pathlib import Path
 
-import pandas as pd
+from functools import partial
 
+from tqdm import tqdm
+
+from .executors import SerialExecutor
 from .figures import time_histories
 from .runner import execute, run_id
 from .spec import check_strategies, load_spec
@@ -41,8 +44,24 @@ def provenance():
     return {"versions": versions, "git": git, "platform": platform.platform()}
 
 
-def run_study(spec_path, out=None, resume=False, log=print, plugins=()):
+def run_study(spec_path, out=None, resume=False, log=print, plugins=(), executor=None, progress=False):
     """Run every run of a spec and write the results folder.
+
+    Parameters
+    ----------
+    spec_path : path-like
+    out : path-like or None
+        Results folder; ``results/<study>`` by default.
+    resume : bool
+        Skip runs already stored with the same id.
+    log : callable
+        Receives one line per finished run.
+    plugins : sequence of path-like
+        Strategy files besides the spec's ``plugins``.
+    executor : executor or None
+        From :func:`studies.executors.make_executor`; serial if None.
+    progress : bool
+        Show a progress bar (done / failed / skipped, time left).
 
     Returns
     -------
@@ -58,13 +77,28 @@ def run_study(spec_path, out=None, resume=False, log=print, plugins=()):
     store = ResultStore(out)
     started = _dt.datetime.now(_dt.timezone.utc).isoformat()
     done = store.finished_ids() if resume else set()
+    todo, seen = [], set(done)
     for sc in scenarios:
-        if run_id(sc) in done:
-            log(f"skip {sc.label or run_id(sc)} (stored)")
+        rid = run_id(sc)
+        if rid in seen:
+            log(f"skip {sc.label or rid} (stored)")
             continue
-        record, ts = execute(sc, spec.storage, plugins)
-        store.save_run(record, ts)
-        log(f"{record['status']:>14}  {sc.label or record['run_id']}  {record['wall_time']:.2f} s  {record['message']}")
+        seen.add(rid)
+        todo.append(sc)
+    executor = executor or SerialExecutor()
+    bar = tqdm(total=len(todo), disable=not progress, unit="run", dynamic_ncols=True)
+    failed = 0
+    bar.set_postfix(failed=failed, skipped=len(scenarios) - len(todo))
+    try:
+        for sc, (record, ts) in executor.map_unordered(partial(execute, storage=spec.storage, plugins=plugins), todo):
+            store.save_run(record, ts)
+            failed += record["status"] != "ok"
+            bar.update()
+            bar.set_postfix(failed=failed, skipped=len(scenarios) - len(todo))
+            log(f"{record['status']:>14}  {sc.label or record['run_id']}  {record['wall_time']:.2f} s  {record['message']}")
+    finally:
+        bar.close()
+        executor.close()
     store.consolidate()
     store.write_manifest(
         {

@@ -46,7 +46,7 @@ def test_stored_metrics_trace_to_timeseries(seed_out):
 
 def test_resume_skips_stored_runs(seed_out, capsys):
     before = pd.read_parquet(seed_out / "runs.parquet")
-    assert main(["run", SEED, "--out", str(seed_out), "--resume"]) == 0
+    assert main(["run", SEED, "--out", str(seed_out), "--resume", "--verbose"]) == 0
     out = capsys.readouterr().out
     assert out.count("skip") == 3
     after = pd.read_parquet(seed_out / "runs.parquet")

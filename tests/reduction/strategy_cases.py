@@ -1,0 +1,68 @@
+"""Shared pieces of the strategy tests: the README's plugin, a real saturated task."""
+
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dynamics import CTCStep, simulate
+from reduction import ServoTask
+from reduction.registry import load_plugin
+from studies.runner import build
+from studies.spec import load_spec
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def readme_plugin_source():
+    """The code block after ``<!-- plugin-example -->`` in the README."""
+    text = (ROOT / "README.md").read_text()
+    match = re.search(r"<!-- plugin-example -->\s*```python\n(.*?)```", text, re.S)
+    assert match, "README has no plugin example"
+    return match.group(1)
+
+
+def install_readme_plugin(folder):
+    path = Path(folder) / "my_strategy.py"
+    path.write_text(readme_plugin_source())
+    assert load_plugin(path) == ["keep-heaviest"]
+    return path
+
+
+@pytest.fixture(scope="session")
+def readme_plugin(tmp_path_factory):
+    return install_readme_plugin(tmp_path_factory.mktemp("plugin"))
+
+
+def seed_run(label="C", **over):
+    """``simulate`` keyword arguments of a seed case, with overrides."""
+    _, scenarios = load_spec(ROOT / "studies" / "seed_cases.toml")
+    kw = build({s.label: s for s in scenarios}[label])
+    kw.update(over)
+    return kw
+
+
+@pytest.fixture(scope="session")
+def mid_run_state():
+    """A case-A state at t = 4.8 s, where T1* is about 0.07 N m."""
+    kw = seed_run("A", duration=4.8)
+    res = simulate(**kw)
+    k = res.t.size - 2
+    h = kw["h"]
+    return kw, res.q[k], (res.q[k] - res.q[k - 1]) / h, res.t[k + 1]
+
+
+def make_task(state, limit):
+    """The ServoTask the core builds at the mid-run state for box ``|u| <= limit``."""
+    kw, q0, y0, t = state
+    ctc = CTCStep(kw["model"], kw["servo"], kw["P"], kw["D"], kw["h"])
+    full = ctc.solve(q0, y0, t)
+    B = ctc.servo_sensitivity(q0, y0, t, full)
+    l = full.u.size
+    lim = np.broadcast_to(np.asarray(limit, float), (l,))
+    task = ServoTask(
+        B=B, u_star=full.u, u_trial=full.u, lower=-lim, upper=lim, weights=np.ones(l),
+        priority=(0, 1), u_prev=full.u * 0.9, held=np.zeros(l, bool), held_values=full.u, t=t,
+    )
+    return ctc, (q0, y0, t), full, task

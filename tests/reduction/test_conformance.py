@@ -1,0 +1,88 @@
+"""Conformance suite: every registered strategy (README plugin included), every variant."""
+
+import numpy as np
+import pytest
+
+from dynamics import simulate
+from reduction.registry import get_strategy, make_strategy, variants
+
+from strategy_cases import install_readme_plugin, make_task, seed_run
+
+LIMIT = 0.03  # N m: T1 saturates from about 4.5 s on in the seed scenario
+
+
+def _variants():
+    import tempfile
+
+    install_readme_plugin(tempfile.mkdtemp())
+    return variants()
+
+
+VARIANTS = _variants()
+IDS = [f"{n}{p or ''}" for n, p in VARIANTS]
+
+
+@pytest.fixture(scope="module", params=VARIANTS, ids=IDS)
+def variant_run(request):
+    name, params = request.param
+    kw = seed_run("C", duration=6.5, limits=LIMIT)
+    res = simulate(**{**kw, "strategy": make_strategy(name, **params)})
+    return name, params, res
+
+
+def test_every_builtin_is_in_the_suite():
+    names = {n for n, _ in VARIANTS}
+    assert {"none", "seed", "row-drop", "wls", "qp", "keep-heaviest"} <= names
+    assert ("qp", {"backend": "cvxpy"}) in VARIANTS and ("wls", {"form": "redistributed"}) in VARIANTS
+
+
+def test_run_completes_and_applied_torques_stay_in_bounds(variant_run):
+    name, params, res = variant_run
+    assert res.status == "ok", res.message
+    assert np.nanmax(np.abs(res.u)) <= LIMIT
+    if get_strategy(name).handles_limits:
+        # the strategy itself respects the box: nothing is left to the actuator
+        assert np.nanmax(np.abs(res.u_cmd)) <= LIMIT + 1e-9
+        assert res.held.any()
+    else:
+        assert np.nanmax(np.abs(res.u_cmd)) > LIMIT
+
+
+def test_deterministic(variant_run):
+    name, params, res = variant_run
+    again = simulate(**{**seed_run("C", duration=6.5, limits=LIMIT), "strategy": make_strategy(name, **params)})
+    np.testing.assert_array_equal(again.u_cmd, res.u_cmd)
+    np.testing.assert_array_equal(again.held, res.held)
+
+
+@pytest.mark.parametrize("name, params", VARIANTS, ids=IDS)
+def test_without_saturation_the_reduction_gives_the_unconstrained_torque(mid_run_state, name, params):
+    ctc, (q0, y0, t), full, task = make_task(mid_run_state, 1.0)  # |u*| ~ 0.07 << 1
+    red = make_strategy(name, **params)(task)
+    assert not red.held.any()
+    step = ctc.solve(q0, y0, t, (full.y, full.lam, full.u), red.held, red.values, red.S)
+    assert step.converged
+    np.testing.assert_allclose(step.u, full.u, atol=1e-10)
+
+
+@pytest.mark.parametrize("name, params", VARIANTS, ids=IDS)
+def test_handles_l_c_zero(mid_run_state, name, params):
+    """Box so small that both torques saturate: l_c = 0 is forward dynamics."""
+    ctc, (q0, y0, t), full, task = make_task(mid_run_state, 1e-4)
+    assert np.all(np.abs(full.u) > 1e-4)
+    strategy = make_strategy(name, **params)
+    if not strategy.handles_limits:
+        pytest.skip(f"{name} leaves the limits to the actuator")
+    red = strategy(task)
+    assert red.held.all() and red.S.shape == (0, 2)
+    step = ctc.solve(q0, y0, t, (full.y, full.lam, full.u), red.held, red.values, red.S)
+    assert step.converged
+    assert np.all(np.abs(step.u) <= 1e-4 + 1e-12)
+
+
+def test_without_saturation_runs_equal_classical_ctc():
+    """Limits never reached: every strategy's run is case A to the bit."""
+    ref = simulate(**seed_run("A", duration=6.0))
+    for name, params in VARIANTS:
+        res = simulate(**{**seed_run("A", duration=6.0, limits=0.5), "strategy": make_strategy(name, **params)})
+        np.testing.assert_array_equal(res.u_cmd, ref.u_cmd, err_msg=name)
