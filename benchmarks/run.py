@@ -1,7 +1,10 @@
 """Benchmarks: ``python benchmarks/run.py`` prints the figures the issues ask for.
 
 * microseconds per CTC step (unconstrained and reduced) and per plant step;
-* seconds per seed case A, B, C (5,000 steps each), on one core.
+* seconds per seed case A, B, C (5,000 steps each), on one core;
+* per strategy variant: cost of ``reduce()``, of the whole saturated step
+  (strategy + reduced Newton solves + servo cost) and what it adds over the
+  unconstrained CTC step, and seconds for the seed case C run.
 Timings are the best of several repeats (the minimum is the least noisy).
 """
 
@@ -57,6 +60,47 @@ def bench_kernels(repeat):
     print(f"plant step (RK4 + projection)                           : {1e6 * plant_step:8.1f} us")
 
 
+def bench_strategies(repeat):
+    """Cost of each strategy variant on a saturated seed step, and per seed run."""
+    from dynamics import Controller, actuator_bounds
+    from reduction import ServoTask
+    from reduction.registry import make_strategy, variants
+
+    _, scenarios = load_spec(SEED)
+    kw = build(scenarios[2])  # case C
+    model, servo = kw["model"], kw["servo"]
+    ref = simulate(**{**kw, "duration": 4.8})
+    k = ref.t.size - 2
+    q0, y0, t = ref.q[k], (ref.q[k] - ref.q[k - 1]) / kw["h"], ref.t[k + 1]
+    ctc = CTCStep(model, servo, kw["P"], kw["D"], kw["h"])
+    full = ctc.solve(q0, y0, t)
+    lower, upper = actuator_bounds(0.04, model.l)
+    B = ctc.servo_sensitivity(q0, y0, t, full)
+    task = ServoTask(B=B, u_star=full.u, u_trial=full.u, lower=lower, upper=upper, weights=np.ones(2),
+                     priority=(0, 1), u_prev=full.u, held=np.zeros(2, bool), held_values=full.u, t=t)
+    n = 300
+    guess = (full.y, full.lam, full.u)
+    base = best(lambda: [ctc.solve(q0, y0, t, guess) for _ in range(n)], repeat) / n
+    print(f"saturated step at t={t:.3f} s, u* = {full.u.round(4)} N m; unconstrained CTC step {1e6 * base:.1f} us")
+    print(f"{'strategy':<34} {'reduce()':>10} {'whole step':>11} {'added':>9} {'seed run':>9}")
+    for name, params in variants():
+        strat = make_strategy(name, **params)
+        strat(task)  # set up (solver instances, cvxpy compilation)
+        red_us = best(lambda: [strat(task) for _ in range(n)], repeat) / n
+        c = Controller(ctc, lower, upper, strat)
+
+        def decide():
+            for _ in range(n):
+                c.guess = guess
+                c(q0, y0, t)
+
+        step_us = best(decide, repeat) / n
+        res = {}
+        wall = best(lambda: res.update(r=simulate(**{**kw, "strategy": make_strategy(name, **params)})), 1)
+        label = f"{name} {params}" if params else name
+        print(f"{label:<34} {1e6 * red_us:8.1f}us {1e6 * step_us:9.1f}us {1e6 * (step_us - base):7.1f}us {wall:7.2f} s")
+
+
 def bench_seed_cases(repeat):
     _, scenarios = load_spec(SEED)
     for sc in scenarios:
@@ -82,6 +126,7 @@ def main(argv=None):
     args = p.parse_args(argv)
     bench_kernels(args.repeat)
     bench_seed_cases(args.repeat)
+    bench_strategies(args.repeat)
 
 
 if __name__ == "__main__":

@@ -37,24 +37,25 @@ class ResultStore:
     def __init__(self, root):
         self.root = Path(root)
         self.parts = self.root / "parts"
-        self.parts.mkdir(parents=True, exist_ok=True)
+        self.root.mkdir(parents=True, exist_ok=True)
 
     def save_run(self, record, timeseries):
         """Persist one finished run atomically."""
+        self.parts.mkdir(exist_ok=True)
         rid = record["run_id"]
         _atomic_parquet(timeseries, self.parts / f"{rid}.ts.parquet")
         _atomic_parquet(pd.DataFrame([record]), self.parts / f"{rid}.run.parquet")
 
     def finished_ids(self):
         """Ids of runs stored, consolidated or as parts."""
-        ids = {p.name.split(".")[0] for p in self.parts.glob("*.run.parquet")}
+        ids = {p.name.split(".")[0] for p in self.parts.glob("*.run.parquet")} if self.parts.exists() else set()
         if (self.root / RUNS).exists():
             ids |= set(pd.read_parquet(self.root / RUNS, columns=["run_id"])["run_id"])
         return ids
 
     def consolidate(self):
         """Merge part files into ``runs.parquet`` and ``timeseries.parquet``."""
-        run_parts = sorted(self.parts.glob("*.run.parquet"))
+        run_parts = sorted(self.parts.glob("*.run.parquet")) if self.parts.exists() else []
         if not run_parts:
             return
         runs = [pd.read_parquet(p) for p in run_parts]
@@ -73,6 +74,8 @@ class ResultStore:
         for p in run_parts:
             p.with_name(p.name.replace(".run.", ".ts.")).unlink(missing_ok=True)
             p.unlink()
+        if not any(self.parts.iterdir()):
+            self.parts.rmdir()
 
     def runs(self):
         return pd.read_parquet(self.root / RUNS)

@@ -28,7 +28,7 @@ def test_run_writes_runs_timeseries_manifest_and_figure(seed_out):
     manifest = json.loads((seed_out / "manifest.json").read_text())
     assert manifest["study"] == "seed_cases" and manifest["versions"]["numpy"]
     assert (seed_out / "figures" / "time_histories.png").stat().st_size > 10_000
-    assert not list((seed_out / "parts").glob("*"))  # consolidated
+    assert not (seed_out / "parts").exists()  # consolidated
 
 
 def test_stored_metrics_trace_to_timeseries(seed_out):
