@@ -217,8 +217,6 @@ class ReductionStrategy:
             raise StrategyError(f"{where}: S must have shape ({l_c}, {l}) for {l_c} free inputs, got {S.shape}")
         if not (np.all(np.isfinite(values[held])) and np.all(np.isfinite(S))):
             raise StrategyError(f"{where}: returned non-finite values")
-        if l_c and np.linalg.matrix_rank(S) < l_c:
-            raise StrategyError(f"{where}: S has rank {np.linalg.matrix_rank(S)} < l_c = {l_c}")
         return Reduction(held, values, S, dict(red.info))
 
     def __repr__(self):

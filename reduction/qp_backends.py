@@ -59,10 +59,10 @@ class OSQPBackend:
         import scipy.sparse as sp
 
         k = q.size
-        iu = np.triu_indices(k)
-        order = np.lexsort((iu[0], iu[1]))  # CSC order: by column, then row
-        rows, cols = iu[0][order], iu[1][order]
         if self._k != k:
+            iu = np.triu_indices(k)
+            order = np.lexsort((iu[0], iu[1]))  # CSC order: by column, then row
+            self._rows, self._cols = rows, cols = iu[0][order], iu[1][order]
             pattern = sp.csc_matrix((np.ones(rows.size), (rows, cols)), shape=(k, k))
             self._prob = osqp.OSQP()
             self._prob.setup(
@@ -70,7 +70,7 @@ class OSQPBackend:
                 polishing=True, verbose=False, max_iter=100_000,
             )
             self._k = k
-        self._prob.update(Px=P[rows, cols], q=q, l=lb, u=ub)
+        self._prob.update(Px=P[self._rows, self._cols], q=q, l=lb, u=ub)
         res = self._prob.solve(raise_error=False)
         status = str(res.info.status)
         return QPSolution(np.array(res.x, dtype=float), status.startswith("solved") and "inaccurate" not in status, status)

@@ -29,7 +29,9 @@ def run_id(scenario):
     """Deterministic id: hash of the resolved parameters and the strategy's identity."""
     payload = scenario_params(scenario)
     try:
-        payload["strategy_identity"] = strategy_identity(get_strategy(scenario.strategy))
+        cls = get_strategy(scenario.strategy)
+        payload["strategy_identity"] = strategy_identity(cls)
+        payload["strategy_params"] = {**cls.parameters, **scenario.strategy_params}  # defaults spelled out or not
     except ServoreduceError:
         payload["strategy_identity"] = scenario.strategy
     text = json.dumps(payload, sort_keys=True, allow_nan=True)

@@ -1,0 +1,131 @@
+"""Sweeps: expansion and ids, executors (local pool, Dask on loopback), interruption."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from studies.cli import main
+from studies.runner import run_id
+from studies.spec import SpecError, parse_spec
+
+Q0 = "[0.0, 0.0, -0.33623458, -0.21667097, -0.18752428, -0.588]"
+
+
+def sweep_spec(tmp_path, name="sweep", duration=5.2, extra=""):
+    path = tmp_path / f"{name}.toml"
+    path.write_text(
+        f'name = "{name}"\n[scenario]\nduration = {duration}\nlimits = 0.04\n'
+        f'trajectory = {{ kind = "arctan", speed = 3.0 }}\ninitial_state = {{ q = {Q0} }}\n'
+        '[axes.product]\nlimits = [0.03, 0.05]\n"trajectory.speed" = [2.0, 3.0]\n'
+        '[[strategies]]\nname = "seed"\n[[strategies]]\nname = "wls"\nparams = { form = ["active-set", "redistributed"] }\n'
+        '[storage]\nsignals = ["s", "u"]\nevery = 10\n' + extra
+    )
+    return path
+
+
+def test_expansion_product_zip_and_strategy_grid():
+    data = {
+        "name": "x",
+        "scenario": {"initial_state": {"q": [0.0] * 6}},
+        "axes": {"product": {"limits": [0.02, 0.04]}, "zip": {"gains.P": [9.0, 25.0], "gains.D": [6.0, 10.0]}},
+        "strategies": [{"name": "seed"}, {"name": "qp", "params": {"backend": ["osqp", "clarabel"]}}],
+    }
+    _, runs = parse_spec(data)
+    assert len(runs) == 2 * 2 * 3
+    assert {(r.gains.P, r.gains.D) for r in runs} == {(9.0, 6.0), (25.0, 10.0)}
+    assert len({run_id(r) for r in runs}) == 12
+    # ids are deterministic and ignore whether a default is spelled out
+    _, again = parse_spec(data)
+    assert [run_id(r) for r in runs] == [run_id(r) for r in again]
+    spelled = dict(data, strategies=[{"name": "qp", "params": {"backend": "osqp", "regularization": 1e-6}}])
+    _, one = parse_spec(dict(spelled, axes={"product": {"limits": [0.02]}, "zip": {"gains.P": [9.0], "gains.D": [6.0]}}))
+    assert run_id(one[0]) == run_id(next(r for r in runs if r.limits == 0.02 and r.gains.P == 9.0 and r.strategy == "qp" and r.strategy_params.get("backend") == "osqp"))
+
+
+def test_zip_of_unequal_lengths_is_refused():
+    data = {"name": "x", "scenario": {"initial_state": {"q": [0.0] * 6}}, "axes": {"zip": {"h": [0.001], "gains.P": [1.0, 2.0]}}}
+    with pytest.raises(SpecError, match="axes.zip"):
+        parse_spec(data)
+
+
+def test_bad_strategy_parameter_is_refused_at_validation(tmp_path, capsys):
+    spec = sweep_spec(tmp_path, extra="")
+    spec.write_text(spec.read_text().replace('form = ["active-set", "redistributed"]', 'form = ["active-set", "magic"]'))
+    assert main(["validate", str(spec)]) == 2
+    assert "strategy_params.form" in capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def serial_runs(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("serial")
+    out = tmp / "out"
+    assert main(["run", str(sweep_spec(tmp)), "--out", str(out), "-j", "1", "--quiet"]) == 0
+    return pd.read_parquet(out / "runs.parquet").set_index("run_id").sort_index()
+
+
+METRICS = ["s1_rms", "s2_max", "u1_peak", "u2_energy", "newton_mean"]
+
+
+def test_local_pool_gives_the_serial_results(tmp_path, serial_runs):
+    out = tmp_path / "out"
+    assert main(["run", str(sweep_spec(tmp_path)), "--out", str(out), "-j", "2", "--quiet"]) == 0
+    pooled = pd.read_parquet(out / "runs.parquet").set_index("run_id").sort_index()
+    assert list(pooled.index) == list(serial_runs.index) and len(pooled) == 12
+    pd.testing.assert_frame_equal(pooled[METRICS], serial_runs[METRICS])
+
+
+def test_dask_local_cluster_gives_the_serial_results(tmp_path, serial_runs):
+    out = tmp_path / "out"
+    assert main(["run", str(sweep_spec(tmp_path)), "--out", str(out), "--executor", "dask", "-j", "2", "--quiet"]) == 0
+    runs = pd.read_parquet(out / "runs.parquet").set_index("run_id").sort_index()
+    pd.testing.assert_frame_equal(runs[METRICS], serial_runs[METRICS])
+
+
+def test_dask_existing_scheduler_on_loopback(tmp_path, serial_runs):
+    from dask.distributed import LocalCluster
+
+    with LocalCluster(n_workers=2, threads_per_worker=1, host="127.0.0.1", dashboard_address=None) as cluster:
+        out = tmp_path / "out"
+        args = ["run", str(sweep_spec(tmp_path)), "--out", str(out), "--executor", "dask", "--scheduler", cluster.scheduler_address, "--quiet"]
+        assert main(args) == 0
+    runs = pd.read_parquet(out / "runs.parquet").set_index("run_id").sort_index()
+    pd.testing.assert_frame_equal(runs[METRICS], serial_runs[METRICS])
+
+
+def _finished_parts(out):
+    parts = Path(out) / "parts"
+    return sorted(parts.glob("*.run.parquet")) if parts.exists() else []
+
+
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT], ids=["kill-9", "ctrl-c"])
+def test_interrupted_sweep_keeps_finished_runs_and_resume_completes(tmp_path, serial_runs, sig):
+    spec = sweep_spec(tmp_path)
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "studies.cli", "run", str(spec), "--out", str(out), "-j", "2", "--quiet"]
+    proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while len(_finished_parts(out)) < 3 and time.time() < deadline and proc.poll() is None:
+        time.sleep(0.05)
+    assert proc.poll() is None, "the sweep finished before it could be interrupted"
+    os.killpg(proc.pid, sig)  # the whole sweep: parent and workers
+    proc.wait(timeout=30)
+    kept = _finished_parts(out)
+    assert 3 <= len(kept) < 12
+    for p in kept:  # every stored run is complete and readable
+        row = pd.read_parquet(p)
+        assert row.loc[0, "status"] == "ok"
+        assert len(pd.read_parquet(p.with_name(p.name.replace(".run.", ".ts.")))) > 0
+    kept_ids = {p.name.split(".")[0] for p in kept}
+    # resume: only the missing runs are computed, the result equals an uninterrupted sweep
+    log = subprocess.run(
+        [*cmd[:-1], "--resume", "--verbose"], capture_output=True, text=True, check=True
+    ).stdout
+    assert log.count("skip") == len(kept_ids)
+    runs = pd.read_parquet(out / "runs.parquet").set_index("run_id").sort_index()
+    pd.testing.assert_frame_equal(runs[METRICS], serial_runs[METRICS])
