@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import _kernels
 from ._linalg import solve
 
 #: Newton tolerance on the residual's infinity norm (N and m/s^2 rows).
@@ -84,11 +85,18 @@ class CTCStep:
         self.tol, self.max_iter = tol, max_iter
         self.n, self.m, self.l = model.n, model.m, model.l
         self._M_h = model.mass / self.h
+        fused = hasattr(model, "kernel_data") and hasattr(servo, "linear_terms")
+        self._residual = self._fused_residual if fused else self.residual_jacobian
+        self._data = model.kernel_data() if fused else None
 
     # -- residual and Jacobian ----------------------------------------------
 
     def residual_jacobian(self, q0, y0, t, y, lam, u, jacobian=True):
         """Residuals and Jacobian of the full step (all inputs free, S = I).
+
+        The generic form through the model and servo interfaces; natural-
+        coordinate models with linear servo constraints use the same
+        mathematics compiled (:func:`dynamics._kernels.ctc_residual`).
 
         Returns
         -------
@@ -135,6 +143,14 @@ class CTCStep:
             + h * bias_q
         )
         return R, J
+
+    def _fused_residual(self, q0, y0, t, y, lam, u, jacobian=True):
+        """:meth:`residual_jacobian` by the compiled kernel (natural coordinates, linear servo)."""
+        G, r, c_s, bias = self.servo.linear_terms(t)
+        R, J = _kernels.ctc_residual(
+            q0, y0, y, lam, u, self.h, self.P, self.D, *self._data, G, r, c_s, bias, jacobian
+        )
+        return R, (J if jacobian else None)
 
     # -- solve -----------------------------------------------------------------
 
@@ -189,9 +205,9 @@ class CTCStep:
         converged = False
         it = 0
         for it in range(self.max_iter + 1):
-            R, _ = self.residual_jacobian(q0, y0, t, y, lam, u, jacobian=False)
+            R, J = self._residual(q0, y0, t, y, lam, u)
             if reduced:
-                R = self._reduce_rows(R, S)
+                R, J = self._reduce_rows(R, S), self._reduce_rows(J, S)[:, self._columns(free)]
             norm = float(np.max(np.abs(R)))
             history.append(norm)
             if not np.isfinite(norm):
@@ -206,9 +222,6 @@ class CTCStep:
                     f"t={t:.6g} s (residual {norm:.3g})"
                 )
                 break
-            R, J = self.residual_jacobian(q0, y0, t, y, lam, u)
-            if reduced:
-                R, J = self._reduce_rows(R, S), self._reduce_rows(J, S)[:, self._columns(free)]
             try:
                 dx = solve(J, R)
             except np.linalg.LinAlgError:
@@ -253,5 +266,5 @@ class CTCStep:
         Units: (m/s^2) per (N m).
         """
         nm = self.n + self.m
-        _, J = self.residual_jacobian(q0, y0, t, step.y, step.lam, step.u)
+        _, J = self._residual(q0, y0, t, step.y, step.lam, step.u)
         return -J[nm:, :nm] @ solve(J[:nm, :nm], J[:nm, nm:])

@@ -25,6 +25,7 @@ import numpy as np
 
 from reduction.errors import SpecError
 
+from . import _kernels
 from ._linalg import solve
 
 
@@ -152,6 +153,16 @@ class NaturalCoordinateModel(ConstrainedModel):
     @property
     def l(self):
         return self.E.shape[0]
+
+    def kernel_data(self):
+        """``(M, A, b, c, E, Q)``: the constant tensors of :mod:`dynamics._kernels`."""
+        return self.mass, self.A, self.b, self.c, self.E, self.gravity_force
+
+    def accelerations(self, q, y, u):
+        # the generic ConstrainedModel.accelerations, fused and compiled
+        return _kernels.accelerations(q, y, u, self._mass_inverse(), self.A, self.b, self.E, self.gravity_force)
+
+    accelerations.__doc__ = ConstrainedModel.accelerations.__doc__
 
     def constraints(self, q):
         return 0.5 * (self.constraint_jacobian(q) + self.b) @ q + self.c

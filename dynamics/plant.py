@@ -14,6 +14,7 @@ import numpy as np
 
 from reduction.errors import SpecError
 
+from . import _kernels
 from ._linalg import solve
 
 #: Gauss-Newton iterations of the position projection.
@@ -28,15 +29,28 @@ class Plant:
     model : dynamics.model.ConstrainedModel
     substeps : int
         RK4 substeps per controller step.
+    compiled : bool
+        Use the compiled kernel where the model has one (the Python steps
+        below are the reference it is tested against).
     """
 
-    def __init__(self, model, substeps=1):
+    def __init__(self, model, substeps=1, compiled=True):
         if int(substeps) < 1:
             raise SpecError(f"plant.substeps: expected an integer >= 1, got {substeps!r}")
         self.model, self.substeps = model, int(substeps)
+        self._compiled = compiled and hasattr(model, "kernel_data")
+        if self._compiled:
+            M, A, b, c, E, Q = model.kernel_data()
+            self._data = (model._mass_inverse(), A, b, c, E, Q, PROJECTION_ITER)
 
     def step(self, q, y, u, dt):
-        """Advance ``(q, y)`` (n,) by ``dt`` (s) with input ``u`` (l,) held."""
+        """Advance ``(q, y)`` (n,) by ``dt`` (s) with input ``u`` (l,) held.
+
+        Natural-coordinate models run the same steps compiled
+        (:func:`dynamics._kernels.plant_step`) unless ``compiled=False``.
+        """
+        if self._compiled:
+            return _kernels.plant_step(q, y, u, dt, self.substeps, *self._data)
         acc = self.model.accelerations
         dt = dt / self.substeps
         for _ in range(self.substeps):

@@ -171,10 +171,20 @@ class PointTracking:
     def terms(self, q, t):
         """``(phi_s, c, bias)`` at once: one evaluation of the path per ``t``."""
         if t != self._cache[0]:  # Newton iterations of a step share t
-            r, rd, rdd = self.path.evaluate(t)
-            self._cache[:] = [t, r, -rd, -rdd]
+            self._refresh(t)
         _, r, c, bias = self._cache
         return q[2 * self.point : 2 * self.point + 2] - r, c, bias
+
+    def linear_terms(self, t):
+        """``(G, r, c, bias)`` of ``phi_s = G q - r(t)``: G (l, n), the rest (l,)."""
+        if t != self._cache[0]:
+            self._refresh(t)
+        _, r, c, bias = self._cache
+        return self.G, r, c, bias
+
+    def _refresh(self, t):
+        r, rd, rdd = self.path.evaluate(t)
+        self._cache[:] = [t, r, -rd, -rdd]
 
     def bias(self, q, y, t):
         return -self.path.evaluate(t)[2]

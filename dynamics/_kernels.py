@@ -1,0 +1,129 @@
+"""Compiled kernels for natural-coordinate models (numba).
+
+The same mathematics as the generic, model-interface code in
+:mod:`dynamics.ctc` and :meth:`dynamics.model.ConstrainedModel.accelerations`,
+fused into one call for models whose data are constant tensors:
+
+* ``Phi_q = A q + b`` with ``A`` (m, n, n), ``b`` (m, n);
+  ``phi_k = 1/2 q^T A_k q + b_k^T q + c_k``;
+* ``H[:, j] = E_j q`` with ``E`` (l, n, n);
+* ``M`` constant, ``F = Q`` constant;
+* linear servo constraints ``phi_s = G q - r(t)``, ``G`` (l, n) constant.
+
+``tests/dynamics/test_kernels.py`` checks them against the generic code.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def _phi_q(A, b, q):
+    m, n = b.shape
+    Phi = b.copy()
+    for k in range(m):
+        for i in range(n):
+            s = 0.0
+            for j in range(n):
+                s += A[k, i, j] * q[j]
+            Phi[k, i] += s
+    return Phi
+
+
+@njit(cache=True)
+def _input_matrix(E, q):
+    l, n = E.shape[0], E.shape[1]
+    H = np.empty((n, l))
+    for j in range(l):
+        for i in range(n):
+            s = 0.0
+            for k in range(n):
+                s += E[j, i, k] * q[k]
+            H[i, j] = s
+    return H
+
+
+@njit(cache=True)
+def ctc_residual(q0, y0, y, lam, u, h, P, D, M, A, b, c, E, Q, G, r, c_s, bias, jacobian):
+    """Residual ``[R5, R6, R7]`` and Jacobian of the CTC step (see :mod:`dynamics.ctc`).
+
+    Returns ``(R, J)`` with ``J`` of shape (0, 0) when ``jacobian`` is False.
+    """
+    n, m, l = q0.size, b.shape[0], u.size
+    q = q0 + h * y
+    dy = y - y0
+    Phi = _phi_q(A, b, q)
+    H = _input_matrix(E, q)
+    N = n + m + l
+    R = np.empty(N)
+    R[:n] = M @ dy / h - Q + Phi.T @ lam - H @ u
+    for k in range(m):
+        R[n + k] = (0.5 * np.dot(Phi[k] + b[k], q) + c[k]) / (h * h)
+    R[n + m :] = G @ dy / h + bias + D * (G @ y + c_s) + P * (G @ q - r)
+    if not jacobian:
+        return R, np.empty((0, 0))
+    J = np.zeros((N, N))
+    K = np.zeros((n, n))  # sum_k lam_k A_k - sum_j u_j E_j
+    for k in range(m):
+        K += lam[k] * A[k]
+    for j in range(l):
+        K -= u[j] * E[j]
+    J[:n, :n] = M / h + h * K
+    J[:n, n : n + m] = Phi.T
+    J[:n, n + m :] = -H
+    J[n : n + m, :n] = Phi / h
+    J[n + m :, :n] = G * (1.0 / h + D + P * h)
+    return R, J
+
+
+@njit(cache=True)
+def accelerations(q, y, u, M_inv, A, b, E, Q):
+    """``(qdd, lam)`` of ``M qdd + Phi_q^T lam = Q + H u``, ``Phi_q qdd = -Phi_q' y``."""
+    Phi = _phi_q(A, b, q)
+    f = Q + _input_matrix(E, q) @ u
+    W = M_inv @ Phi.T
+    a0 = M_inv @ f
+    m = b.shape[0]
+    gamma = np.empty(m)
+    for k in range(m):
+        gamma[k] = y @ (A[k] @ y)
+    lam = np.linalg.solve(Phi @ W, Phi @ a0 + gamma)
+    return a0 - W @ lam, lam
+
+
+@njit(cache=True)
+def _project(q, y, M_inv, A, b, c, iterations):
+    """Mass-weighted projection onto ``phi = 0`` and ``Phi_q y = 0`` (see :func:`dynamics.plant.project`)."""
+    m = b.shape[0]
+    for _ in range(iterations):
+        Phi = _phi_q(A, b, q)
+        phi = np.empty(m)
+        for k in range(m):
+            phi[k] = 0.5 * np.dot(Phi[k] + b[k], q) + c[k]
+        if np.max(np.abs(phi)) < 1e-15:
+            break
+        W = M_inv @ Phi.T
+        q = q - W @ np.linalg.solve(Phi @ W, phi)
+    Phi = _phi_q(A, b, q)
+    W = M_inv @ Phi.T
+    return q, y - W @ np.linalg.solve(Phi @ W, Phi @ y)
+
+
+@njit(cache=True)
+def plant_step(q, y, u, dt, substeps, M_inv, A, b, c, E, Q, iterations):
+    """RK4 substeps with projection (see :class:`dynamics.plant.Plant`)."""
+    dt = dt / substeps
+    for _ in range(substeps):
+        a1 = accelerations(q, y, u, M_inv, A, b, E, Q)[0]
+        q2, y2 = q + 0.5 * dt * y, y + 0.5 * dt * a1
+        a2 = accelerations(q2, y2, u, M_inv, A, b, E, Q)[0]
+        q3, y3 = q + 0.5 * dt * y2, y + 0.5 * dt * a2
+        a3 = accelerations(q3, y3, u, M_inv, A, b, E, Q)[0]
+        q4, y4 = q + dt * y3, y + dt * a3
+        a4 = accelerations(q4, y4, u, M_inv, A, b, E, Q)[0]
+        q = q + dt / 6 * (y + 2 * y2 + 2 * y3 + y4)
+        y = y + dt / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
+        q, y = _project(q, y, M_inv, A, b, c, iterations)
+    return q, y
