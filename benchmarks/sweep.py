@@ -3,14 +3,15 @@
 Runs the first N runs of the bundled limits study with 1 and with 2 worker
 processes (fresh results folders), and prints runs per second, the speed-up,
 and the overhead per run outside the simulation (expansion, storage,
-scheduling) as a share of the run's own time.
+scheduling) as a share of the run's own time.  Times are the manifest's phase
+timings: expansion, runs and merge, without the final figures.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import tempfile
-import time
 from pathlib import Path
 
 import pandas as pd
@@ -34,12 +35,12 @@ def subset_spec(folder, runs):
 
 
 def timed(spec, workers, folder):
+    """Wall time of the sweep without the final figures, its runs, its phase timings."""
     out = Path(folder) / f"j{workers}"
-    t0 = time.perf_counter()
     run_study(spec, out, log=lambda *a: None, executor=make_executor("local", workers))
-    wall = time.perf_counter() - t0
-    runs = pd.read_parquet(out / "runs.parquet")
-    return wall, runs
+    phases = json.loads((out / "manifest.json").read_text())["timings"]
+    wall = phases["expand"] + phases["runs"] + phases["consolidate"]
+    return wall, pd.read_parquet(out / "runs.parquet"), phases
 
 
 def main(argv=None):
@@ -48,16 +49,17 @@ def main(argv=None):
     args = p.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
         spec = subset_spec(tmp, args.runs)
-        wall1, runs1 = timed(spec, 1, tmp)
-        wall2, runs2 = timed(spec, 2, tmp)
+        wall1, runs1, phases = timed(spec, 1, tmp)
+        wall2, _, _ = timed(spec, 2, tmp)
     n = len(runs1)
     sim = runs1["wall_time"].sum()
     print(f"limits study, first {n} runs (seed scenario, 5,000 steps each)")
     print(f"1 worker : {wall1:7.2f} s  {n / wall1:6.3f} runs/s")
     print(f"2 workers: {wall2:7.2f} s  {n / wall2:6.3f} runs/s  speed-up {wall1 / wall2:4.2f}x")
     print(
-        f"overhead outside the simulation, serial: {(wall1 - sim) / n * 1e3:6.1f} ms per run "
-        f"= {100 * (wall1 - sim) / sim:4.1f}% of the run's own {sim / n:5.2f} s"
+        f"overhead outside the simulation (expansion {phases['expand']:.2f} s, storage, merge "
+        f"{phases['consolidate']:.2f} s), serial: {(wall1 - sim) / n * 1e3:6.1f} ms per run "
+        f"= {100 * (wall1 - sim) / sim:4.1f}% of the run's own {sim / n:5.3f} s"
     )
 
 

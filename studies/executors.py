@@ -34,14 +34,21 @@ class SerialExecutor:
 
 
 class LocalExecutor:
-    """A local process pool of ``workers`` processes (spawned, one BLAS thread each)."""
+    """A local process pool of ``workers`` processes, one BLAS thread each.
+
+    Workers fork from a server process that has imported the runner once
+    (``forkserver`` with preload), so they start in milliseconds without
+    inheriting this process's threads.
+    """
 
     name = "local"
 
     def __init__(self, workers):
         single_thread_env()
         self.workers = workers
-        self._pool = ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"))
+        ctx = mp.get_context("forkserver")
+        ctx.set_forkserver_preload(["studies._worker"])
+        self._pool = ProcessPoolExecutor(workers, mp_context=ctx)
 
     def map_unordered(self, fn, items):
         futures = {self._pool.submit(fn, item): item for item in items}

@@ -13,15 +13,21 @@ import os
 from pathlib import Path
 
 import pandas as pd
+import pyarrow as pa
+import pyarrow.compute as pc
+import pyarrow.parquet as pq
 
 RUNS = "runs.parquet"
 TIMESERIES = "timeseries.parquet"
 MANIFEST = "manifest.json"
 
 
-def _atomic_parquet(frame, path):
+def _atomic_parquet(table, path, compression="zstd"):
+    """Write a pyarrow Table or DataFrame to ``path`` by an atomic rename."""
+    if isinstance(table, pd.DataFrame):
+        table = pa.Table.from_pandas(table, preserve_index=False)
     tmp = path.with_name(path.name + ".tmp")
-    frame.to_parquet(tmp, index=False, compression="zstd")
+    pq.write_table(table, tmp, compression=compression)
     os.replace(tmp, path)
 
 
@@ -43,8 +49,8 @@ class ResultStore:
         """Persist one finished run atomically."""
         self.parts.mkdir(exist_ok=True)
         rid = record["run_id"]
-        _atomic_parquet(timeseries, self.parts / f"{rid}.ts.parquet")
-        _atomic_parquet(pd.DataFrame([record]), self.parts / f"{rid}.run.parquet")
+        _atomic_parquet(timeseries, self.parts / f"{rid}.ts.parquet", "snappy")
+        _atomic_parquet(pa.Table.from_pylist([record]), self.parts / f"{rid}.run.parquet", "snappy")
 
     def finished_ids(self):
         """Ids of runs stored, consolidated or as parts."""
@@ -59,18 +65,18 @@ class ResultStore:
         if not run_parts:
             return
         runs = [pd.read_parquet(p) for p in run_parts]
-        ts = [pd.read_parquet(p.with_name(p.name.replace(".run.", ".ts."))) for p in run_parts]
+        ts = [pq.read_table(p.with_name(p.name.replace(".run.", ".ts."))) for p in run_parts]
         if (self.root / RUNS).exists():
             old = pd.read_parquet(self.root / RUNS)
-            new_ids = set(pd.concat(runs)["run_id"])
-            runs.insert(0, old[~old["run_id"].isin(new_ids)])
+            new_ids = pa.array(sorted(set(pd.concat(runs)["run_id"])))
+            runs.insert(0, old[~old["run_id"].isin(new_ids.to_pylist())])
             if (self.root / TIMESERIES).exists():
-                old_ts = pd.read_parquet(self.root / TIMESERIES)
-                ts.insert(0, old_ts[~old_ts["run_id"].isin(new_ids)])
+                old_ts = pq.read_table(self.root / TIMESERIES)
+                ts.insert(0, old_ts.filter(pc.invert(pc.is_in(old_ts["run_id"], value_set=new_ids))))
         _atomic_parquet(pd.concat(runs, ignore_index=True), self.root / RUNS)
-        ts = [t for t in ts if len(t)]
+        ts = [t for t in ts if t.num_rows]
         if ts:
-            _atomic_parquet(pd.concat(ts, ignore_index=True), self.root / TIMESERIES)
+            _atomic_parquet(pa.concat_tables(ts, promote_options="default"), self.root / TIMESERIES)
         for p in run_parts:
             p.with_name(p.name.replace(".run.", ".ts.")).unlink(missing_ok=True)
             p.unlink()

@@ -6,6 +6,7 @@ import datetime as _dt
 import platform
 import subprocess
 import sys
+import time
 from importlib import metadata
 from pathlib import Path
 
@@ -70,6 +71,7 @@ def run_study(spec_path, out=None, resume=False, log=print, plugins=(), executor
     runs : pandas.DataFrame
         ``runs.parquet`` after the study.
     """
+    clock = time.perf_counter()
     spec, scenarios = load_spec(spec_path)
     plugins = [*spec.plugins, *plugins]
     check_strategies(scenarios, plugins)
@@ -85,6 +87,8 @@ def run_study(spec_path, out=None, resume=False, log=print, plugins=(), executor
             continue
         seen.add(rid)
         todo.append(sc)
+    timings = {"expand": time.perf_counter() - clock}
+    clock = time.perf_counter()
     executor = executor or SerialExecutor()
     bar = tqdm(total=len(todo), disable=not progress, unit="run", dynamic_ncols=True)
     failed = 0
@@ -99,7 +103,10 @@ def run_study(spec_path, out=None, resume=False, log=print, plugins=(), executor
     finally:
         bar.close()
         executor.close()
+    timings["runs"] = time.perf_counter() - clock
+    clock = time.perf_counter()
     store.consolidate()
+    timings["consolidate"] = time.perf_counter() - clock
     store.write_manifest(
         {
             "study": spec.name,
@@ -109,6 +116,7 @@ def run_study(spec_path, out=None, resume=False, log=print, plugins=(), executor
             "command": sys.argv,
             "started": started,
             "finished": _dt.datetime.now(_dt.timezone.utc).isoformat(),
+            "timings": timings,
             **provenance(),
         }
     )

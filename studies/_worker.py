@@ -1,0 +1,16 @@
+"""Preloaded by the local pool's fork server: imports and compiled kernels ready.
+
+Importing this module imports the runner and runs a 10-step simulation, so
+numba's kernels are loaded once in the server instead of in every worker.
+"""
+
+import numpy as np
+
+from dynamics import ArctanPath, PointTracking, simulate, two_link_arm
+from studies import runner  # noqa: F401
+
+_arm = two_link_arm()
+simulate(
+    _arm, PointTracking(_arm.n, 2, ArctanPath()), np.array([0, 0, -0.33623458, -0.21667097, -0.18752428, -0.588]),
+    h=0.002, duration=0.02, P=25.0, D=10.0,
+)
