@@ -129,11 +129,118 @@ def make_path(kind, **params):
 
 
 @dataclass(frozen=True, eq=False)
-class PointTracking:
-    """Servo constraints ``phi_s = r_p(q) - r_d(t)`` for one point p (l = 2).
+class LinearServo:
+    """Servo constraints linear in ``q``: ``phi_s = G q - r(t)`` (l rows).
 
-    ``G_q`` is a constant selection of the point's coordinates, so
-    ``G_q' = 0``, ``c = -r_d'`` and ``c' = -r_d''``.
+    The first rows follow the reference path, ``r[k] = r_d(t)[path_axes[k]]``
+    (x and y by default); further rows have a zero reference (e.g. a bar
+    orientation, see :func:`bar_orientation_row`).
+    ``G`` is constant, so ``G_q' = 0``, ``c = -r'`` and ``c' = -r''``.
+
+    Parameters
+    ----------
+    G : ndarray, shape (l, n)
+    path : ArctanPath | QuinticPath | SinusoidPath
+    names : tuple of str, length l
+        Error signal names (``s1``, ``s2``, ...).
+    path_axes : tuple of int
+        Path components followed by the first rows (0 = x, 1 = y).
+    reach_offset : ndarray, shape (2,)
+        Added to the path's points for the workspace check (the point whose
+        reach limits the path, e.g. a wrist behind the end point).
+    """
+
+    G: np.ndarray
+    path: object
+    names: tuple
+    path_axes: tuple = (0, 1)
+    reach_offset: tuple = (0.0, 0.0)
+
+    def __post_init__(self):
+        l, n = self.G.shape
+        if l < len(self.path_axes) or len(self.names) != l:
+            raise SpecError(f"servo: expected {len(self.path_axes)} or more rows with one name each, got {self.names}")
+        object.__setattr__(self, "_zeros", np.zeros((l, n)))
+        object.__setattr__(self, "_cache", [None, None, None, None])
+
+    @property
+    def l(self):
+        return self.G.shape[0]
+
+    def reference(self, t):
+        """``r, r', r''`` each (l,) or (T, l) at ``t`` (s)."""
+        out = []
+        for a in self.path.evaluate(t):
+            full = np.zeros(a.shape[:-1] + (self.l,))
+            full[..., : len(self.path_axes)] = a[..., list(self.path_axes)]
+            out.append(full)
+        return out
+
+    def _refresh(self, t):
+        r, rd, rdd = self.reference(t)
+        self._cache[:] = [t, r, -rd, -rdd]
+
+    def linear_terms(self, t):
+        """``(G, r, c, bias)`` of ``phi_s = G q - r(t)``: G (l, n), the rest (l,)."""
+        if t != self._cache[0]:  # Newton iterations of a step share t
+            self._refresh(t)
+        _, r, c, bias = self._cache
+        return self.G, r, c, bias
+
+    def terms(self, q, t):
+        """``(phi_s, c, bias)`` at once: one evaluation of the path per ``t``."""
+        G, r, c, bias = self.linear_terms(t)
+        return G @ q - r, c, bias
+
+    def value(self, q, t):
+        return self.terms(q, t)[0]
+
+    def jacobian(self, q, t):
+        return self.G
+
+    def velocity_term(self, t):
+        return self.linear_terms(t)[2]
+
+    def bias(self, q, y, t):
+        return self.linear_terms(t)[3]
+
+    def bias_jacobian(self, q, y, t):
+        return self._zeros, self._zeros
+
+    def jacobian_product_jacobian(self, q, v, t):
+        return self._zeros
+
+    def errors(self, q, t):
+        """Servo errors for a time series: ``q`` (T, n), ``t`` (T,) -> (T, l)."""
+        return q @ self.G.T - self.reference(t)[0]
+
+    def check(self, model, t0, t1, samples=2001):
+        """Refuse before a run a path the model cannot follow (WorkspaceError)."""
+        times = np.linspace(t0, t1, samples)
+        model.check_reachable(self.path.evaluate(times)[0] + np.asarray(self.reach_offset), times)
+
+
+def point_rows(n, point):
+    """Rows (2, n) of ``G`` selecting the coordinates of point ``point``."""
+    G = np.zeros((2, n))
+    G[0, 2 * point] = G[1, 2 * point + 1] = 1.0
+    return G
+
+
+def bar_orientation_row(n, a, b, angle):
+    """Row (1, n): ``sin(angle) (xb - xa) - cos(angle) (yb - ya)``.
+
+    Zero when the bar a -> b points along ``angle`` (rad); equal to
+    ``L sin(theta - angle)`` (m) for a bar of length L at angle theta.
+    """
+    row = np.zeros((1, n))
+    row[0, 2 * b], row[0, 2 * a] = np.sin(angle), -np.sin(angle)
+    row[0, 2 * b + 1], row[0, 2 * a + 1] = -np.cos(angle), np.cos(angle)
+    return row
+
+
+def PointTracking(n, point, path):
+    """Servo constraints ``phi_s = r_p(q) - r_d(t)`` for one point p (l = 2).
 
     Parameters
     ----------
@@ -143,67 +250,7 @@ class PointTracking:
         Index of the tracked point (its coordinates are ``q[2p], q[2p+1]``).
     path : ArctanPath | QuinticPath | SinusoidPath
     """
-
-    n: int
-    point: int
-    path: object
-
-    def __post_init__(self):
-        G = np.zeros((2, self.n))
-        G[0, 2 * self.point] = G[1, 2 * self.point + 1] = 1.0
-        object.__setattr__(self, "G", G)
-        object.__setattr__(self, "_zeros", np.zeros((2, self.n)))
-        object.__setattr__(self, "_cache", [None, None, None, None])
-
-    l = 2
-    names = ("s1", "s2")
-
-    def value(self, q, t):
-        r, _, _ = self.path.evaluate(t)
-        return q[2 * self.point : 2 * self.point + 2] - r
-
-    def jacobian(self, q, t):
-        return self.G
-
-    def velocity_term(self, t):
-        return -self.path.evaluate(t)[1]
-
-    def terms(self, q, t):
-        """``(phi_s, c, bias)`` at once: one evaluation of the path per ``t``."""
-        if t != self._cache[0]:  # Newton iterations of a step share t
-            self._refresh(t)
-        _, r, c, bias = self._cache
-        return q[2 * self.point : 2 * self.point + 2] - r, c, bias
-
-    def linear_terms(self, t):
-        """``(G, r, c, bias)`` of ``phi_s = G q - r(t)``: G (l, n), the rest (l,)."""
-        if t != self._cache[0]:
-            self._refresh(t)
-        _, r, c, bias = self._cache
-        return self.G, r, c, bias
-
-    def _refresh(self, t):
-        r, rd, rdd = self.path.evaluate(t)
-        self._cache[:] = [t, r, -rd, -rdd]
-
-    def bias(self, q, y, t):
-        return -self.path.evaluate(t)[2]
-
-    def bias_jacobian(self, q, y, t):
-        return self._zeros, self._zeros
-
-    def jacobian_product_jacobian(self, q, v, t):
-        return self._zeros
-
-    def errors(self, q, t):
-        """Servo errors for a time series: ``q`` (T, n), ``t`` (T,) -> (T, 2)."""
-        r, _, _ = self.path.evaluate(t)
-        return q[:, 2 * self.point : 2 * self.point + 2] - r
-
-    def check(self, model, t0, t1, samples=2001):
-        """Refuse before a run a path the model's tracked point cannot reach."""
-        times = np.linspace(t0, t1, samples)
-        model.check_reachable(self.path.evaluate(times)[0], times)
+    return LinearServo(point_rows(n, point), path, ("s1", "s2"))
 
 
 def _require_positive(field, value):

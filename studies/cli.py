@@ -56,8 +56,9 @@ def _cmd_systems(args):
     from dynamics.systems import SYSTEMS
 
     for name, entry in SYSTEMS.items():
-        params = ", ".join(f"{k}={v}" for k, v in entry.defaults.items())
-        print(f"{name}: {entry.description}\n    parameters: {params}\n    tracked point: {entry.tracked_point}")
+        params = ", ".join(f"{k}={v:.4g}" for k, v in entry.defaults.items())
+        model = entry.build()
+        print(f"{name}: {entry.description}\n    parameters: {params}\n    inputs: {', '.join(model.input_names)}")
     return 0
 
 

@@ -10,9 +10,9 @@ import traceback
 import numpy as np
 import pandas as pd
 
-from dynamics import Measurement, PointTracking, make_path, simulate
-from dynamics.systems import get_system
-from reduction.errors import ServoreduceError
+from dynamics import Measurement, make_path, simulate
+from dynamics.systems import assemble, get_system
+from reduction.errors import ServoreduceError, SpecError
 from reduction.registry import get_strategy, load_plugin, strategy_identity
 
 from .metrics import run_metrics
@@ -50,13 +50,16 @@ def build(scenario):
     model = system.build(**scenario.system_params)
     plant_model = system.build(**{**scenario.system_params, **scenario.plant.mismatch}) if scenario.plant.mismatch else None
     traj = dict(scenario.trajectory)
-    path = make_path(traj.pop("kind"), **traj)
-    servo = PointTracking(model.n, model.point_names.index(system.tracked_point), path)
-    q0 = np.asarray(scenario.initial_state.q, dtype=float)
-    y0 = None if scenario.initial_state.y is None else np.asarray(scenario.initial_state.y, dtype=float)
+    servo = system.servo(model, make_path(traj.pop("kind"), **traj))
+    init = scenario.initial_state
+    if init.q is not None:
+        q0 = np.asarray(init.q, dtype=float)
+    else:
+        q0 = assemble(model, servo, system.guess, init.offset)
+    y0 = None if init.y is None else np.asarray(init.y, dtype=float)
     for name, arr in (("q", q0), ("y", y0)):
         if arr is not None and arr.shape != (model.n,):
-            raise ServoreduceError(f"initial_state.{name}: expected {model.n} numbers, got {arr.size}")
+            raise SpecError(f"initial_state.{name}: expected {model.n} numbers for {model.name}, got {arr.size}")
     m = scenario.measurement
     return dict(
         model=model,

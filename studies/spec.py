@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from reduction.errors import SpecError
 
@@ -38,8 +38,17 @@ class MeasurementSpec(_Frozen):
 
 
 class InitialState(_Frozen):
-    q: list[float] = Field(description="descriptor coordinates, m")
+    """Either ``q`` or ``offset`` (servo errors at t = 0, the system assembles q)."""
+
+    q: list[float] | None = Field(None, description="descriptor coordinates, m")
+    offset: list[float] | None = Field(None, description="servo errors at t = 0, m")
     y: list[float] | None = Field(None, description="velocities, m/s; rest if omitted")
+
+    @model_validator(mode="after")
+    def _one_of(self):
+        if (self.q is None) == (self.offset is None):
+            raise ValueError("expected exactly one of 'q' (coordinates) or 'offset' (servo errors at t = 0)")
+        return self
 
 
 class PlantSpec(_Frozen):
