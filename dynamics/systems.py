@@ -159,7 +159,7 @@ SYSTEMS = {
     ),
     "five_bar": SystemEntry(
         "five_bar", five_bar, dict(base=0.2, L1=0.25, L2=0.35, m1=0.2, m2=0.2, gravity=0.0), _end_point_servo,
-        (-0.1, 0, -0.22, 0.2, -0.15, 0.4, 0.02, 0.2, 0.1, 0),
+        (-0.1, 0, 0.1, 0, -0.3, 0.14, 0.2, 0.22, -0.09, 0.41),
         "five-bar parallel manipulator, closed chain (n=10, m=8, l=2); task: end point",
     ),
     "three_link": SystemEntry(

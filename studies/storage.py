@@ -59,10 +59,16 @@ class ResultStore:
             ids |= set(pd.read_parquet(self.root / RUNS, columns=["run_id"])["run_id"])
         return ids
 
-    def consolidate(self):
-        """Merge part files into ``runs.parquet`` and ``timeseries.parquet``."""
+    def consolidate(self, keep=None):
+        """Merge part files into ``runs.parquet`` and ``timeseries.parquet``.
+
+        ``keep`` (set of run ids): drop stored runs not in it, e.g. runs of an
+        earlier version of the spec.
+        """
         run_parts = sorted(self.parts.glob("*.run.parquet")) if self.parts.exists() else []
         if not run_parts:
+            if keep is not None and (self.root / RUNS).exists():
+                self._drop_stale(keep)
             return
         runs = [pd.read_parquet(p) for p in run_parts]
         ts = [pq.read_table(p.with_name(p.name.replace(".run.", ".ts."))) for p in run_parts]
@@ -73,15 +79,26 @@ class ResultStore:
             if (self.root / TIMESERIES).exists():
                 old_ts = pq.read_table(self.root / TIMESERIES)
                 ts.insert(0, old_ts.filter(pc.invert(pc.is_in(old_ts["run_id"], value_set=new_ids))))
-        _atomic_parquet(pd.concat(runs, ignore_index=True), self.root / RUNS)
-        ts = [t for t in ts if t.num_rows]
-        if ts:
-            _atomic_parquet(pa.concat_tables(ts, promote_options="default"), self.root / TIMESERIES)
+        runs = pd.concat(runs, ignore_index=True)
+        ts = pa.concat_tables([t for t in ts if t.num_rows] or ts[:1], promote_options="default")
+        if keep is not None:
+            runs = runs[runs["run_id"].isin(keep)]
+            ts = ts.filter(pc.is_in(ts["run_id"], value_set=pa.array(sorted(keep))))
+        _atomic_parquet(runs, self.root / RUNS)
+        _atomic_parquet(ts, self.root / TIMESERIES)
         for p in run_parts:
             p.with_name(p.name.replace(".run.", ".ts.")).unlink(missing_ok=True)
             p.unlink()
         if not any(self.parts.iterdir()):
             self.parts.rmdir()
+
+    def _drop_stale(self, keep):
+        runs = pd.read_parquet(self.root / RUNS)
+        if runs["run_id"].isin(keep).all():
+            return
+        _atomic_parquet(runs[runs["run_id"].isin(keep)], self.root / RUNS)
+        ts = pq.read_table(self.root / TIMESERIES)
+        _atomic_parquet(ts.filter(pc.is_in(ts["run_id"], value_set=pa.array(sorted(keep)))), self.root / TIMESERIES)
 
     def runs(self):
         return pd.read_parquet(self.root / RUNS)

@@ -105,7 +105,7 @@ def run_study(spec_path, out=None, resume=False, log=print, plugins=(), executor
         executor.close()
     timings["runs"] = time.perf_counter() - clock
     clock = time.perf_counter()
-    store.consolidate()
+    store.consolidate(keep={run_id(sc) for sc in scenarios})
     timings["consolidate"] = time.perf_counter() - clock
     store.write_manifest(
         {

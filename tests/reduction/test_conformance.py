@@ -86,3 +86,26 @@ def test_without_saturation_runs_equal_classical_ctc():
     for name, params in VARIANTS:
         res = simulate(**{**seed_run("A", duration=6.0, limits=0.5), "strategy": make_strategy(name, **params)})
         np.testing.assert_array_equal(res.u_cmd, ref.u_cmd, err_msg=name)
+
+
+SYSTEM_STUDIES = ["five_bar", "three_link", "passive_elbow"]
+
+
+@pytest.fixture(scope="module", params=SYSTEM_STUDIES)
+def system_run(request):
+    from studies.runner import build
+    from studies.spec import load_spec
+
+    _, runs = load_spec(f"studies/{request.param}.toml")
+    return request.param, {**build(runs[0]), "duration": 6.0}
+
+
+@pytest.mark.parametrize("name, params", VARIANTS, ids=IDS)
+def test_every_strategy_keeps_the_bounds_on_every_system(system_run, name, params):
+    system, kw = system_run
+    res = simulate(**{**kw, "strategy": make_strategy(name, **params)})
+    assert res.status == "ok", (system, res.message)
+    assert np.all(np.abs(res.u[:-1]) <= res.upper)
+    if get_strategy(name).handles_limits:
+        assert np.nanmax(np.abs(res.u_cmd) - res.upper) <= 1e-9, system
+        assert res.held.any()

@@ -129,3 +129,15 @@ def test_interrupted_sweep_keeps_finished_runs_and_resume_completes(tmp_path, se
     assert log.count("skip") == len(kept_ids)
     runs = pd.read_parquet(out / "runs.parquet").set_index("run_id").sort_index()
     pd.testing.assert_frame_equal(runs[METRICS], serial_runs[METRICS])
+
+
+def test_rerun_of_a_changed_spec_drops_the_runs_it_no_longer_has(tmp_path):
+    spec = sweep_spec(tmp_path, duration=0.5)
+    out = tmp_path / "out"
+    assert main(["run", str(spec), "--out", str(out), "-j", "1", "--quiet"]) == 0
+    assert len(pd.read_parquet(out / "runs.parquet")) == 12
+    spec.write_text(spec.read_text().replace("limits = [0.03, 0.05]", "limits = [0.03]"))
+    assert main(["run", str(spec), "--out", str(out), "-j", "1", "--quiet", "--resume"]) == 0
+    runs = pd.read_parquet(out / "runs.parquet")
+    assert len(runs) == 6 and set(runs["limits"]) == {0.03}
+    assert set(pd.read_parquet(out / "timeseries.parquet")["run_id"]) == set(runs["run_id"])

@@ -1,0 +1,25 @@
+"""The README's "Define a new system" example runs and is the seed arm plus a load."""
+
+import re
+from pathlib import Path
+
+import numpy as np
+
+from dynamics import two_link_arm
+
+README = Path(__file__).resolve().parents[2] / "README.md"
+
+
+def test_readme_builder_example_runs(capsys):
+    code = re.search(r"<!-- builder-example -->\s*```python\n(.*?)```", README.read_text(), re.S).group(1)
+    env = {}
+    exec(compile(code, "README.md", "exec"), env)
+    res, model = env["res"], env["model"]
+    assert res.status == "ok" and capsys.readouterr().out.startswith("ok")
+    # the builder gives the seed arm's tensors, plus the load on the end point's diagonal
+    seed = two_link_arm()
+    load = np.diag([0, 0, 0, 0, 0.05, 0.05])
+    np.testing.assert_array_equal(model.mass - load, seed.mass)
+    for name in ("A", "b", "c", "E", "gravity_force"):
+        np.testing.assert_array_equal(getattr(model, name), getattr(seed, name))
+    np.testing.assert_allclose(res.servo_error[0], [0.004, 0.012], atol=1e-12)
