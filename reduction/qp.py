@@ -48,7 +48,6 @@ class BoxQP(ReductionStrategy):
     def __init__(self, **params):
         super().__init__(**params)
         self._backend = make_backend(self.params["backend"])
-        self.qp_solves = 0
 
     def reduce(self, task: ServoTask) -> Reduction:
         P, q = servo_qp(task, float(self.params["regularization"]))
@@ -57,7 +56,6 @@ class BoxQP(ReductionStrategy):
         lb = np.where(fixed, fixed_values, task.lower)
         ub = np.where(fixed, fixed_values, task.upper)
         sol = self._backend(P, q, lb, ub)
-        self.qp_solves += 1
         if not sol.found or not np.all(np.isfinite(sol.x)):
             raise StrategyError(f"QP backend {self._backend.name} failed: status {sol.status}")
         u = np.clip(sol.x, task.lower, task.upper)
