@@ -36,6 +36,20 @@ def _cmd_run(args):
     return 1 if len(failed) else 0
 
 
+def _cmd_report(args):
+    from pathlib import Path
+
+    from .report import build_report
+    from .storage import RUNS
+
+    root = Path(args.dir)
+    if not (root / RUNS).is_file():
+        raise SpecError(f"{root}: no {RUNS} here; expected a results folder written by 'servoreduce run'")
+    paths = build_report(root)
+    print(f"{paths['html']}\n{paths['md']} ({len(paths['figures'])} figures in {root / 'figures'})")
+    return 0
+
+
 def _cmd_validate(args):
     import pandas as pd
 
@@ -89,6 +103,14 @@ def parser():
     r.add_argument("--scheduler", default=None, metavar="ADDR", help="address of a running Dask scheduler")
     r.add_argument("--plugin", action="append", default=[], metavar="PATH", help="load strategies from a .py file")
     r.set_defaults(func=_cmd_run)
+    rp = sub.add_parser(
+        "report",
+        help="regenerate report.html, report.md and figures/ of a results folder from its stored files",
+        description="Regenerate report.html (one self-contained page), report.md and figures/ of a results "
+        "folder from runs.parquet, timeseries.parquet and manifest.json alone; nothing is rerun.",
+    )
+    rp.add_argument("dir", help="results folder (e.g. results/strategies)")
+    rp.set_defaults(func=_cmd_report)
     v = sub.add_parser("validate", help="validate a spec and print its run matrix")
     v.add_argument("spec")
     v.add_argument("--rows", type=int, default=10, help="rows of the run matrix to print")

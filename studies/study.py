@@ -1,8 +1,9 @@
-"""Run a study: expand the spec, execute the runs, persist, summarise."""
+"""Run a study: expand the spec, execute the runs, persist, write the report."""
 
 from __future__ import annotations
 
 import datetime as _dt
+import math
 import platform
 import subprocess
 import sys
@@ -14,7 +15,7 @@ from functools import partial
 from tqdm import tqdm
 
 from .executors import SerialExecutor
-from .figures import time_histories
+from .report import build_report
 from .runner import execute, run_id
 from .spec import check_strategies, load_spec
 from .storage import ResultStore
@@ -44,8 +45,23 @@ def provenance():
     return {"versions": versions, "git": git, "platform": platform.platform()}
 
 
+def jsonable(value):
+    """``value`` with non-finite floats spelled as TOML spells them (``"inf"``, ``"-inf"``, ``"nan"``).
+
+    JSON has no infinity; pydantic's JSON mode would write ``null`` and lose
+    e.g. ``limits = inf``.
+    """
+    if isinstance(value, dict):
+        return {k: jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [jsonable(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return "nan" if math.isnan(value) else ("inf" if value > 0 else "-inf")
+    return value
+
+
 def run_study(spec_path, out=None, resume=False, log=print, plugins=(), executor=None, progress=False):
-    """Run every run of a spec and write the results folder.
+    """Run every run of a spec and write the results folder, report included.
 
     Parameters
     ----------
@@ -104,7 +120,7 @@ def run_study(spec_path, out=None, resume=False, log=print, plugins=(), executor
         {
             "study": spec.name,
             "description": spec.description,
-            "spec": spec.model_dump(mode="json"),
+            "spec": jsonable(spec.model_dump(mode="python")),
             "spec_path": str(spec_path),
             "command": sys.argv,
             "started": started,
@@ -113,20 +129,5 @@ def run_study(spec_path, out=None, resume=False, log=print, plugins=(), executor
         }
     )
     runs = store.runs()
-    figures(spec, scenarios, store, runs)
+    build_report(out)
     return out, runs
-
-
-def figures(spec, scenarios, store, runs):
-    """Figure-2 style time histories of the runs the spec selects (all, if few)."""
-    ids = [run_id(s) for s in scenarios]
-    labels = {run_id(s): s.label for s in scenarios}
-    show = spec.report.show or [s.label or run_id(s) for s in scenarios][:4]
-    chosen = [rid for rid in ids if labels[rid] in show or rid in show]
-    sel = runs.set_index("run_id").loc[[r for r in chosen if r in set(runs["run_id"])]].reset_index()
-    sel = sel[sel["status"] == "ok"]
-    if sel.empty:
-        return
-    (store.root / "figures").mkdir(exist_ok=True)
-    ts = store.timeseries(sel["run_id"])
-    time_histories(sel, ts, store.root / "figures" / "time_histories.png", title=spec.description or spec.name)
