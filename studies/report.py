@@ -498,9 +498,18 @@ def fmt(v):
 def failed_runs(res):
     """Rows of the runs whose status is not ``ok``: id, variant, axis values, status, message."""
     bad = res.runs[res.runs["status"] != "ok"]
+    order = {v: i for i, v in enumerate(res.variants)}
+    bad = bad.assign(_o=bad["variant"].map(order)).sort_values(["_o", *[a.key for a in res.axes]], kind="stable", key=_sort_key)
     cols = ["run_id", "variant", *[a.columns[0] for a in res.axes], "status", "steps", "message"]
     cols = [c for c in cols if c in bad]
     return bad[cols].reset_index(drop=True)
+
+
+def _sort_key(col):
+    """Sort key of a column of axis values: missing values last, mixed types by their text."""
+    if col.dtype != object:
+        return col
+    return col.map(lambda x: (x is None, x if isinstance(x, (int, float)) else math.inf, _text(x)))
 
 
 def grid_point(res, row):
@@ -513,7 +522,7 @@ def missing_notes(res):
     notes = []
     bad = res.runs[res.runs["status"] != "ok"]
     if res.axes:
-        bad = bad.sort_values([a.key for a in res.axes], kind="stable")
+        bad = bad.sort_values([a.key for a in res.axes], kind="stable", key=_sort_key)
     for v in res.variants:
         b = bad[bad["variant"] == v]
         if b.empty:
@@ -556,7 +565,7 @@ def _g_formatter(axis):
     f = FuncFormatter(lambda v, _: f"{v:g}")
     axis.set_major_formatter(f)
     lo, hi = axis.get_view_interval()
-    axis.set_minor_formatter(f if lo > 0 and hi / lo < 30 else NullFormatter())
+    axis.set_minor_formatter(f if lo > 0 and hi / lo < 5 else NullFormatter())
 
 
 def _variant_handles(res, variants):
@@ -618,6 +627,9 @@ def metric_axis_figure(res, axis, path):
             _g_formatter(ax.yaxis)
         if not axis.numeric:
             ax.set_xticks(range(len(axis.values)), axis.ticks, fontsize=8)
+            ax.set_xlim(-0.4, len(axis.values) - 0.6)
+        elif len(axis.values) <= 12:
+            ax.set_xticks(axis.values, axis.ticks, fontsize=8)
         ax.grid(alpha=0.3, which="both")
     for ax in list(axs.flat)[len(metrics):]:
         ax.set_visible(False)
@@ -1296,7 +1308,7 @@ CSS = """
 body{font-family:system-ui,-apple-system,"Segoe UI",Roboto,Helvetica,Arial,sans-serif;max-width:1180px;margin:1.5em auto;padding:0 1em;color:#222;line-height:1.45}
 h1{font-size:1.6em;border-bottom:2px solid #ccc;padding-bottom:.2em}h2{margin-top:1.8em;border-bottom:1px solid #ddd}
 table{border-collapse:collapse;margin:.6em 0;font-size:.86em}th,td{border:1px solid #ccc;padding:.25em .5em;text-align:right;vertical-align:top}
-th{background:#f3f3f3}td:first-child,th:first-child{text-align:left}table.text td{text-align:left}
+th{background:#f3f3f3}td:first-child,th:first-child{text-align:left;white-space:nowrap}table.text td,table.text th{text-align:left}
 td.best,td .best{font-weight:bold;background:#dff0d8}.swatch{display:inline-block;width:.9em;height:.9em;border-radius:2px;margin-right:.35em;vertical-align:-.1em}
 figure{margin:1em 0}figure img{max-width:100%;height:auto;border:1px solid #eee}figcaption{font-size:.88em;color:#444}
 pre{background:#f7f7f7;padding:.6em;overflow:auto;font-size:.8em}.note{background:#fff8e1;border-left:4px solid #f0ad4e;padding:.3em .7em}
@@ -1408,7 +1420,7 @@ def _html_all_runs(res):
     order = {v: i for i, v in enumerate(res.variants)}
     runs = res.runs.assign(_o=res.runs["variant"].map(order))
     sort = ["_o", *[a.key for a in res.axes]]
-    runs = runs.sort_values(sort, kind="stable", key=lambda s: s.map(lambda x: (x is None, x)) if s.dtype == object else s)
+    runs = runs.sort_values(sort, kind="stable", key=_sort_key)
     for _, r in runs.iterrows():
         row = {"run_id": r["run_id"], "variant": r["variant"]}
         if r["label"] and not r["variant"].startswith(r["label"] + ":"):
