@@ -355,3 +355,13 @@ def test_spec_written_back_as_toml_expands_to_the_same_runs(spec):
     again, rescenarios = parse_spec(tomllib.loads(text))
     assert [run_id(s) for s in rescenarios] == [run_id(s) for s in scenarios]
     assert again.report == parsed.report and again.storage == parsed.storage
+
+
+@pytest.mark.parametrize("study", sorted(p.parent.name for p in (ROOT / "results").glob("*/runs.parquet")))
+def test_committed_reports_match_their_stored_results(study):
+    """Each bundled study's committed report.md holds the comparison table its runs.parquet gives now."""
+    folder = ROOT / "results" / study
+    assert (folder / "report.html").exists(), f"results/{study} has no report: run `servoreduce report results/{study}`"
+    res = rp.load_results(folder)
+    table = rp.comparison_markdown(res)
+    assert table in (folder / "report.md").read_text(), f"results/{study}/report.md is stale: run `servoreduce report results/{study}`"
