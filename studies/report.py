@@ -1,10 +1,13 @@
 """Comparison reports of a stored study: ``report.html`` and ``report.md``.
 
 Everything here reads the results folder alone (``runs.parquet``,
-``timeseries.parquet``, ``manifest.json``); nothing is rerun.  The steps
-are pure functions -- :func:`load_results` -> :func:`comparison_table`,
-:func:`failed_runs` -> figures -> :func:`render_markdown`,
-:func:`render_html` -- and :func:`build_report` chains them.
+``timeseries.parquet``, ``manifest.json``); nothing is rerun.  The steps:
+:func:`load_results` (a :class:`StudyResults`) -> :func:`comparison_table`,
+:func:`failed_runs`, :func:`missing_notes` (pure) -> :func:`build_figures`
+(writes ``figures/*.png``) -> :func:`render_markdown`, :func:`render_html`
+(pure, text); :func:`build_report` chains them and writes both files.
+Figures are palette PNGs without metadata, so an unchanged study gives
+byte-identical reports.
 
 Vocabulary
 ----------

@@ -267,7 +267,9 @@ window.addEventListener("load", function () {
 </script>"""
 
 
-def _chromium():
+@pytest.fixture(scope="module")
+def chromium():
+    """Path of a Chromium executable; skips the test (before building anything) where none is installed."""
     exe = next((shutil.which(n) for n in ("chromium", "chromium-browser", "google-chrome") if shutil.which(n)), None)
     if exe is None:
         pytest.skip("no headless browser: install the Debian package 'chromium' (.ci/run does) to check that report.html renders")
@@ -288,20 +290,18 @@ def _images_loaded(exe, page, tmp_path):
     return int(m.group(1)), int(m.group(2))
 
 
-def test_report_renders_in_headless_chromium_with_every_image_loaded(small, tmp_path):
-    exe = _chromium()
+def test_report_renders_in_headless_chromium_with_every_image_loaded(chromium, small, tmp_path):
     page = (small / "report.html").read_text()
-    loaded, total = _images_loaded(exe, page, tmp_path)
+    loaded, total = _images_loaded(chromium, page, tmp_path)
     assert total == page.count("<img ") and total >= 6
     assert loaded == total
 
 
-def test_the_browser_check_detects_a_broken_image(tmp_path):
-    exe = _chromium()
+def test_the_browser_check_detects_a_broken_image(chromium, tmp_path):
     good = base64.b64encode((ROOT / "results" / "seed_cases" / "figures" / "time_histories.png").read_bytes()).decode()
     page = (f'<!DOCTYPE html><html><body><img src="data:image/png;base64,{good}">'
             '<img src="data:image/png;base64,bm90IGEgcG5n"></body></html>')  # fmt: skip
-    assert _images_loaded(exe, page, tmp_path) == (1, 2)
+    assert _images_loaded(chromium, page, tmp_path) == (1, 2)
 
 
 # ------------------------------------------------------------------ pieces
