@@ -45,7 +45,7 @@ def run_metrics(res, transient=TRANSIENT):
             out[f"{key}_clip_steps"] = int(np.sum(excess > 1e-9))
         else:
             for m in ("saturated_fraction", "mean_utilisation", "peak_utilisation", "clipped"):
-                out[f"{key}_{m}"] = np.nan if m != "saturated_fraction" else 0.0
+                out[f"{key}_{m}"] = np.nan  # no limit: nothing to saturate or clip
             out[f"{key}_clip_steps"] = 0
     it = res.newton_iterations[steps]
     out["newton_mean"] = float(it.mean()) if it.size else np.nan

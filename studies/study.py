@@ -39,7 +39,7 @@ def provenance():
             ["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True
         ).stdout.strip()
         git["dirty"] = bool(
-            subprocess.run(["git", "status", "--porcelain"], cwd=root, capture_output=True, text=True).stdout.strip()
+            subprocess.run(["git", "status", "--porcelain", "--", ".", ":!results"], cwd=root, capture_output=True, text=True).stdout.strip()
         )
     except (OSError, subprocess.CalledProcessError):
         pass
@@ -92,6 +92,7 @@ def run_study(spec_path, out=None, resume=False, log=print, plugins=(), executor
     plugins = [*spec.plugins, *plugins]
     check_strategies(scenarios, plugins)
     out = Path(out) if out else Path("results") / spec.name
+    origin = provenance()  # before this run writes into the work tree
     store = ResultStore(out)
     started = _dt.datetime.now(_dt.timezone.utc).isoformat()
     done = store.finished_ids() if resume else set()
@@ -133,7 +134,7 @@ def run_study(spec_path, out=None, resume=False, log=print, plugins=(), executor
             "started": started,
             "finished": _dt.datetime.now(_dt.timezone.utc).isoformat(),
             "timings": timings,
-            **provenance(),
+            **origin,
         }
     )
     runs = store.runs()
