@@ -162,6 +162,7 @@ class LinearServo:
             raise SpecError(f"servo: expected {len(self.path_axes)} or more rows with one name each, got {self.names}")
         object.__setattr__(self, "_zeros", np.zeros((l, n)))
         object.__setattr__(self, "_cache", [None, None, None, None])
+        object.__setattr__(self, "_table", {})
 
     @property
     def l(self):
@@ -177,8 +178,17 @@ class LinearServo:
         return out
 
     def _refresh(self, t):
-        r, rd, rdd = self.reference(t)
-        self._cache[:] = [t, r, -rd, -rdd]
+        row = self._table.get(t)
+        if row is None:
+            r, rd, rdd = self.reference(t)
+            row = (r, -rd, -rdd)
+        self._cache[:] = [t, *row]
+
+    def tabulate(self, times):
+        """Evaluate the reference on a time grid (s) at once, for :meth:`linear_terms`."""
+        r, rd, rdd = self.reference(np.asarray(times, dtype=float))
+        self._table.clear()
+        self._table.update((float(t), (r[k], -rd[k], -rdd[k])) for k, t in enumerate(times))
 
     def linear_terms(self, t):
         """``(G, r, c, bias)`` of ``phi_s = G q - r(t)``: G (l, n), the rest (l,)."""

@@ -108,7 +108,7 @@ class Controller:
 
 
 def _outside(u, lower, upper):
-    return bool(np.any(u > upper + BOUND_TOL) or np.any(u < lower - BOUND_TOL))
+    return u.size > 0 and ((u - upper).max() > BOUND_TOL or (lower - u).max() > BOUND_TOL)
 
 
 @dataclass(frozen=True, eq=False)
@@ -266,6 +266,8 @@ def simulate(
     n, l = model.n, model.l
     T = n_steps + 1
     t = np.arange(T) * h
+    if hasattr(servo, "tabulate"):
+        servo.tabulate(t[1:])  # the servo targets of every step, in one evaluation
     q = np.full((T, n), np.nan)
     y = np.full((T, n), np.nan)
     u_cmd = np.full((T, l), np.nan)
