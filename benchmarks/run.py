@@ -83,6 +83,7 @@ def bench_strategies(repeat):
     base = best(lambda: [ctc.solve(q0, y0, t, guess) for _ in range(n)], repeat) / n
     print(f"saturated step at t={t:.3f} s, u* = {full.u.round(4)} N m; unconstrained CTC step {1e6 * base:.1f} us")
     print(f"{'strategy':<34} {'reduce()':>10} {'whole step':>11} {'added':>9} {'seed run':>9}")
+    whole = {}
     for name, params in variants():
         strat = make_strategy(name, **params)
         strat(task)  # set up (solver instances, cvxpy compilation)
@@ -98,7 +99,11 @@ def bench_strategies(repeat):
         res = {}
         wall = best(lambda: res.update(r=simulate(**{**kw, "strategy": make_strategy(name, **params)})), 1)
         label = f"{name} {params}" if params else name
+        whole[(name, params.get("backend", params.get("form")))] = step_us
         print(f"{label:<34} {1e6 * red_us:8.1f}us {1e6 * step_us:9.1f}us {1e6 * (step_us - base):7.1f}us {wall:7.2f} s")
+    ref = whole[("wls", None)]  # the active-set WLS reaches the same reduction without a QP solver
+    extra = ", ".join(f"{b or 'osqp'} {1e6 * (whole[('qp', b)] - ref):+.1f} us" for b in (None, "clarabel", "cvxpy"))
+    print(f"QP backends on a saturated step, over the active-set wls (same reduction): {extra}")
 
 
 def bench_seed_cases(repeat):

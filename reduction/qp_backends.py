@@ -60,9 +60,7 @@ class OSQPBackend:
 
         k = q.size
         if self._k != k:
-            iu = np.triu_indices(k)
-            order = np.lexsort((iu[0], iu[1]))  # CSC order: by column, then row
-            self._rows, self._cols = rows, cols = iu[0][order], iu[1][order]
+            self._rows, self._cols = rows, cols = _upper_csc_pattern(k)
             pattern = sp.csc_matrix((np.ones(rows.size), (rows, cols)), shape=(k, k))
             self._prob = osqp.OSQP()
             self._prob.setup(
@@ -79,7 +77,8 @@ class OSQPBackend:
 class ClarabelBackend:
     """Clarabel through its direct API: ``[I; -I] x + s = [ub; -lb]``, ``s >= 0``.
 
-    Rows of infinite bounds are left out.
+    Rows of infinite bounds are left out.  The solver is set up once per size
+    and pattern of finite bounds, then its data are updated.
     """
 
     name = "clarabel"
@@ -91,18 +90,27 @@ class ClarabelBackend:
         s.verbose = False
         s.tol_gap_abs = s.tol_gap_rel = s.tol_feas = s.tol_ktratio = EPS
         self._settings = s
+        self._key, self._solver = None, None
 
     def __call__(self, P, q, lb, ub):
         import clarabel
         import scipy.sparse as sp
 
         k = q.size
-        I = np.eye(k)
         up, lo = np.isfinite(ub), np.isfinite(lb)
-        A = sp.csc_matrix(np.vstack([I[up], -I[lo]]))
+        rows, cols = _upper_csc_pattern(k)
         b = np.concatenate([ub[up], -lb[lo]])
-        cones = [clarabel.NonnegativeConeT(b.size)] if b.size else []
-        sol = clarabel.DefaultSolver(sp.csc_matrix(np.triu(P)), q, A, b, cones, self._settings).solve()
+        key = (k, up.tobytes(), lo.tobytes())
+        if self._key != key or not self._solver.is_data_update_allowed():
+            I = np.eye(k)
+            A = sp.csc_matrix(np.vstack([I[up], -I[lo]]))
+            P_pattern = sp.csc_matrix((P[rows, cols], (rows, cols)), shape=(k, k))
+            cones = [clarabel.NonnegativeConeT(b.size)] if b.size else []
+            self._solver = clarabel.DefaultSolver(P_pattern, q, A, b, cones, self._settings)
+            self._key = key
+        else:
+            self._solver.update(P=P[rows, cols], q=q, b=b)
+        sol = self._solver.solve()
         status = str(sol.status)
         return QPSolution(np.array(sol.x, dtype=float), status == "Solved", status)
 
@@ -147,6 +155,13 @@ class CvxpyBackend:
         x = self._x.value
         found = self._prob.status == cp.OPTIMAL and x is not None
         return QPSolution(np.asarray(x if x is not None else np.full(k, np.nan), dtype=float), found, self._prob.status)
+
+
+def _upper_csc_pattern(k):
+    """Row and column indices of a dense upper triangle (k, k) in CSC order."""
+    iu = np.triu_indices(k)
+    order = np.lexsort((iu[0], iu[1]))  # by column, then row
+    return iu[0][order], iu[1][order]
 
 
 BACKENDS = {cls.name: cls for cls in (OSQPBackend, ClarabelBackend, CvxpyBackend)}
