@@ -255,6 +255,11 @@ class CTCStep:
         """Column mask of ``[y, lam, u_free]`` in the full Jacobian."""
         return np.concatenate([np.ones(self.n + self.m, dtype=bool), free])
 
+    def servo_residual(self, q0, y0, t, step):
+        """The l servo rows ``R7`` (m/s^2) of eq. 7 at a step's solution."""
+        R, _ = self._residual(q0, y0, t, step.y, step.lam, step.u, jacobian=False)
+        return R[self.n + self.m :]
+
     # -- task linearization ------------------------------------------------------
 
     def servo_sensitivity(self, q0, y0, t, step):

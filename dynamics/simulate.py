@@ -102,8 +102,7 @@ class Controller:
         ``R7`` are the l rows of eq. 7 at the solution: zero when every row
         holds (classical CTC), what the reduction gave up otherwise.
         """
-        R, _ = self.step._residual(q0, y0, t, step.y, step.lam, step.u, jacobian=False)
-        r = R[self.step.n + self.step.m :]
+        r = self.step.servo_residual(q0, y0, t, step)
         return float(np.sum(self.weights * r * r))
 
 
