@@ -21,7 +21,7 @@ from .runner import execute, run_id
 from .spec import check_strategies, load_spec
 from .storage import ResultStore
 
-PACKAGES = ("numpy", "scipy", "pandas", "pyarrow", "matplotlib", "cvxpy", "osqp", "clarabel", "pydantic")
+PACKAGES = ("numpy", "scipy", "numba", "pandas", "pyarrow", "matplotlib", "cvxpy", "osqp", "clarabel", "pydantic", "dask")
 
 
 def provenance():
