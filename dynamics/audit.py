@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from .ctc import CTCStep
-from .plant import actuator_bounds
-from .simulate import Controller, simulate
+from .plant import Measurement, actuator_bounds
+from .simulate import Controller, outside_bounds, simulate
 
 
 def servo_costs_on_reference(strategies, reference, **run):
@@ -40,18 +40,18 @@ def servo_costs_on_reference(strategies, reference, **run):
     model, servo = run["model"], run["servo"]
     lower, upper = actuator_bounds(run.get("limits", np.inf), model.l)
     ctc = CTCStep(model, servo, run["P"], run["D"], h)
-    exact = getattr(run.get("measurement"), "kind", run.get("measurement")) == "exact"
+    kind = getattr(run.get("measurement"), "kind", run.get("measurement") or "backward_difference")
+    meas = Measurement(kind)
     controllers = {
         name: Controller(ctc, lower, upper, s, run.get("weights"), run.get("priority"))
         for name, s in strategies.items()
     }
     times, costs = [], {name: [] for name in strategies}
     for k in range(ref.t.size - 1):
-        q0 = ref.q[k]
-        y0 = ref.y[k] if (k == 0 or exact) else (ref.q[k] - ref.q[k - 1]) / h
+        q0, y0 = meas.read(ref.q[k], ref.y[k], h, first=k == 0)  # what the reference's controller read
         t = ref.t[k + 1]
         full = ctc.solve(q0, y0, t)
-        if not full.converged or not (np.any(full.u > upper) or np.any(full.u < lower)):
+        if not full.converged or not outside_bounds(full.u, lower, upper):
             continue
         times.append(t)
         for name, c in controllers.items():

@@ -40,7 +40,7 @@ class Plant:
         self.model, self.substeps = model, int(substeps)
         self._compiled = compiled and hasattr(model, "kernel_data")
         if self._compiled:
-            M, A, b, c, E, Q = model.kernel_data()
+            _, A, b, c, E, Q = model.kernel_data()
             self._data = (model._mass_inverse(), A, b, c, E, Q, PROJECTION_ITER)
 
     def step(self, q, y, u, dt):

@@ -76,13 +76,12 @@ class QuinticPath:
     def evaluate(self, t):
         t = np.asarray(t, dtype=float)
         T = self.t_end - self.t_start
-        tau = np.clip((t - self.t_start) / T, 0.0, 1.0)[..., None]
-        inside = ((t > self.t_start) & (t < self.t_end))[..., None]
+        tau = np.clip((t - self.t_start) / T, 0.0, 1.0)[..., None]  # s', s'' vanish at 0 and 1
         s = tau**3 * (10 - 15 * tau + 6 * tau**2)
         sd = 30 * tau**2 * (1 - tau) ** 2 / T
         sdd = 60 * tau * (1 - tau) * (1 - 2 * tau) / T**2
         d = np.asarray(self.end) - np.asarray(self.start)
-        return np.asarray(self.start) + d * s, d * sd * inside, d * sdd * inside
+        return np.asarray(self.start) + d * s, d * sd, d * sdd
 
 
 @dataclass(frozen=True)
@@ -241,7 +240,7 @@ def bar_orientation_row(n, a, b, angle):
     """Row (1, n): ``sin(angle) (xb - xa) - cos(angle) (yb - ya)``.
 
     Zero when the bar a -> b points along ``angle`` (rad); equal to
-    ``L sin(theta - angle)`` (m) for a bar of length L at angle theta.
+    ``L sin(angle - theta)`` (m) for a bar of length L at angle theta.
     """
     row = np.zeros((1, n))
     row[0, 2 * b], row[0, 2 * a] = np.sin(angle), -np.sin(angle)

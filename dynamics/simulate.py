@@ -66,7 +66,7 @@ class Controller:
         out = full
         held = np.zeros(ctc.l, dtype=bool)
         iterations, rounds = full.iterations, 0
-        if self.strategy is not None and _outside(full.u, self.lower, self.upper):
+        if self.strategy is not None and outside_bounds(full.u, self.lower, self.upper):
             B = ctc.servo_sensitivity(q0, y0, t, full)
             previous = None
             for rounds in range(1, ctc.l + 1):
@@ -90,7 +90,7 @@ class Controller:
                     msg = f"reduced step ({self.strategy.name}): {out.message}"
                     return ControlOutput(out.u, red.held, iterations, rounds, False, msg, "newton_failed")
                 held, previous = red.held, red
-                if not _outside(out.u[~held], self.lower[~held], self.upper[~held]):
+                if not outside_bounds(out.u[~held], self.lower[~held], self.upper[~held]):
                     break
         self.u_prev = np.clip(out.u, self.lower, self.upper)
         cost = self.servo_cost(q0, y0, t, out) if out is not full else 0.0
@@ -106,7 +106,8 @@ class Controller:
         return float(np.sum(self.weights * r * r))
 
 
-def _outside(u, lower, upper):
+def outside_bounds(u, lower, upper):
+    """Whether any torque of ``u`` leaves ``[lower, upper]`` by more than ``BOUND_TOL``."""
     return u.size > 0 and ((u - upper).max() > BOUND_TOL or (lower - u).max() > BOUND_TOL)
 
 
@@ -207,6 +208,7 @@ def simulate(
     weights=None,
     priority=None,
     noise=0.0,
+    quantization=0.0,
     seed=0,
     check_path=True,
 ):
@@ -241,8 +243,10 @@ def simulate(
     plant_substeps : int
         RK4 substeps per controller step.
     weights, priority : servo row weights (l,) and priority order
-    noise : float
-        Position measurement noise (m), with ``seed``.
+    noise, quantization : float
+        Position measurement noise (m, standard deviation) and quantization
+        step (m), with ``seed``; ignored when ``measurement`` is a
+        :class:`Measurement`.
     check_path : bool
         Refuse, before running, a path outside the workspace
         (:class:`~reduction.errors.WorkspaceError`).
@@ -260,7 +264,7 @@ def simulate(
     ctc = CTCStep(model, servo, P, D, h)
     controller = Controller(ctc, lower, upper, strategy, weights, priority)
     plant = Plant(plant_model or model, plant_substeps)
-    meas = measurement if isinstance(measurement, Measurement) else Measurement(measurement, noise, seed=seed)
+    meas = measurement if isinstance(measurement, Measurement) else Measurement(measurement, noise, quantization, seed)
 
     n, l = model.n, model.l
     T = n_steps + 1

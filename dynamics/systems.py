@@ -8,6 +8,7 @@ initial state.
 
 from __future__ import annotations
 
+import inspect
 from dataclasses import dataclass
 
 import numpy as np
@@ -15,7 +16,7 @@ import numpy as np
 from reduction.errors import SpecError, UnknownNameError
 
 from .builder import PlanarSystem, all_of, annulus_reach
-from .servo import LinearServo, bar_orientation_row, point_rows
+from .servo import LinearServo, PointTracking, bar_orientation_row, point_rows
 
 
 def _check(system, gravity, **positive):
@@ -120,7 +121,7 @@ def five_bar(base=0.2, L1=0.25, L2=0.35, m1=0.2, m2=0.2, gravity=0.0):
 
 
 def _end_point_servo(model, path):
-    return LinearServo(point_rows(model.n, model.point_names.index("end")), path, ("s1", "s2"))
+    return PointTracking(model.n, model.point_names.index("end"), path)
 
 
 def _three_link_servo(model, path):
@@ -135,14 +136,17 @@ def _elbow_x_servo(model, path):
 
 @dataclass(frozen=True)
 class SystemEntry:
-    """A named system: factory, defaults, task servo, rough configuration."""
+    """A named system: factory (its keyword defaults are the system's), task servo, rough configuration."""
 
     name: str
     factory: object
-    defaults: dict
     servo: object
     guess: tuple
     description: str
+
+    @property
+    def defaults(self):
+        return {k: p.default for k, p in inspect.signature(self.factory).parameters.items()}
 
     def build(self, **params):
         unknown = sorted(set(params) - set(self.defaults))
@@ -153,23 +157,21 @@ class SystemEntry:
 
 SYSTEMS = {
     "two_link": SystemEntry(
-        "two_link", two_link_arm, dict(m1=0.2, m2=0.2, L1=0.4, L2=0.4, gravity=0.0), _end_point_servo,
+        "two_link", two_link_arm, _end_point_servo,
         (0, 0, -0.34, -0.22, -0.19, -0.59),
         "the seed's two-link arm in natural coordinates (n=6, m=4, l=2); task: end point",
     ),
     "five_bar": SystemEntry(
-        "five_bar", five_bar, dict(base=0.2, L1=0.25, L2=0.35, m1=0.2, m2=0.2, gravity=0.0), _end_point_servo,
+        "five_bar", five_bar, _end_point_servo,
         (-0.1, 0, 0.1, 0, -0.3, 0.14, 0.2, 0.22, -0.09, 0.41),
         "five-bar parallel manipulator, closed chain (n=10, m=8, l=2); task: end point",
     ),
     "three_link": SystemEntry(
-        "three_link", three_link_arm,
-        dict(m1=0.2, m2=0.15, m3=0.1, L1=0.4, L2=0.3, L3=0.15, end_angle=-np.pi / 2, gravity=0.0),
-        _three_link_servo, (0, 0, -0.35, -0.2, -0.2, -0.45, -0.2, -0.6),
+        "three_link", three_link_arm, _three_link_servo, (0, 0, -0.35, -0.2, -0.2, -0.45, -0.2, -0.6),
         "three-link arm (n=8, m=5, l=3); task: end point and last bar's orientation",
     ),
     "passive_elbow": SystemEntry(
-        "passive_elbow", passive_elbow, dict(m1=0.2, m2=0.2, L1=0.4, L2=0.4, gravity=9.81), _elbow_x_servo,
+        "passive_elbow", passive_elbow, _elbow_x_servo,
         (0, 0, -0.1, -0.39, -0.1, -0.79),
         "two-link arm with a passive elbow in a vertical plane (n=6, m=4, l=1 < n-m=2); task: elbow x",
     ),

@@ -101,10 +101,11 @@ class ServoTask:
         r = self.B @ (u - self.u_star)
         return float(np.sum(self.weights * r * r))
 
-    def violating(self, u=None):
-        """Mask (l,) of free inputs whose torque ``u`` is outside its bounds."""
+    def violating(self, u=None, held=None):
+        """Mask (l,) of inputs not ``held`` (the task's by default) whose torque ``u`` is outside its bounds."""
         u = self.u_trial if u is None else u
-        return ~self.held & ((u > self.upper + BOUND_TOL) | (u < self.lower - BOUND_TOL))
+        held = self.held if held is None else held
+        return ~held & ((u > self.upper + BOUND_TOL) | (u < self.lower - BOUND_TOL))
 
 
 @dataclass(frozen=True, eq=False)

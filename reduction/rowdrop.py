@@ -30,13 +30,19 @@ class RowDrop(ReductionStrategy):
     parameters = {"mode": "best", "priority": []}
     choices = {"mode": ("best", "priority")}
 
+    def __init__(self, **params):
+        super().__init__(**params)
+        order = list(self.params["priority"])
+        if sorted(order) != list(range(len(order))):
+            raise SpecError(f"strategy_params.priority: expected a permutation of 0..{len(order) - 1}, got {order}")
+
     def reduce(self, task: ServoTask) -> Reduction:
         held, values = task.clamped()
         l_c = int((~held).sum())
         if self.params["mode"] == "priority":
             order = list(self.params["priority"]) or list(task.priority)
-            if sorted(order) != list(range(task.l)):
-                raise SpecError(f"row-drop.priority: expected a permutation of 0..{task.l - 1}, got {order}")
+            if len(order) != task.l:
+                raise SpecError(f"strategy_params.priority: expected {task.l} rows, got {order}")
             return Reduction.keep_rows(held, values, order[:l_c], task.l)
         return Reduction.keep_rows(held, values, self._best_rows(task, held, values, l_c), task.l)
 

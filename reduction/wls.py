@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import BOUND_TOL, Reduction, ReductionStrategy, ServoTask
+from .base import Reduction, ReductionStrategy, ServoTask
 
 #: Iteration limit of the active-set loop (each adds or releases one bound).
 MAX_ACTIVE_SET_ITER = 100
@@ -56,7 +56,7 @@ class WeightedLeastSquares(ReductionStrategy):
         held, values = task.clamped()
         for _ in range(task.l):
             u = task.predicted(held, values)
-            new = ~held & ((u > task.upper + BOUND_TOL) | (u < task.lower - BOUND_TOL))
+            new = task.violating(u, held)
             if not new.any():
                 break
             values = np.where(new, np.clip(u, task.lower, task.upper), values)

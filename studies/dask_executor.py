@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 from .executors import single_thread_env
 
 
@@ -28,7 +30,7 @@ class DaskExecutor:
             self.client = Client(scheduler)
         else:
             self._cluster = LocalCluster(
-                n_workers=workers or 2, threads_per_worker=1, processes=True,
+                n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
                 host="127.0.0.1", dashboard_address=None,
             )
             self.client = Client(self._cluster)

@@ -61,8 +61,8 @@ class LocalExecutor:
 
 def make_executor(kind="local", workers=None, scheduler=None):
     """An executor by name: ``local`` (``workers`` processes, 1 = serial) or ``dask``."""
+    workers = workers or os.cpu_count() or 1
     if kind == "local":
-        workers = workers or os.cpu_count() or 1
         return SerialExecutor() if workers == 1 else LocalExecutor(workers)
     if kind == "dask":
         from .dask_executor import DaskExecutor

@@ -544,11 +544,6 @@ def missing_notes(res):
 # ----------------------------------------------------------------------------- figures
 
 
-def _save(fig, path):
-    """Write a figure as a 256-colour PNG (a third of the size of matplotlib's RGBA output)."""
-    save_png(fig, path)
-
-
 def save_png(fig, path, dpi=DPI):
     """Save and close ``fig`` as a palette PNG without metadata (same bytes for the same figure)."""
     from PIL import Image
@@ -643,7 +638,7 @@ def metric_axis_figure(res, axis, path):
     fig.legend(handles=_variant_handles(res, ordered), loc="lower center", ncol=min(len(ordered), 5), fontsize=8.5, frameon=False)
     legend_rows = math.ceil(len(ordered) / 5)
     fig.tight_layout(rect=(0, (0.3 * legend_rows + 0.15) / (2.7 * nrow + 1.0), 1, 1))
-    _save(fig, path)
+    save_png(fig, path)
 
 
 AXIS_UNITS = {
@@ -730,7 +725,7 @@ def heatmap_figure(res, column, path):
         cb = fig.colorbar(image, cax=cax, label=label)
         if use_log:
             _g_formatter(cb.ax.yaxis)
-    _save(fig, path)
+    save_png(fig, path)
 
 
 def pareto_front(x, y):
@@ -818,7 +813,7 @@ def pareto_figure(res, path):
     fig.suptitle(title, fontsize=11)
     rows = math.ceil(len(handles) / 5)
     fig.tight_layout(rect=(0, (0.3 * rows + 0.1) / 5.4, 1, 1))
-    _save(fig, path)
+    save_png(fig, path)
     return per_variant
 
 

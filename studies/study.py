@@ -96,9 +96,9 @@ def run_study(spec_path, out=None, resume=False, log=print, plugins=(), executor
     store = ResultStore(out)
     started = _dt.datetime.now(_dt.timezone.utc).isoformat()
     done = store.finished_ids() if resume else set()
+    ids = [run_id(sc) for sc in scenarios]
     todo, seen = [], set(done)
-    for sc in scenarios:
-        rid = run_id(sc)
+    for sc, rid in zip(scenarios, ids):
         if rid in seen:
             log(f"skip {sc.label or rid} (stored)")
             continue
@@ -122,7 +122,7 @@ def run_study(spec_path, out=None, resume=False, log=print, plugins=(), executor
         executor.close()
     timings["runs"] = time.perf_counter() - clock
     clock = time.perf_counter()
-    store.consolidate(keep={run_id(sc) for sc in scenarios})
+    store.consolidate(keep=set(ids))
     timings["consolidate"] = time.perf_counter() - clock
     store.write_manifest(
         {

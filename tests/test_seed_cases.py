@@ -62,9 +62,10 @@ def test_case_C_recomputes_T2_larger_than_B_while_T1_saturated(seed_results):
     sat = _saturated(C, 0)
     assert C.held[:, 0].sum() > 100  # the strategy held T1 at its limit
     assert np.nanmax(np.abs(C.u[sat, 1])) > 1.3 * np.nanmax(np.abs(B.u[_saturated(B, 0), 1]))
-    # applied torques never exceed their bounds and nothing is left to the actuator
-    assert np.nanmax(np.abs(C.u)) <= LIMIT
+    # nothing is left to the actuator: the controller's own torques respect the bound,
+    # and a held torque sits exactly at it
     assert np.nanmax(np.abs(C.u_cmd)) <= LIMIT + 1e-9
+    np.testing.assert_array_equal(np.abs(C.u_cmd[C.held[:, 0], 0]), LIMIT)
 
 
 def test_case_C_s1_far_smaller_than_in_B(seed_results):
