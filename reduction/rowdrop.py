@@ -32,8 +32,8 @@ class RowDrop(ReductionStrategy):
 
     def __init__(self, **params):
         super().__init__(**params)
-        order = list(self.params["priority"])
-        if sorted(order) != list(range(len(order))):
+        order = self.params["priority"]
+        if not isinstance(order, (list, tuple)) or sorted(order) != list(range(len(order))):
             raise SpecError(f"strategy_params.priority: expected a permutation of 0..{len(order) - 1}, got {order}")
 
     def reduce(self, task: ServoTask) -> Reduction:

@@ -145,6 +145,6 @@ def test_rerun_of_a_changed_spec_drops_the_runs_it_no_longer_has(tmp_path):
 
 def test_bad_row_drop_priority_is_refused_at_validation(tmp_path, capsys):
     spec = sweep_spec(tmp_path)
-    spec.write_text(spec.read_text().replace('name = "seed"\n', 'name = "row-drop"\nparams = { mode = "priority", priority = [0, 0] }\n', 1))
+    spec.write_text(spec.read_text().replace('name = "seed"\n', 'name = "row-drop"\nparams = { mode = "priority", priority = [[0, 0]] }\n', 1))
     assert main(["validate", str(spec)]) == 2
     assert "strategy_params.priority" in capsys.readouterr().err
