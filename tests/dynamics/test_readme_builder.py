@@ -23,3 +23,12 @@ def test_readme_builder_example_runs(capsys):
     for name in ("A", "b", "c", "E", "gravity_force"):
         np.testing.assert_array_equal(getattr(model, name), getattr(seed, name))
     np.testing.assert_allclose(res.servo_error[0], [0.004, 0.012], atol=1e-12)
+
+
+def test_readme_model_example_runs_case_C(capsys):
+    code = re.search(r"<!-- model-example -->\s*```python\n(.*?)```", README.read_text(), re.S).group(1)
+    env = {}
+    exec(compile(code, "README.md", "exec"), env)
+    res = env["res"]
+    assert res.status == "ok" and capsys.readouterr().out.startswith("ok")
+    assert np.abs(res.u_cmd[:-1]).max() <= 0.04 + 1e-9 and res.held[:, 0].sum() > 100
