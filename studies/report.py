@@ -48,7 +48,7 @@ from matplotlib.lines import Line2D  # noqa: E402
 from .figures import time_histories  # noqa: E402
 from .metrics import TRANSIENT  # noqa: E402
 from .spec import Scenario  # noqa: E402
-from .storage import MANIFEST, RUNS, TIMESERIES  # noqa: E402
+from .storage import MANIFEST, RUNS, ResultStore, atomic_write_text  # noqa: E402
 
 FIGURES = "figures"
 REPORT_HTML = "report.html"
@@ -196,10 +196,7 @@ class StudyResults:
 
     def timeseries(self, run_ids):
         """Tidy time-series rows of ``run_ids`` (empty if none are stored)."""
-        path = self.root / TIMESERIES
-        if not path.exists():
-            return pd.DataFrame(columns=["run_id", "t", "signal", "value"])
-        return pd.read_parquet(path, filters=[("run_id", "in", list(run_ids))])
+        return ResultStore(self.root).timeseries(run_ids)
 
 
 def _clean(v):
@@ -1450,12 +1447,6 @@ def build_report(root):
     rep = assemble(root)
     md = root / REPORT_MD
     page = root / REPORT_HTML
-    _atomic_text(md, render_markdown(rep))
-    _atomic_text(page, render_html(rep))
+    atomic_write_text(md, render_markdown(rep))
+    atomic_write_text(page, render_html(rep))
     return {"html": page, "md": md, "figures": [root / FIGURES / f.file for f in rep.figures]}
-
-
-def _atomic_text(path, text):
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text, encoding="utf-8")
-    tmp.replace(path)

@@ -22,6 +22,13 @@ TIMESERIES = "timeseries.parquet"
 MANIFEST = "manifest.json"
 
 
+def atomic_write_text(path, text):
+    """Write ``text`` (UTF-8) to ``path`` by an atomic rename."""
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text, encoding="utf-8")
+    os.replace(tmp, path)
+
+
 def _atomic_parquet(table, path, compression="zstd"):
     """Write a pyarrow Table or DataFrame to ``path`` by an atomic rename."""
     if isinstance(table, pd.DataFrame):
@@ -104,10 +111,12 @@ class ResultStore:
         return pd.read_parquet(self.root / RUNS)
 
     def timeseries(self, run_ids=None):
+        """Tidy rows of ``run_ids`` (all if None; empty if no time series is stored)."""
+        path = self.root / TIMESERIES
+        if not path.exists():
+            return pd.DataFrame(columns=["run_id", "t", "signal", "value"])
         filters = [("run_id", "in", list(run_ids))] if run_ids is not None else None
-        return pd.read_parquet(self.root / TIMESERIES, filters=filters)
+        return pd.read_parquet(path, filters=filters)
 
     def write_manifest(self, manifest):
-        tmp = self.root / (MANIFEST + ".tmp")
-        tmp.write_text(json.dumps(manifest, indent=2, default=str))
-        os.replace(tmp, self.root / MANIFEST)
+        atomic_write_text(self.root / MANIFEST, json.dumps(manifest, indent=2, default=str))
