@@ -19,7 +19,8 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
-from dynamics import CTCStep, Plant, simulate  # noqa: E402
+from dynamics import CTCStep, Plant  # noqa: E402
+from reduction import simulate
 from studies.runner import build  # noqa: E402
 from studies.spec import load_spec  # noqa: E402
 
@@ -62,7 +63,8 @@ def bench_kernels(repeat):
 
 def bench_strategies(repeat):
     """Cost of each strategy variant on a saturated seed step, and per seed run."""
-    from dynamics import Controller, actuator_bounds
+    from dynamics import actuator_bounds
+    from reduction import Controller
     from reduction import ServoTask
     from reduction.registry import make_strategy, variants
 

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from reduction.errors import SpecError
+from .errors import ParameterError
 
 from .model import NaturalCoordinateModel, bar_mass, bar_torque_tensor, fixed_coordinate_constraint, length_constraint
 
@@ -40,7 +40,7 @@ class PlanarSystem:
 
     def __init__(self, name, gravity=0.0):
         if not np.isfinite(gravity):
-            raise SpecError(f"{name}.gravity: expected a finite number, got {gravity!r}")
+            raise ParameterError("gravity", f"expected a finite number (m/s^2) for {name}, got {gravity!r}")
         self.name, self.gravity = name, float(gravity)
         self.points, self.fixed, self.point_masses = [], {}, {}
         self.bars, self.torques = [], []
@@ -48,7 +48,7 @@ class PlanarSystem:
     def point(self, name, fixed=None, mass=0.0):
         """Add a point; ``fixed=(x, y)`` (m) pins it to the ground; ``mass`` (kg)."""
         if name in self.points:
-            raise SpecError(f"{self.name}: point {name!r} defined twice")
+            raise ParameterError("point", f"{name!r} defined twice in {self.name}")
         self.points.append(name)
         k = len(self.points) - 1
         if fixed is not None:
@@ -67,7 +67,7 @@ class PlanarSystem:
     def torque(self, name, bar, reaction=None):
         """Actuate the joint of ``bar``: torque on it, reaction on bar ``reaction`` (None: ground)."""
         if reaction is not None and not set(self.bars[bar][:2]) & set(self.bars[reaction][:2]):
-            raise SpecError(f"{self.name}.{name}: bars {bar} and {reaction} share no joint")
+            raise ParameterError("torque", f"{name!r} of {self.name}: bars {bar} and {reaction} share no joint")
         self.torques.append((name, bar, reaction))
 
     def build(self, reach=None, parameters=None):
@@ -99,7 +99,7 @@ class PlanarSystem:
                 Ej = Ej - bar_torque_tensor(n, ra, rb, rlength)
             E.append(Ej)
         if not E:
-            raise SpecError(f"{self.name}: no actuator; add one with torque()")
+            raise ParameterError("torque", f"{self.name} has no actuator; add one with torque()")
         return NaturalCoordinateModel(
             mass=M,
             A=np.array([c[0] for c in cons]),
@@ -117,7 +117,7 @@ class PlanarSystem:
 
 def _positive(field, value):
     if not (np.isfinite(value) and value > 0):
-        raise SpecError(f"{field}: expected a positive number, got {value!r}")
+        raise ParameterError(field, f"expected a positive number, got {value!r}")
     return float(value)
 
 

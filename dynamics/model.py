@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from reduction.errors import SpecError
+from .errors import ParameterError
 
 from . import _kernels
 from ._linalg import solve
@@ -45,7 +45,7 @@ class ConstrainedModel:
     7. ``input_matrix(q)`` -> ``H`` (n, l) and
        ``input_matrix_jacobian(q, u)`` -> ``d(H u)/dq`` (n, n);
     8. ``check_reachable(points, times)`` raising
-       :class:`~reduction.errors.WorkspaceError` for a path point the
+       :class:`~dynamics.errors.WorkspaceError` for a path point the
        tracked point cannot reach.
     """
 
@@ -134,7 +134,7 @@ class NaturalCoordinateModel(ConstrainedModel):
     def __post_init__(self):
         n = self.mass.shape[0]
         if self.A.shape[1:] != (n, n) or self.E.shape[1:] != (n, n):
-            raise SpecError(f"{self.name}: tensor shapes disagree with n={n}")
+            raise ParameterError("tensors", f"{self.name}: tensor shapes disagree with n={n}")
         m, l = self.A.shape[0], self.E.shape[0]
         # flat views for cheap products: A q -> (m n, n) @ q ; lam . A -> lam @ (m, n n)
         object.__setattr__(self, "_A_rows", self.A.reshape(m * n, n))
@@ -206,7 +206,7 @@ class NaturalCoordinateModel(ConstrainedModel):
         times : ndarray, shape (T,)
             Times (s) of those positions.
         """
-        from reduction.errors import WorkspaceError
+        from .errors import WorkspaceError
 
         if self.reach is None:
             return

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from reduction.errors import SpecError
+from .errors import ParameterError
 
 from . import _kernels
 from ._linalg import solve
@@ -36,7 +36,7 @@ class Plant:
 
     def __init__(self, model, substeps=1, compiled=True):
         if int(substeps) < 1:
-            raise SpecError(f"plant.substeps: expected an integer >= 1, got {substeps!r}")
+            raise ParameterError("substeps", f"expected an integer >= 1, got {substeps!r}")
         self.model, self.substeps = model, int(substeps)
         self._compiled = compiled and hasattr(model, "kernel_data")
         if self._compiled:
@@ -114,9 +114,9 @@ class Measurement:
 
     def __init__(self, kind="backward_difference", noise=0.0, quantization=0.0, seed=0):
         if kind not in self.KINDS:
-            raise SpecError(f"measurement.kind: expected one of {list(self.KINDS)}, got {kind!r}")
+            raise ParameterError("kind", f"expected one of {list(self.KINDS)}, got {kind!r}")
         if not (noise >= 0 and quantization >= 0):
-            raise SpecError("measurement.noise and measurement.quantization: expected numbers >= 0")
+            raise ParameterError("noise", f"noise and quantization: expected numbers >= 0 (m), got {noise!r}, {quantization!r}")
         self.kind, self.noise, self.quantization = kind, float(noise), float(quantization)
         self.rng = np.random.default_rng(seed)
         self._q_last = None
@@ -150,5 +150,5 @@ def actuator_bounds(limits, l):
         upper = np.broadcast_to(np.asarray(limits, dtype=float), (l,)).copy()
         lower = -upper
     if lower.shape != (l,) or upper.shape != (l,) or np.any(np.isnan(upper)) or np.any(upper <= lower):
-        raise SpecError(f"limits: expected {l} positive limits (N m) or inf, got {limits!r}")
+        raise ParameterError("limits", f"expected {l} positive limits (N m) or inf, got {limits!r}")
     return lower, upper

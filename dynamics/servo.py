@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from reduction.errors import SpecError
+from .errors import ParameterError
 
 
 @dataclass(frozen=True)
@@ -37,7 +37,7 @@ class ArctanPath:
     y: float = -0.6
 
     def __post_init__(self):
-        _require_positive("trajectory.speed", self.speed)
+        _require_positive("speed", self.speed)
 
     def evaluate(self, t):
         """Return ``r_d, r_d', r_d''`` each of shape (2,) or (T, 2) at ``t`` (s), scalar or (T,)."""
@@ -66,12 +66,10 @@ class QuinticPath:
     t_end: float = 4.0
 
     def __post_init__(self):
-        _require_pair("trajectory.start", self.start)
-        _require_pair("trajectory.end", self.end)
+        _require_pair("start", self.start)
+        _require_pair("end", self.end)
         if not self.t_end > self.t_start:
-            raise SpecError(
-                f"trajectory.t_end: expected a time after t_start={self.t_start}, got {self.t_end}"
-            )
+            raise ParameterError("t_end", f"expected a time after t_start={self.t_start} s, got {self.t_end}")
 
     def evaluate(self, t):
         t = np.asarray(t, dtype=float)
@@ -99,8 +97,8 @@ class SinusoidPath:
 
     def __post_init__(self):
         for name in ("center", "amplitude", "phase"):
-            _require_pair(f"trajectory.{name}", getattr(self, name))
-        _require_positive("trajectory.frequency", self.frequency)
+            _require_pair(name, getattr(self, name))
+        _require_positive("frequency", self.frequency)
 
     def evaluate(self, t):
         t = np.asarray(t, dtype=float)[..., None]
@@ -120,11 +118,11 @@ PATHS = {"arctan": ArctanPath, "quintic": QuinticPath, "sinusoid": SinusoidPath}
 def make_path(kind, **params):
     """Build a reference path by name (``arctan``, ``quintic``, ``sinusoid``)."""
     if kind not in PATHS:
-        raise SpecError(f"trajectory.kind: expected one of {sorted(PATHS)}, got {kind!r}")
+        raise ParameterError("kind", f"expected one of {sorted(PATHS)}, got {kind!r}")
     try:
         return PATHS[kind](**params)
     except TypeError as exc:
-        raise SpecError(f"trajectory ({kind}): {exc}") from None
+        raise ParameterError(kind, str(exc)) from None
 
 
 @dataclass(frozen=True, eq=False)
@@ -158,7 +156,7 @@ class LinearServo:
     def __post_init__(self):
         l, n = self.G.shape
         if l < len(self.path_axes) or len(self.names) != l:
-            raise SpecError(f"servo: expected {len(self.path_axes)} or more rows with one name each, got {self.names}")
+            raise ParameterError("names", f"expected {len(self.path_axes)} or more servo rows with one name each, got {self.names}")
         object.__setattr__(self, "_zeros", np.zeros((l, n)))
         object.__setattr__(self, "_cache", [None, None, None, None])
         object.__setattr__(self, "_table", {})
@@ -264,10 +262,10 @@ def PointTracking(n, point, path):
 
 def _require_positive(field, value):
     if not (np.isfinite(value) and value > 0):
-        raise SpecError(f"{field}: expected a positive number, got {value!r}")
+        raise ParameterError(field, f"expected a positive number, got {value!r}")
 
 
 def _require_pair(field, value):
     arr = np.asarray(value, dtype=float)
     if arr.shape != (2,) or not np.all(np.isfinite(arr)):
-        raise SpecError(f"{field}: expected two finite numbers [x, y] in m, got {value!r}")
+        raise ParameterError(field, f"expected two finite numbers [x, y] in m, got {value!r}")

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from reduction.errors import SpecError, UnknownNameError
+from .errors import ParameterError, UnknownNameError
 
 from .builder import PlanarSystem, all_of, annulus_reach
 from .servo import LinearServo, PointTracking, bar_orientation_row, point_rows
@@ -23,9 +23,9 @@ def _check(system, gravity, **positive):
     """Name the bad parameter (``two_link.m1``) before the builder sees it."""
     for name, value in positive.items():
         if not (np.isfinite(value) and value > 0):
-            raise SpecError(f"{system}.{name}: expected a positive number, got {value!r}")
+            raise ParameterError(name, f"expected a positive number for {system}, got {value!r}")
     if not np.isfinite(gravity):
-        raise SpecError(f"{system}.gravity: expected a finite number, got {gravity!r}")
+        raise ParameterError("gravity", f"expected a finite number (m/s^2) for {system}, got {gravity!r}")
 
 
 def two_link_arm(m1=0.2, m2=0.2, L1=0.4, L2=0.4, gravity=0.0):
@@ -151,7 +151,9 @@ class SystemEntry:
     def build(self, **params):
         unknown = sorted(set(params) - set(self.defaults))
         if unknown:
-            raise SpecError(f"system_params: {self.name} has no parameter(s) {unknown}; expected some of {sorted(self.defaults)}")
+            raise ParameterError(
+                unknown[0], f"{self.name} has no parameter(s) {unknown}; expected some of {sorted(self.defaults)}"
+            )
         return self.factory(**{**self.defaults, **params})
 
 
@@ -206,11 +208,11 @@ def assemble(model, servo, guess, offset, t=0.0, tol=1e-13, max_iter=50):
     q = np.asarray(guess, dtype=float).copy()
     offset = np.asarray(offset, dtype=float)
     if offset.shape != (servo.l,):
-        raise SpecError(f"initial_state.offset: expected {servo.l} numbers (m), got {offset.size}")
+        raise ParameterError("offset", f"expected {servo.l} numbers (m), got {offset.size}")
     for _ in range(max_iter):
         F = np.concatenate([model.constraints(q), servo.value(q, t) - offset])
         if np.max(np.abs(F)) < tol:
             return q
         J = np.vstack([model.constraint_jacobian(q), servo.jacobian(q, t)])
         q = q - np.linalg.lstsq(J, F, rcond=None)[0]
-    raise SpecError(f"initial_state: could not assemble {model.name} at the path start with offset {offset.tolist()}")
+    raise ParameterError("offset", f"could not assemble {model.name} at the path start with offset {offset.tolist()} m")

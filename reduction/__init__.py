@@ -1,11 +1,33 @@
-"""Reduction strategies: how the servo constraints phi_s (l rows) become
-phi_sc = S phi_s (l_c rows) when torques saturate."""
+"""Reduction strategies and the closed loop that applies them.
+
+Strategies (:mod:`reduction.base` and the built-ins) are pure algebra on a
+:class:`ServoTask`: how the servo constraints phi_s (l rows) become
+phi_sc = S phi_s (l_c rows) when torques saturate.  The closed loop
+(:class:`Controller`, :func:`simulate`, :class:`SimulationResult`) applies a
+strategy to the CTC step of :mod:`dynamics`.
+"""
+
+from dynamics.errors import ParameterError, ServoreduceError, SpecError, StrategyError, UnknownNameError, WorkspaceError
 
 from .base import Reduction, ReductionStrategy, ServoTask
-from .errors import ServoreduceError, SpecError, StrategyError, UnknownNameError, WorkspaceError
+from .controller import Controller
+from .result import SimulationResult
 from .seed import IgnoreLimits, SeedClampPriority
+from .simulate import simulate
 
 __all__ = [
-    "IgnoreLimits", "Reduction", "ReductionStrategy", "SeedClampPriority", "ServoTask",
-    "ServoreduceError", "SpecError", "StrategyError", "UnknownNameError", "WorkspaceError",
+    "Controller",
+    "IgnoreLimits",
+    "ParameterError",
+    "Reduction",
+    "ReductionStrategy",
+    "SeedClampPriority",
+    "ServoTask",
+    "ServoreduceError",
+    "SimulationResult",
+    "SpecError",
+    "StrategyError",
+    "UnknownNameError",
+    "WorkspaceError",
+    "simulate",
 ]

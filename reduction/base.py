@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import SpecError, StrategyError
+from dynamics.errors import ParameterError, StrategyError
 
 #: Slack (N m) below which a torque counts as within its bound.
 BOUND_TOL = 1e-9
@@ -181,13 +181,13 @@ class ReductionStrategy:
     def __init__(self, **params):
         unknown = sorted(set(params) - set(self.parameters))
         if unknown:
-            raise SpecError(
-                f"strategy_params: strategy {self.name!r} has no parameter(s) {unknown}; "
-                f"expected some of {sorted(self.parameters)}"
+            raise ParameterError(
+                unknown[0],
+                f"strategy {self.name!r} has no parameter(s) {unknown}; expected some of {sorted(self.parameters)}",
             )
         for key, allowed in self.choices.items():
             if key in params and params[key] not in allowed:
-                raise SpecError(f"strategy_params.{key}: expected one of {list(allowed)}, got {params[key]!r}")
+                raise ParameterError(key, f"expected one of {list(allowed)}, got {params[key]!r}")
         self.params = {**self.parameters, **params}
 
     def reduce(self, task: ServoTask) -> Reduction:  # pragma: no cover - abstract

@@ -1,30 +1,12 @@
-"""The project's exception hierarchy.
+"""Re-export of :mod:`dynamics.errors`, where the exception hierarchy lives (kept for plugins)."""
 
-One root type, :class:`ServoreduceError`; each subclass also inherits the
-matching builtin so that callers may catch either.  Exceptions are for bad
-arguments and bad input; numerical failures during a run become a recorded
-status instead (see :class:`dynamics.SimulationResult`).
-"""
+from dynamics.errors import (
+    ParameterError,
+    ServoreduceError,
+    SpecError,
+    StrategyError,
+    UnknownNameError,
+    WorkspaceError,
+)
 
-
-class ServoreduceError(Exception):
-    """Root of every exception raised by servoreduce."""
-
-
-class SpecError(ServoreduceError, ValueError):
-    """A study spec or argument is malformed; the message names the field."""
-
-
-class WorkspaceError(ServoreduceError, ValueError):
-    """A reference path leaves the reachable workspace of the system."""
-
-
-class StrategyError(ServoreduceError, RuntimeError):
-    """A reduction strategy raised or returned an invalid reduction."""
-
-
-class UnknownNameError(ServoreduceError, KeyError):
-    """A registry lookup failed; the message lists the available names."""
-
-    def __str__(self):  # KeyError quotes its argument; keep the text readable
-        return str(self.args[0]) if self.args else ""
+__all__ = ["ParameterError", "ServoreduceError", "SpecError", "StrategyError", "UnknownNameError", "WorkspaceError"]

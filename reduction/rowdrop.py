@@ -7,7 +7,7 @@ from itertools import combinations
 import numpy as np
 
 from .base import Reduction, ReductionStrategy, ServoTask
-from .errors import SpecError
+from dynamics.errors import ParameterError
 
 
 class RowDrop(ReductionStrategy):
@@ -34,7 +34,7 @@ class RowDrop(ReductionStrategy):
         super().__init__(**params)
         order = self.params["priority"]
         if not isinstance(order, (list, tuple)) or sorted(order) != list(range(len(order))):
-            raise SpecError(f"strategy_params.priority: expected a permutation of 0..{len(order) - 1}, got {order}")
+            raise ParameterError("priority", f"expected a permutation of 0..{len(order) - 1}, got {order}")
 
     def reduce(self, task: ServoTask) -> Reduction:
         held, values = task.clamped()
@@ -42,7 +42,7 @@ class RowDrop(ReductionStrategy):
         if self.params["mode"] == "priority":
             order = list(self.params["priority"]) or list(task.priority)
             if len(order) != task.l:
-                raise SpecError(f"strategy_params.priority: expected {task.l} rows, got {order}")
+                raise ParameterError("priority", f"expected {task.l} rows, got {order}")
             return Reduction.keep_rows(held, values, order[:l_c], task.l)
         return Reduction.keep_rows(held, values, self._best_rows(task, held, values, l_c), task.l)
 

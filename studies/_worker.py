@@ -6,7 +6,8 @@ numba's kernels are loaded once in the server instead of in every worker.
 
 import numpy as np
 
-from dynamics import ArctanPath, PointTracking, simulate, two_link_arm
+from dynamics import ArctanPath, PointTracking, two_link_arm
+from reduction import simulate
 from studies import runner  # noqa: F401
 
 _arm = two_link_arm()

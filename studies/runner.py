@@ -10,12 +10,14 @@ import traceback
 import numpy as np
 import pandas as pd
 
-from dynamics import Measurement, make_path, simulate
+from dynamics import Measurement, make_path
+from reduction import simulate
 from dynamics.systems import assemble, get_system
-from reduction.errors import ServoreduceError, SpecError
+from dynamics.errors import ServoreduceError, SpecError
 from reduction.registry import get_strategy, load_plugin, strategy_identity
 
 from .metrics import run_metrics
+from .spec import spec_field
 
 
 def scenario_params(scenario):
@@ -39,7 +41,7 @@ def run_id(scenario):
 
 
 def build(scenario):
-    """Objects for :func:`dynamics.simulate` from a scenario.
+    """Objects for :func:`reduction.simulate` from a scenario.
 
     Returns
     -------
@@ -47,20 +49,28 @@ def build(scenario):
         Keyword arguments of ``simulate`` (model and servo included).
     """
     system = get_system(scenario.system)
-    model = system.build(**scenario.system_params)
-    plant_model = system.build(**{**scenario.system_params, **scenario.plant.mismatch}) if scenario.plant.mismatch else None
+    with spec_field("system_params"):
+        model = system.build(**scenario.system_params)
+    with spec_field("plant.mismatch"):
+        plant_model = system.build(**{**scenario.system_params, **scenario.plant.mismatch}) if scenario.plant.mismatch else None
     traj = dict(scenario.trajectory)
-    servo = system.servo(model, make_path(traj.pop("kind"), **traj))
+    with spec_field("trajectory"):
+        servo = system.servo(model, make_path(traj.pop("kind"), **traj))
     init = scenario.initial_state
     if init.q is not None:
         q0 = np.asarray(init.q, dtype=float)
     else:
-        q0 = assemble(model, servo, system.guess, init.offset)
+        with spec_field("initial_state"):
+            q0 = assemble(model, servo, system.guess, init.offset)
     y0 = None if init.y is None else np.asarray(init.y, dtype=float)
     for name, arr in (("q", q0), ("y", y0)):
         if arr is not None and arr.shape != (model.n,):
             raise SpecError(f"initial_state.{name}: expected {model.n} numbers for {model.name}, got {arr.size}")
     m = scenario.measurement
+    with spec_field("measurement"):
+        measurement = Measurement(m.kind, m.noise, m.quantization, m.seed)
+    with spec_field("strategy_params"):
+        strategy = get_strategy(scenario.strategy)(**scenario.strategy_params)
     return dict(
         model=model,
         servo=servo,
@@ -71,8 +81,8 @@ def build(scenario):
         P=scenario.gains.P,
         D=scenario.gains.D,
         limits=scenario.limits,
-        strategy=get_strategy(scenario.strategy)(**scenario.strategy_params),
-        measurement=Measurement(m.kind, m.noise, m.quantization, m.seed),
+        strategy=strategy,
+        measurement=measurement,
         plant_model=plant_model,
         plant_substeps=scenario.plant.substeps,
         weights=scenario.weights,

@@ -10,13 +10,14 @@ from __future__ import annotations
 import copy
 import itertools
 import tomllib
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from reduction.errors import SpecError
+from dynamics.errors import ParameterError, SpecError
 
 
 class _Frozen(BaseModel):
@@ -180,6 +181,19 @@ def load_spec(path):
     return parse_spec(data)
 
 
+@contextmanager
+def spec_field(prefix):
+    """Re-raise a :class:`ParameterError` of the layers below as a :class:`SpecError` on ``prefix``.
+
+    ``Measurement(kind="x")`` raises ``ParameterError("kind", ...)``; inside
+    ``spec_field("measurement")`` it becomes ``SpecError("measurement.kind: ...")``.
+    """
+    try:
+        yield
+    except ParameterError as exc:
+        raise SpecError(f"{prefix}.{exc.quantity}: {exc.detail}") from None
+
+
 def check_strategies(scenarios, plugins=()):
     """Load ``plugins`` and check every run's strategy name and parameters.
 
@@ -197,7 +211,8 @@ def check_strategies(scenarios, plugins=()):
             continue
         seen.add(key)
         try:
-            get_strategy(sc.strategy)(**sc.strategy_params)
+            with spec_field("strategy_params"):
+                get_strategy(sc.strategy)(**sc.strategy_params)
         except SpecError as exc:
             raise SpecError(f"run {k} ({sc.label or sc.strategy}): {exc}") from None
         except KeyError as exc:

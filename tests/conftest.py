@@ -17,7 +17,7 @@ def seed_scenarios():
 @pytest.fixture(scope="session")
 def seed_results(seed_scenarios):
     """Closed-loop results of the seed cases A, B, C (about 1 s each)."""
-    from dynamics import simulate
+    from reduction import simulate
 
     return {label: simulate(**build(sc)) for label, sc in seed_scenarios.items()}
 

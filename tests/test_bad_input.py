@@ -3,9 +3,10 @@
 import numpy as np
 import pytest
 
-from dynamics import ArctanPath, PointTracking, QuinticPath, SinusoidPath, simulate, two_link_arm
+from dynamics import ArctanPath, PointTracking, QuinticPath, SinusoidPath, two_link_arm
+from reduction import simulate
 from reduction import ReductionStrategy, WorkspaceError
-from reduction.errors import SpecError
+from dynamics.errors import ParameterError
 
 Q0 = np.array([0, 0, -0.33623458, -0.21667097, -0.18752428, -0.588])
 RUN = dict(h=0.002, P=25.0, D=10.0)
@@ -69,17 +70,18 @@ def test_raising_strategy_ends_run_with_status_naming_it():
 @pytest.mark.parametrize(
     "kwargs, field",
     [
-        (dict(m1=-1.0), "two_link.m1"),
-        (dict(L2=0.0), "two_link.L2"),
-        (dict(gravity=np.inf), "two_link.gravity"),
+        (dict(m1=-1.0), "m1"),
+        (dict(L2=0.0), "L2"),
+        (dict(gravity=np.inf), "gravity"),
     ],
 )
-def test_bad_model_parameters_name_the_field(kwargs, field):
-    with pytest.raises(SpecError, match=field):
+def test_bad_model_parameters_name_the_quantity(kwargs, field):
+    with pytest.raises(ParameterError, match=f"^{field}: .*two_link") as info:
         two_link_arm(**kwargs)
+    assert info.value.quantity == field
 
 
 def test_bad_limits_are_refused():
     servo = PointTracking(6, 2, ArctanPath())
-    with pytest.raises(SpecError, match="limits"):
+    with pytest.raises(ParameterError, match="^limits: "):
         simulate(two_link_arm(), servo, Q0, duration=0.1, limits=[0.04, -1.0], **RUN)

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 import dynamics
+import reduction
 
 #: The bundled seed study (read by path: the ``studies`` name can resolve to
 #: the ``tests/studies`` folder when the repository root is not on sys.path).
@@ -38,7 +39,7 @@ class SeedScenario:
 
     def run(self, **kwargs):
         """Closed loop of case A (no limits, no strategy), 10 s."""
-        return dynamics.simulate(
+        return reduction.simulate(
             self.model, self.servo, self.q0, self.y0,
             h=self.h, duration=self.duration, P=self.P, D=self.D, **kwargs,
         )

@@ -4,8 +4,9 @@ import numpy as np
 import pytest
 
 import dynamics
+import reduction
 from dynamics import Measurement
-from reduction.errors import SpecError
+from dynamics.errors import ParameterError
 
 H = 0.002
 
@@ -56,9 +57,10 @@ def test_exact_velocity():
 
 
 @pytest.mark.parametrize("kind", ["forward_difference", "", "Exact"])
-def test_unknown_kind_raises_spec_error_naming_the_field(kind):
-    with pytest.raises(SpecError, match=r"measurement\.kind") as info:
+def test_unknown_kind_raises_parameter_error_naming_the_quantity(kind):
+    with pytest.raises(ParameterError, match=r"^kind: ") as info:
         Measurement(kind)
+    assert info.value.quantity == "kind"
     assert "backward_difference" in str(info.value) and "exact" in str(info.value)
 
 
@@ -79,7 +81,7 @@ class RecordingMeasurement(Measurement):
 def test_closed_loop_reads_the_plant_through_the_measurement(seed, kind):
     """In ``simulate`` the controller sees ``(q_{i-1} - q_{i-2}) / h`` (or the exact velocity)."""
     measurement = RecordingMeasurement(kind)
-    result = dynamics.simulate(
+    result = reduction.simulate(
         seed.model, seed.servo, seed.q0, seed.y0, h=seed.h, duration=0.05, P=seed.P, D=seed.D,
         measurement=measurement,
     )

@@ -11,7 +11,8 @@ constraints at acceleration level.  Those fix the accelerations uniquely.
 import numpy as np
 import pytest
 
-from dynamics import CTCStep, make_path, passive_elbow, project, simulate, two_link_arm
+from dynamics import CTCStep, make_path, passive_elbow, project, two_link_arm
+from reduction import simulate
 from dynamics.model import ConstrainedModel
 from dynamics.systems import SYSTEMS, assemble
 
@@ -179,7 +180,7 @@ def test_passive_elbow_shows_internal_dynamics():
     ],
 )
 def test_unreachable_path_is_refused_with_time_and_point(name, path, where):
-    from reduction.errors import WorkspaceError
+    from dynamics.errors import WorkspaceError
 
     entry = SYSTEMS[name]
     model = entry.build()

@@ -6,7 +6,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dynamics import CTCStep, simulate
+from dynamics import CTCStep
+from reduction import simulate
 from reduction import ServoTask
 from reduction.registry import load_plugin
 from studies.runner import build

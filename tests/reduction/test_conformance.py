@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from dynamics import simulate
+from reduction import simulate
 from reduction.registry import get_strategy, make_strategy, variants
 
 from strategy_cases import install_readme_plugin, make_task, seed_run

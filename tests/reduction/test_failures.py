@@ -4,7 +4,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from dynamics import simulate
+from reduction import simulate
 from reduction import Reduction, ReductionStrategy
 from reduction.qp import BoxQP
 from reduction.qp_backends import QPSolution

@@ -7,7 +7,7 @@ is recorded per step on the same measured states (``dynamics.audit``).
 import numpy as np
 import pytest
 
-from dynamics.audit import servo_costs_on_reference
+from reduction.audit import servo_costs_on_reference
 from reduction.registry import make_strategy
 from strategy_cases import seed_run
 

@@ -188,7 +188,7 @@ def test_report_command_rebuilds_from_stored_files_without_running(tmp_path, mon
 
     monkeypatch.setattr("studies.runner.execute", forbidden)
     monkeypatch.setattr("studies.runner.simulate", forbidden)
-    monkeypatch.setattr("dynamics.simulate", forbidden)
+    monkeypatch.setattr("reduction.simulate", forbidden)
     assert main(["report", str(tmp_path)]) == 0
     assert "report.html" in capsys.readouterr().out
     md = (tmp_path / "report.md").read_text()

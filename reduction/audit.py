@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from .ctc import CTCStep
-from .plant import Measurement, actuator_bounds
-from .simulate import Controller, outside_bounds, simulate
+from dynamics import CTCStep, Measurement, actuator_bounds
+
+from .controller import Controller, outside_bounds
+from .simulate import simulate
 
 
 def servo_costs_on_reference(strategies, reference, **run):
@@ -23,7 +24,7 @@ def servo_costs_on_reference(strategies, reference, **run):
     reference : ReductionStrategy
         Strategy of the reference run.
     **run
-        Keyword arguments of :func:`dynamics.simulate` (a ``strategy`` among
+        Keyword arguments of :func:`reduction.simulate` (a ``strategy`` among
         them is ignored; ``measurement`` must be ``"backward_difference"`` or
         ``"exact"``, noise-free).
 

@@ -1,0 +1,86 @@
+"""The result of a closed-loop run."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True, eq=False)
+class SimulationResult:
+    """Time histories of a closed-loop run, time-major.
+
+    Sample k is the state at ``t[k]``; the torques of sample k are applied
+    over ``[t[k], t[k+1]]`` (NaN at the last sample).
+
+    Attributes
+    ----------
+    t : ndarray, shape (T,)
+        Time (s).
+    q, y : ndarray, shape (T, n)
+        Plant positions (m) and velocities (m/s).
+    servo_error : ndarray, shape (T, l)
+        ``phi_s(q(t), t)`` of the plant (m).
+    u_cmd : ndarray, shape (T, l)
+        Torques the controller computed, before clipping (N m).
+    u : ndarray, shape (T, l)
+        Torques applied by the actuator (N m).
+    held : ndarray of bool, shape (T, l)
+        Inputs the strategy held.
+    newton_iterations : ndarray of int, shape (T,)
+        Newton iterations of the step (all rounds).
+    reduction_rounds : ndarray of int, shape (T,)
+        Strategy calls of the step.
+    servo_cost : ndarray, shape (T,)
+        Weighted servo error ``sum_j w_j R7_j^2`` ((m/s^2)^2) of the
+        controller's solution: 0 where all servo rows hold.
+    lower, upper : ndarray, shape (l,)
+        Actuator bounds (N m).
+    status : str
+        ``"ok"``, ``"newton_failed"``, ``"strategy_failed"`` or ``"plant_failed"``.
+    message : str
+    input_names, servo_names : tuple of str
+    timings : dict
+        Wall time (s) of ``controller`` and ``plant``.
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    y: np.ndarray
+    servo_error: np.ndarray
+    u_cmd: np.ndarray
+    u: np.ndarray
+    held: np.ndarray
+    newton_iterations: np.ndarray
+    reduction_rounds: np.ndarray
+    servo_cost: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    status: str
+    message: str
+    input_names: tuple
+    servo_names: tuple
+    timings: dict = field(default_factory=dict)
+
+    @property
+    def success(self):
+        return self.status == "ok"
+
+    def to_frame(self):
+        """A wide ``pandas.DataFrame`` indexed by ``t``: s1.., u1.., u1_cmd.., held1.., q1.., y1.."""
+        import pandas as pd
+
+        cols = {}
+        for j, name in enumerate(self.servo_names):
+            cols[name] = self.servo_error[:, j]
+        for j in range(self.u.shape[1]):
+            cols[f"u{j + 1}"] = self.u[:, j]
+            cols[f"u{j + 1}_cmd"] = self.u_cmd[:, j]
+            cols[f"held{j + 1}"] = self.held[:, j]
+        for j in range(self.q.shape[1]):
+            cols[f"q{j + 1}"] = self.q[:, j]
+            cols[f"y{j + 1}"] = self.y[:, j]
+        cols["newton_iterations"] = self.newton_iterations
+        cols["servo_cost"] = self.servo_cost
+        return pd.DataFrame(cols, index=pd.Index(self.t, name="t"))

@@ -1,0 +1,144 @@
+"""The closed loop: measurement -> CTC step with reduction -> actuator -> plant."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from dynamics import CTCStep, Measurement, Plant, actuator_bounds, project
+
+from .controller import Controller
+from .result import SimulationResult
+
+
+def simulate(
+    model,
+    servo,
+    q0,
+    y0=None,
+    *,
+    h,
+    duration,
+    P,
+    D,
+    limits=np.inf,
+    strategy=None,
+    measurement="backward_difference",
+    plant_model=None,
+    plant_substeps=1,
+    weights=None,
+    priority=None,
+    noise=0.0,
+    quantization=0.0,
+    seed=0,
+    check_path=True,
+):
+    """Run the closed loop of the seed (SEED_CASES.md, "Loop").
+
+    At ``t_{i-1}`` the controller reads the plant, solves the CTC step with
+    servo targets at ``t_i`` (reducing it by ``strategy`` when torques
+    saturate); the actuator clips the torque to ``limits`` and the plant
+    integrates its true dynamics with it held over ``[t_{i-1}, t_i]``.
+
+    Parameters
+    ----------
+    model : ConstrainedModel
+        The controller's model (and the plant's, unless ``plant_model``).
+    servo : servo-constraint object
+    q0, y0 : ndarray, shape (n,)
+        Initial state (m, m/s); ``y0`` defaults to rest.  It is projected
+        onto the constraints first (a state given to 8 digits violates
+        ``phi = 0`` by ~1e-9).
+    h : float
+        Controller time step (s).
+    duration : float
+        Simulated time (s).
+    P, D : float
+        Gains (1/s^2, 1/s).
+    limits : float or array (l,)
+        Actuator limits ``|u_j| <= limits_j`` (N m); ``inf`` for none.
+    strategy : ReductionStrategy or None
+    measurement : str or Measurement
+    plant_model : ConstrainedModel or None
+        True system, for model-mismatch studies.
+    plant_substeps : int
+        RK4 substeps per controller step.
+    weights, priority : servo row weights (l,) and priority order
+    noise, quantization : float
+        Position measurement noise (m, standard deviation) and quantization
+        step (m), with ``seed``; ignored when ``measurement`` is a
+        :class:`Measurement`.
+    check_path : bool
+        Refuse, before running, a path outside the workspace
+        (:class:`~dynamics.errors.WorkspaceError`).
+
+    Returns
+    -------
+    SimulationResult
+        A numerical failure ends the run early with its status and message;
+        the arrays hold the samples up to it.
+    """
+    n_steps = int(round(duration / h))
+    if check_path:
+        servo.check(model, 0.0, n_steps * h)
+    lower, upper = actuator_bounds(limits, model.l)
+    ctc = CTCStep(model, servo, P, D, h)
+    controller = Controller(ctc, lower, upper, strategy, weights, priority)
+    plant = Plant(plant_model or model, plant_substeps)
+    meas = measurement if isinstance(measurement, Measurement) else Measurement(measurement, noise, quantization, seed)
+
+    n, l = model.n, model.l
+    T = n_steps + 1
+    t = np.arange(T) * h
+    if hasattr(servo, "tabulate"):
+        servo.tabulate(t[1:])  # the servo targets of every step, in one evaluation
+    q = np.full((T, n), np.nan)
+    y = np.full((T, n), np.nan)
+    u_cmd = np.full((T, l), np.nan)
+    held = np.zeros((T, l), dtype=bool)
+    iters = np.zeros(T, dtype=int)
+    rounds = np.zeros(T, dtype=int)
+    cost = np.zeros(T)
+    q[0], y[0] = project(plant.model, np.asarray(q0, float), np.zeros(n) if y0 is None else np.asarray(y0, float))
+    status, message = "ok", ""
+    t_ctrl = t_plant = 0.0
+    k_end = n_steps
+    for k in range(n_steps):
+        c0 = time.perf_counter()
+        qm, ym = meas.read(q[k], y[k], h, first=k == 0)
+        out = controller(qm, ym, t[k + 1])
+        c1 = time.perf_counter()
+        t_ctrl += c1 - c0
+        held[k], iters[k], rounds[k], cost[k] = out.held, out.iterations, out.rounds, out.servo_cost
+        if not out.ok:
+            status, message, k_end = out.status, out.message, k
+            break
+        u_cmd[k] = out.u
+        q[k + 1], y[k + 1] = plant.step(q[k], y[k], np.clip(out.u, lower, upper), h)
+        t_plant += time.perf_counter() - c1
+        if not (np.all(np.isfinite(q[k + 1])) and np.all(np.isfinite(y[k + 1]))):
+            status, message, k_end = "plant_failed", f"non-finite plant state at t={t[k + 1]:.6g} s", k
+            break
+    keep = slice(0, k_end + 1)
+    u_cmd = u_cmd[keep]
+    return SimulationResult(
+        t=t[keep],
+        q=q[keep],
+        y=y[keep],
+        servo_error=servo.errors(q[keep], t[keep]),
+        u_cmd=u_cmd,
+        u=np.clip(u_cmd, lower, upper),
+        held=held[keep],
+        newton_iterations=iters[keep],
+        reduction_rounds=rounds[keep],
+        servo_cost=cost[keep],
+        lower=lower,
+        upper=upper,
+        status=status,
+        message=message,
+        input_names=tuple(model.input_names),
+        servo_names=tuple(servo.names),
+        timings={"controller": t_ctrl, "plant": t_plant, "strategy_calls": controller.strategy_calls,
+                 "qp_solves": controller.qp_solves},
+    )
