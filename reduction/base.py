@@ -11,10 +11,14 @@ a :class:`Reduction`: the inputs to hold with their values and the matrix
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from dynamics.errors import ParameterError, StrategyError
+
+if TYPE_CHECKING:  # the preview is computed in reduction.preview, from the dynamics
+    from .preview import Preview
 
 #: Slack (N m) below which a torque counts as within its bound.
 BOUND_TOL = 1e-9
@@ -50,6 +54,22 @@ class ServoTask:
     round : int
         0 for the first call of a step, then 1, 2, ... (at most l - 1).
     input_names, servo_names : tuple of str
+    e0 : ndarray, shape (l,)
+        Measured servo error ``phi_s(q_{i-1}, t_{i-1})`` (m).
+    edot0 : ndarray, shape (l,)
+        Its rate ``G_q y_{i-1} + c(t_{i-1})`` (m/s).
+    alpha_des : ndarray, shape (l,)
+        Commanded task acceleration of eq. 7 at the ``u_star`` solution,
+        ``-(G_q' y + c' + D (G_q y + c) + P phi_s)`` (m/s^2).
+    h : float
+        Controller time step (s).
+    P, D : float
+        Servo gains (1/s^2, 1/s).
+    step : int
+        Step index: the step from ``t_{i-1} = step h`` to ``t_i``.
+    preview : reduction.preview.Preview or None
+        The nominal linearization along the reference, for strategies with
+        ``needs_preview = True``; ``None`` otherwise.
     """
 
     B: np.ndarray
@@ -66,10 +86,28 @@ class ServoTask:
     round: int = 0
     input_names: tuple = ()
     servo_names: tuple = ()
+    e0: np.ndarray | None = None
+    edot0: np.ndarray | None = None
+    alpha_des: np.ndarray | None = None
+    h: float = 0.0
+    P: float = 0.0
+    D: float = 0.0
+    step: int = 0
+    preview: Preview | None = None
 
     @property
-    def l(self):
+    def l(self) -> int:
         return self.u_star.size
+
+    @property
+    def kappa(self) -> float:
+        """``1 + h D + h^2 P``: eq. 7's residual is ``kappa`` times the task acceleration error."""
+        return 1.0 + self.h * self.D + self.h * self.h * self.P
+
+    @property
+    def saturated(self) -> bool:
+        """Whether a free input of ``u_trial`` leaves its bounds."""
+        return bool(self.violating().any())
 
     def clamped(self, u=None):
         """Hold, besides the held inputs, every free input violating its bounds.
@@ -155,6 +193,33 @@ class Reduction:
         )
 
 
+@dataclass(frozen=True, eq=False)
+class RunContext:
+    """What a strategy may know of a run before it starts (see :meth:`ReductionStrategy.reset`).
+
+    Attributes
+    ----------
+    h : float
+        Controller time step (s).
+    P, D : float
+        Servo gains (1/s^2, 1/s).
+    lower, upper : ndarray, shape (l,)
+        Torque bounds (N m).
+    n_steps : int
+        Steps of the run.
+    preview : reduction.preview.Preview or None
+        For strategies with ``needs_preview``.
+    """
+
+    h: float
+    P: float
+    D: float
+    lower: np.ndarray
+    upper: np.ndarray
+    n_steps: int
+    preview: Preview | None = None
+
+
 class ReductionStrategy:
     """Base class of reduction strategies.
 
@@ -171,12 +236,31 @@ class ReductionStrategy:
     :class:`~reduction.errors.StrategyError` that names the strategy.
     ``handles_limits = False`` declares a strategy that leaves every limit to
     the actuator (the core then does not call it).
+
+    Beyond the per-step contract, a strategy may declare (class attributes):
+
+    - ``needs_preview = True``: the core computes the nominal linearization
+      along the reference once per run (:class:`reduction.preview.Preview`)
+      and hands it over as ``task.preview``;
+    - ``every_step = True``: the core calls it on every step, not only when
+      ``u*`` leaves the box (it must return ``Reduction.keep_all`` to leave
+      the step unchanged);
+    - ``causal = False``: it uses the future of the run (the offline
+      optimum); reports never rank it with the causal strategies;
+    - state across the steps of one run, cleared by :meth:`reset`, which the
+      core calls once before each run.
+
+    Numbers a strategy puts into ``Reduction.info`` are summed and maximised
+    over the run and stored as per-run metrics (``info.<key>_sum``/``_max``).
     """
 
     name = "base"
     parameters: dict = {}
     choices: dict = {}
     handles_limits = True
+    needs_preview = False
+    every_step = False
+    causal = True
 
     def __init__(self, **params):
         unknown = sorted(set(params) - set(self.parameters))
@@ -189,6 +273,9 @@ class ReductionStrategy:
             if key in params and params[key] not in allowed:
                 raise ParameterError(key, f"expected one of {list(allowed)}, got {params[key]!r}")
         self.params = {**self.parameters, **params}
+
+    def reset(self, run: RunContext) -> None:
+        """Clear per-run state; called by the core once before each run (no-op by default)."""
 
     def reduce(self, task: ServoTask) -> Reduction:  # pragma: no cover - abstract
         raise NotImplementedError

@@ -41,6 +41,9 @@ class SimulationResult:
         ``"ok"``, ``"newton_failed"``, ``"strategy_failed"`` or ``"plant_failed"``.
     message : str
     input_names, servo_names : tuple of str
+    strategy_info : dict
+        Per key of the strategy's ``Reduction.info`` numbers:
+        ``{"sum": ..., "max": ...}`` over the run.
     timings : dict
         Wall time (s) of ``controller`` and ``plant``.
     """
@@ -61,6 +64,7 @@ class SimulationResult:
     message: str
     input_names: tuple
     servo_names: tuple
+    strategy_info: dict = field(default_factory=dict)
     timings: dict = field(default_factory=dict)
 
     @property

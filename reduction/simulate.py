@@ -8,7 +8,9 @@ import numpy as np
 
 from dynamics import CTCStep, Measurement, Plant, actuator_bounds, project
 
+from .base import RunContext
 from .controller import Controller
+from .preview import nominal_preview
 from .result import SimulationResult
 
 
@@ -33,7 +35,8 @@ def simulate(
     quantization=0.0,
     seed=0,
     check_path=True,
-):
+    preview=None,
+) -> SimulationResult:
     """Run the closed loop of the seed (SEED_CASES.md, "Loop").
 
     At ``t_{i-1}`` the controller reads the plant, solves the CTC step with
@@ -72,6 +75,10 @@ def simulate(
     check_path : bool
         Refuse, before running, a path outside the workspace
         (:class:`~dynamics.errors.WorkspaceError`).
+    preview : Preview or None
+        The nominal linearization along the reference for a strategy with
+        ``needs_preview``; computed here when not given (a study passes a
+        cached one).
 
     Returns
     -------
@@ -84,7 +91,12 @@ def simulate(
         servo.check(model, 0.0, n_steps * h)
     lower, upper = actuator_bounds(limits, model.l)
     ctc = CTCStep(model, servo, P, D, h)
-    controller = Controller(ctc, lower, upper, strategy, weights, priority)
+    if strategy is not None and strategy.needs_preview and preview is None:
+        preview = nominal_preview(model, servo, q0, h=h, P=P, D=D, n_steps=n_steps)
+    controller = Controller(ctc, lower, upper, strategy, weights, priority, preview)
+    if strategy is not None:
+        strategy.reset(RunContext(h=float(h), P=float(P), D=float(D), lower=lower, upper=upper,
+                                  n_steps=n_steps, preview=preview))
     plant = Plant(plant_model or model, plant_substeps)
     meas = measurement if isinstance(measurement, Measurement) else Measurement(measurement, noise, quantization, seed)
 
@@ -139,6 +151,7 @@ def simulate(
         message=message,
         input_names=tuple(model.input_names),
         servo_names=tuple(servo.names),
+        strategy_info={k: {"sum": v[0], "max": v[1]} for k, v in controller.info.items()},
         timings={"controller": t_ctrl, "plant": t_plant, "strategy_calls": controller.strategy_calls,
                  "qp_solves": controller.qp_solves},
     )

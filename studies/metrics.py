@@ -53,4 +53,7 @@ def run_metrics(res, transient=TRANSIENT):
     out["strategy_calls"] = int(res.timings.get("strategy_calls", 0))
     out["qp_solves"] = int(res.timings.get("qp_solves", 0))
     out["steps"] = int(t.size - 1)
+    for key, agg in getattr(res, "strategy_info", {}).items():
+        if key != "qp_solves":
+            out[f"info.{key}_sum"], out[f"info.{key}_max"] = agg["sum"], agg["max"]
     return out

@@ -1,0 +1,110 @@
+"""The preview: the nominal linearization of the CTC step along the reference.
+
+Predictive strategies know the reference ahead.  What they need of it is how
+the servo task would respond to the torque if the arm were on the reference:
+the nominal torque ``u_ref(t_i)`` and the task linearization
+``B_ref(t_i) = d r_s / d u`` on the step grid (PREDICTIVE.md, "Preview").
+They depend only on (system, trajectory, h, gains), not on the strategy or
+the limits, so a study computes them once per such key.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from dynamics import CTCStep
+from dynamics.errors import ParameterError
+
+#: Gauss-Newton iterations and tolerance (m) for the start on the reference.
+ASSEMBLY_ITER, ASSEMBLY_TOL = 50, 1e-13
+
+
+@dataclass(frozen=True, eq=False)
+class Preview:
+    """Nominal torque and task linearization on the step grid.
+
+    Attributes
+    ----------
+    t : ndarray, shape (K,)
+        ``t_i = (k + 1) h`` (s): the time the step ``k`` targets.
+    u_ref : ndarray, shape (K, l)
+        Unconstrained CTC torque along the reference (N m).
+    B_ref : ndarray, shape (K, l, l)
+        ``d r_s / d u`` along the reference ((m/s^2) per N m).
+    h : float
+        Step (s).
+    """
+
+    t: np.ndarray
+    u_ref: np.ndarray
+    B_ref: np.ndarray
+    h: float
+
+    def window(self, step: int, count: int) -> tuple[np.ndarray, np.ndarray]:
+        """``u_ref`` (count, l) and ``B_ref`` (count, l, l) from ``step`` on, the last sample repeated past the end."""
+        idx = np.minimum(np.arange(step, step + count), self.t.size - 1)
+        return self.u_ref[idx], self.B_ref[idx]
+
+
+def start_on_reference(model, servo, q_guess, t=0.0):
+    """A state ``(q, y)`` on the reference at ``t``: ``phi = 0``, ``phi_s = 0`` and their rates zero.
+
+    Gauss-Newton from ``q_guess`` (n,) on ``[phi; phi_s]``, then the
+    minimum-norm velocity with ``Phi_q y = 0`` and ``G_q y = -c(t)``.
+    """
+    q = np.array(q_guess, dtype=float)
+    for _ in range(ASSEMBLY_ITER):
+        F = np.concatenate([model.constraints(q), servo.value(q, t)])
+        if np.max(np.abs(F)) < ASSEMBLY_TOL:
+            break
+        J = np.vstack([model.constraint_jacobian(q), servo.jacobian(q, t)])
+        q = q - np.linalg.lstsq(J, F, rcond=None)[0]
+    else:
+        raise ParameterError("q0", "no state on the reference near the initial state")
+    J = np.vstack([model.constraint_jacobian(q), servo.jacobian(q, t)])
+    rhs = np.concatenate([np.zeros(model.m), -servo.velocity_term(t)])
+    return q, np.linalg.lstsq(J, rhs, rcond=None)[0]
+
+
+def nominal_preview(model, servo, q_guess, *, h, P, D, n_steps):
+    """Run the unconstrained CTC along the reference and record ``u_ref``, ``B_ref``.
+
+    The nominal starts on the reference with zero error and advances by the
+    controller's own backward-Euler prediction (``q_i``, ``y_i`` of each
+    step), so the recorded torques are those that keep the error at zero.
+
+    Parameters
+    ----------
+    model, servo
+        The controller's model and servo constraints.
+    q_guess : ndarray, shape (n,)
+        Start of the search for the state on the reference (the run's q0).
+    h, P, D : float
+        Step (s) and gains (1/s^2, 1/s).
+    n_steps : int
+        Steps to record.
+
+    Returns
+    -------
+    Preview
+        Rows past a step whose Newton solve failed repeat the last good row.
+    """
+    ctc = CTCStep(model, servo, P, D, h)
+    q, y = start_on_reference(model, servo, q_guess)
+    l = model.l
+    t = (np.arange(n_steps) + 1) * h
+    if hasattr(servo, "tabulate"):
+        servo.tabulate(t)
+    u_ref, B_ref = np.zeros((n_steps, l)), np.zeros((n_steps, l, l))
+    guess = None
+    for k in range(n_steps):
+        step = ctc.solve(q, y, t[k], guess)
+        if not step.converged:
+            u_ref[k:], B_ref[k:] = u_ref[k - 1], B_ref[k - 1]
+            break
+        u_ref[k], B_ref[k] = step.u, ctc.servo_sensitivity(q, y, t[k], step)
+        guess = (step.y, step.lam, step.u)
+        q, y = step.q, step.y
+    return Preview(t=t, u_ref=u_ref, B_ref=B_ref, h=float(h))
