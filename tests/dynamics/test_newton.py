@@ -85,14 +85,15 @@ def full_stretch(angle, L1=0.4, L2=0.4):
     return np.concatenate([[0.0, 0.0], L1 * e, (L1 + L2) * e])
 
 
-BAD_STEPS = [
-    "NaN position",
-    "NaN velocity",
-    "infinite velocity",
-    "full stretch towards the target",
-    "full stretch along x",
-    "absurd gain P = 1e12",
-]
+#: Each unsolvable step and the reason its result must give.
+BAD_STEPS = {
+    "NaN position": "non-finite residual",
+    "NaN velocity": "non-finite residual",
+    "infinite velocity": "non-finite residual",
+    "full stretch towards the target": "singular Newton Jacobian",
+    "full stretch along x": "singular Newton Jacobian",
+    "absurd gain P = 1e12": "did not converge in 25 iterations",
+}
 
 
 def bad_step(seed, label):
@@ -116,11 +117,15 @@ def test_bad_step_returns_not_converged_without_raising(seed, label):
     ctc, q0, y0, t = bad_step(seed, label)
     with np.errstate(all="ignore"):
         step = ctc.solve(q0, y0, t)
-    assert isinstance(step, dynamics.StepResult)
     assert not step.converged
-    assert step.message
-    assert step.iterations <= ctc.max_iter
-    assert len(step.history) >= 1
+    assert BAD_STEPS[label] in step.message and f"t={t:.6g} s" in step.message, step.message
+    # the counters describe what happened: one residual per iteration plus the last
+    assert len(step.history) == step.iterations + 1
+    assert step.residual == step.history[-1] or (np.isnan(step.residual) and np.isnan(step.history[-1]))
+    if "did not converge" in BAD_STEPS[label]:
+        assert step.iterations == ctc.max_iter and step.residual > ctc.tol
+    else:  # detected at the first residual or the first Jacobian, before any update
+        assert step.iterations == 0
 
 
 def test_closed_loop_records_a_failed_step(seed):

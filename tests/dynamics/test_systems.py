@@ -130,12 +130,12 @@ def test_jacobians_against_finite_differences(rng, name):
 
 
 def default_run(name, **over):
-    from studies.runner import build
-    from studies.spec import load_spec
+    """The first grid point of a bundled system study, with the ``seed`` strategy."""
+    from bundled import simulate_kwargs
 
-    _, runs = load_spec(f"studies/{name}.toml")
-    sc = next(r for r in runs if r.strategy == "seed")
-    return {**build(sc), **over}
+    from reduction.registry import make_strategy
+
+    return simulate_kwargs(name, strategy=make_strategy("seed"), **over)
 
 
 def test_five_bar_loop_closure_holds_to_round_off_over_a_run():

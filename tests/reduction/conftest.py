@@ -1,1 +1,1 @@
-from strategy_cases import mid_run_state, readme_plugin  # noqa: F401  (fixtures)
+from strategy_cases import mid_run_state  # noqa: F401  (fixtures)

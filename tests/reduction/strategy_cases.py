@@ -1,47 +1,27 @@
-"""Shared pieces of the strategy tests: the README's plugin, a real saturated task."""
-
-import re
-from pathlib import Path
+"""Shared pieces of the strategy tests: a real saturated task, the README plugin's class."""
 
 import numpy as np
 import pytest
 
 from dynamics import CTCStep
-from reduction import simulate
-from reduction import ServoTask
-from reduction.registry import load_plugin
-from studies.runner import build
-from studies.spec import load_spec
+from reduction import ServoTask, simulate
+from reduction.registry import get_strategy
+from bundled import simulate_kwargs
+from readme_examples import README_STRATEGY, readme_strategy_class
 
-ROOT = Path(__file__).resolve().parents[2]
-
-
-def readme_plugin_source():
-    """The code block after ``<!-- plugin-example -->`` in the README."""
-    text = (ROOT / "README.md").read_text()
-    match = re.search(r"<!-- plugin-example -->\s*```python\n(.*?)```", text, re.S)
-    assert match, "README has no plugin example"
-    return match.group(1)
+def strategy_class(name):
+    """A built-in strategy's class, or the README plugin's (not registered)."""
+    return readme_strategy_class() if name == README_STRATEGY else get_strategy(name)
 
 
-def install_readme_plugin(folder):
-    path = Path(folder) / "my_strategy.py"
-    path.write_text(readme_plugin_source())
-    assert load_plugin(path) == ["keep-heaviest"]
-    return path
-
-
-@pytest.fixture(scope="session")
-def readme_plugin(tmp_path_factory):
-    return install_readme_plugin(tmp_path_factory.mktemp("plugin"))
+def make(name, params=None):
+    """An instance of :func:`strategy_class` with ``params``."""
+    return strategy_class(name)(**(params or {}))
 
 
 def seed_run(label="C", **over):
     """``simulate`` keyword arguments of a seed case, with overrides."""
-    _, scenarios = load_spec(ROOT / "studies" / "seed_cases.toml")
-    kw = build({s.label: s for s in scenarios}[label])
-    kw.update(over)
-    return kw
+    return simulate_kwargs("seed_cases", label, **over)
 
 
 @pytest.fixture(scope="session")

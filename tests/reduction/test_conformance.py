@@ -4,21 +4,17 @@ import numpy as np
 import pytest
 
 from reduction import simulate
-from reduction.registry import get_strategy, make_strategy, variants
+from reduction.registry import variants
 
-from strategy_cases import install_readme_plugin, make_task, seed_run
+from bundled import simulate_kwargs
+from strategy_cases import README_STRATEGY, make, make_task, seed_run, strategy_class
 
 LIMIT = 0.03  # N m: T1 saturates from about 4.5 s on in the seed scenario
 
 
-def _variants():
-    import tempfile
-
-    install_readme_plugin(tempfile.mkdtemp())
-    return variants()
-
-
-VARIANTS = _variants()
+#: Every built-in variant and the README plugin (run from the README's text, never registered,
+#: so that no test depends on the order in which the others ran).
+VARIANTS = variants() + [(README_STRATEGY, {})]
 IDS = [f"{n}{p or ''}" for n, p in VARIANTS]
 
 
@@ -26,7 +22,7 @@ IDS = [f"{n}{p or ''}" for n, p in VARIANTS]
 def variant_run(request):
     name, params = request.param
     kw = seed_run("C", duration=6.5, limits=LIMIT)
-    res = simulate(**{**kw, "strategy": make_strategy(name, **params)})
+    res = simulate(**{**kw, "strategy": make(name, params)})
     return name, params, res
 
 
@@ -40,7 +36,7 @@ def test_run_completes_and_applied_torques_stay_in_bounds(variant_run):
     name, params, res = variant_run
     assert res.status == "ok", res.message
     assert np.nanmax(np.abs(res.u)) <= LIMIT
-    if get_strategy(name).handles_limits:
+    if strategy_class(name).handles_limits:
         # the strategy itself respects the box: nothing is left to the actuator
         assert np.nanmax(np.abs(res.u_cmd)) <= LIMIT + 1e-9
         assert res.held.any()
@@ -50,7 +46,7 @@ def test_run_completes_and_applied_torques_stay_in_bounds(variant_run):
 
 def test_deterministic(variant_run):
     name, params, res = variant_run
-    again = simulate(**{**seed_run("C", duration=6.5, limits=LIMIT), "strategy": make_strategy(name, **params)})
+    again = simulate(**{**seed_run("C", duration=6.5, limits=LIMIT), "strategy": make(name, params)})
     np.testing.assert_array_equal(again.u_cmd, res.u_cmd)
     np.testing.assert_array_equal(again.held, res.held)
 
@@ -58,7 +54,7 @@ def test_deterministic(variant_run):
 @pytest.mark.parametrize("name, params", VARIANTS, ids=IDS)
 def test_without_saturation_the_reduction_gives_the_unconstrained_torque(mid_run_state, name, params):
     ctc, (q0, y0, t), full, task = make_task(mid_run_state, 1.0)  # |u*| ~ 0.07 << 1
-    red = make_strategy(name, **params)(task)
+    red = make(name, params)(task)
     assert not red.held.any()
     step = ctc.solve(q0, y0, t, (full.y, full.lam, full.u), red.held, red.values, red.S)
     assert step.converged
@@ -70,7 +66,7 @@ def test_handles_l_c_zero(mid_run_state, name, params):
     """Box so small that both torques saturate: l_c = 0 is forward dynamics."""
     ctc, (q0, y0, t), full, task = make_task(mid_run_state, 1e-4)
     assert np.all(np.abs(full.u) > 1e-4)
-    strategy = make_strategy(name, **params)
+    strategy = make(name, params)
     if not strategy.handles_limits:
         pytest.skip(f"{name} leaves the limits to the actuator")
     red = strategy(task)
@@ -84,7 +80,7 @@ def test_without_saturation_runs_equal_classical_ctc():
     """Limits never reached: every strategy's run is case A to the bit."""
     ref = simulate(**seed_run("A", duration=6.0))
     for name, params in VARIANTS:
-        res = simulate(**{**seed_run("A", duration=6.0, limits=0.5), "strategy": make_strategy(name, **params)})
+        res = simulate(**{**seed_run("A", duration=6.0, limits=0.5), "strategy": make(name, params)})
         np.testing.assert_array_equal(res.u_cmd, ref.u_cmd, err_msg=name)
 
 
@@ -93,19 +89,15 @@ SYSTEM_STUDIES = ["five_bar", "three_link", "passive_elbow"]
 
 @pytest.fixture(scope="module", params=SYSTEM_STUDIES)
 def system_run(request):
-    from studies.runner import build
-    from studies.spec import load_spec
-
-    _, runs = load_spec(f"studies/{request.param}.toml")
-    return request.param, {**build(runs[0]), "duration": 6.0}
+    return request.param, simulate_kwargs(request.param, duration=6.0)
 
 
 @pytest.mark.parametrize("name, params", VARIANTS, ids=IDS)
 def test_every_strategy_keeps_the_bounds_on_every_system(system_run, name, params):
     system, kw = system_run
-    res = simulate(**{**kw, "strategy": make_strategy(name, **params)})
+    res = simulate(**{**kw, "strategy": make(name, params)})
     assert res.status == "ok", (system, res.message)
     assert np.all(np.abs(res.u[:-1]) <= res.upper)
-    if get_strategy(name).handles_limits:
+    if strategy_class(name).handles_limits:
         assert np.nanmax(np.abs(res.u_cmd) - res.upper) <= 1e-9, system
         assert res.held.any()

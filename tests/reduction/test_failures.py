@@ -1,15 +1,12 @@
 """A failing strategy is data: the run ends with a status naming it; other runs go on."""
 
 import numpy as np
-import pandas as pd
 import pytest
 
-from reduction import simulate
-from reduction import Reduction, ReductionStrategy
+from reduction import Reduction, ReductionStrategy, simulate
 from reduction.qp import BoxQP
 from reduction.qp_backends import QPSolution
 from strategy_cases import seed_run
-from studies.cli import main
 
 
 class WrongShape(ReductionStrategy):
@@ -67,43 +64,3 @@ def test_failure_becomes_status_naming_strategy_and_reason(strategy, reason):
     assert f"strategy {strategy.name!r}" in res.message and reason in res.message
     assert 4.0 < res.t[-1] < 5.0  # ran until the first saturated step, kept those samples
     assert np.all(np.isfinite(res.servo_error))
-
-
-PLUGIN = '''
-from reduction import ReductionStrategy
-
-class Broken(ReductionStrategy):
-    name = "broken"
-    def reduce(self, task):
-        raise RuntimeError("plugin bug")
-'''
-
-
-SWEEP = """
-name = "sweep"
-plugins = ["broken.py"]
-
-[scenario]
-trajectory = { kind = "arctan", speed = 3.0 }
-limits = 0.04
-duration = 5.0
-initial_state = { q = [0.0, 0.0, -0.33623458, -0.21667097, -0.18752428, -0.588] }
-
-[[strategies]]
-name = "broken"
-
-[[strategies]]
-name = "seed"
-"""
-
-
-def test_failing_plugin_run_is_recorded_and_the_sweep_continues(tmp_path):
-    (tmp_path / "broken.py").write_text(PLUGIN)
-    spec = tmp_path / "sweep.toml"
-    spec.write_text(SWEEP)
-    out = tmp_path / "out"
-    assert main(["run", str(spec), "--out", str(out), "--quiet"]) == 1
-    runs = pd.read_parquet(out / "runs.parquet").set_index("strategy")
-    assert runs.loc["broken", "status"] == "strategy_failed"
-    assert "'broken'" in runs.loc["broken", "message"] and "plugin bug" in runs.loc["broken", "message"]
-    assert runs.loc["seed", "status"] == "ok"

@@ -3,7 +3,7 @@
 import pandas as pd
 
 from reduction.registry import get_strategy
-from strategy_cases import readme_plugin_source
+from readme_examples import readme_plugin_source
 from studies.cli import main
 
 
