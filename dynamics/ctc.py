@@ -79,7 +79,7 @@ class CTCStep:
         Newton iteration limit.
     """
 
-    def __init__(self, model, servo, P, D, h, tol=TOL, max_iter=MAX_ITER):
+    def __init__(self, model, servo, P: float, D: float, h: float, tol: float = TOL, max_iter: int = MAX_ITER):
         self.model, self.servo = model, servo
         self.P, self.D, self.h = float(P), float(D), float(h)
         self.tol, self.max_iter = tol, max_iter
@@ -154,7 +154,16 @@ class CTCStep:
 
     # -- solve -----------------------------------------------------------------
 
-    def solve(self, q0, y0, t, guess=None, held=None, held_values=None, S=None):
+    def solve(
+        self,
+        q0: np.ndarray,
+        y0: np.ndarray,
+        t: float,
+        guess: tuple | None = None,
+        held: np.ndarray | None = None,
+        held_values: np.ndarray | None = None,
+        S: np.ndarray | None = None,
+    ) -> StepResult:
         """Solve the (reduced) CTC step by Newton-Raphson.
 
         Parameters
@@ -262,7 +271,7 @@ class CTCStep:
 
     # -- task linearization ------------------------------------------------------
 
-    def servo_sensitivity(self, q0, y0, t, step):
+    def servo_sensitivity(self, q0: np.ndarray, y0: np.ndarray, t: float, step: StepResult) -> np.ndarray:
         """``B = d r_s / d u`` (l, l) at the step's solution.
 
         ``r_s(u)`` is the residual ``R7`` (m/s^2) when eqs. 4-6 are solved for

@@ -9,7 +9,7 @@ strategy to the CTC step of :mod:`dynamics`.
 
 from dynamics.errors import ParameterError, ServoreduceError, SpecError, StrategyError, UnknownNameError, WorkspaceError
 
-from .base import Reduction, ReductionStrategy, ServoTask
+from .base import Preview, Reduction, ReductionStrategy, RunContext, ServoTask
 from .controller import Controller
 from .result import SimulationResult
 from .seed import IgnoreLimits, SeedClampPriority
@@ -18,9 +18,11 @@ from .simulate import simulate
 __all__ = [
     "Controller",
     "IgnoreLimits",
+    "Preview",
     "ParameterError",
     "Reduction",
     "ReductionStrategy",
+    "RunContext",
     "SeedClampPriority",
     "ServoTask",
     "ServoreduceError",

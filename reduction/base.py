@@ -11,17 +11,39 @@ a :class:`Reduction`: the inputs to hold with their values and the matrix
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
-
 import numpy as np
 
 from dynamics.errors import ParameterError, StrategyError
 
-if TYPE_CHECKING:  # the preview is computed in reduction.preview, from the dynamics
-    from .preview import Preview
-
 #: Slack (N m) below which a torque counts as within its bound.
 BOUND_TOL = 1e-9
+
+
+@dataclass(frozen=True, eq=False)
+class Preview:
+    """Nominal torque and task linearization on the step grid (computed by :mod:`reduction.preview`).
+
+    Attributes
+    ----------
+    t : ndarray, shape (K,)
+        ``t_i = (k + 1) h`` (s): the time the step ``k`` targets.
+    u_ref : ndarray, shape (K, l)
+        Unconstrained CTC torque along the reference (N m).
+    B_ref : ndarray, shape (K, l, l)
+        ``d r_s / d u`` along the reference ((m/s^2) per N m).
+    h : float
+        Step (s).
+    """
+
+    t: np.ndarray
+    u_ref: np.ndarray
+    B_ref: np.ndarray
+    h: float
+
+    def window(self, step: int, count: int) -> tuple[np.ndarray, np.ndarray]:
+        """``u_ref`` (count, l) and ``B_ref`` (count, l, l) from ``step`` on, the last sample repeated past the end."""
+        idx = np.minimum(np.arange(step, step + count), self.t.size - 1)
+        return self.u_ref[idx], self.B_ref[idx]
 
 
 @dataclass(frozen=True, eq=False)
@@ -67,7 +89,7 @@ class ServoTask:
         Servo gains (1/s^2, 1/s).
     step : int
         Step index: the step from ``t_{i-1} = step h`` to ``t_i``.
-    preview : reduction.preview.Preview or None
+    preview : Preview or None
         The nominal linearization along the reference, for strategies with
         ``needs_preview = True``; ``None`` otherwise.
     """
@@ -207,7 +229,7 @@ class RunContext:
         Torque bounds (N m).
     n_steps : int
         Steps of the run.
-    preview : reduction.preview.Preview or None
+    preview : Preview or None
         For strategies with ``needs_preview``.
     """
 
@@ -240,7 +262,7 @@ class ReductionStrategy:
     Beyond the per-step contract, a strategy may declare (class attributes):
 
     - ``needs_preview = True``: the core computes the nominal linearization
-      along the reference once per run (:class:`reduction.preview.Preview`)
+      along the reference once per run (:class:`Preview`)
       and hands it over as ``task.preview``;
     - ``every_step = True``: the core calls it on every step, not only when
       ``u*`` leaves the box (it must return ``Reduction.keep_all`` to leave

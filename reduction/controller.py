@@ -40,7 +40,7 @@ class Controller:
         Servo row weights handed to the strategy.
     priority : sequence of int
         Servo rows, most important first.
-    preview : reduction.preview.Preview or None
+    preview : reduction.Preview or None
         Handed to strategies with ``needs_preview``.
     """
 

@@ -10,42 +10,15 @@ the limits, so a study computes them once per such key.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from dynamics import CTCStep
 from dynamics.errors import ParameterError
 
+from .base import Preview
+
 #: Gauss-Newton iterations and tolerance (m) for the start on the reference.
 ASSEMBLY_ITER, ASSEMBLY_TOL = 50, 1e-13
-
-
-@dataclass(frozen=True, eq=False)
-class Preview:
-    """Nominal torque and task linearization on the step grid.
-
-    Attributes
-    ----------
-    t : ndarray, shape (K,)
-        ``t_i = (k + 1) h`` (s): the time the step ``k`` targets.
-    u_ref : ndarray, shape (K, l)
-        Unconstrained CTC torque along the reference (N m).
-    B_ref : ndarray, shape (K, l, l)
-        ``d r_s / d u`` along the reference ((m/s^2) per N m).
-    h : float
-        Step (s).
-    """
-
-    t: np.ndarray
-    u_ref: np.ndarray
-    B_ref: np.ndarray
-    h: float
-
-    def window(self, step: int, count: int) -> tuple[np.ndarray, np.ndarray]:
-        """``u_ref`` (count, l) and ``B_ref`` (count, l, l) from ``step`` on, the last sample repeated past the end."""
-        idx = np.minimum(np.arange(step, step + count), self.t.size - 1)
-        return self.u_ref[idx], self.B_ref[idx]
 
 
 def start_on_reference(model, servo, q_guess, t=0.0):

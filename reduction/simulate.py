@@ -3,39 +3,41 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
-from dynamics import CTCStep, Measurement, Plant, actuator_bounds, project
+from dynamics import CTCStep, ConstrainedModel, LinearServo, Measurement, Plant, actuator_bounds, project
 
-from .base import RunContext
+from .base import ReductionStrategy, RunContext
 from .controller import Controller
-from .preview import nominal_preview
+from .preview import Preview, nominal_preview
 from .result import SimulationResult
 
 
 def simulate(
-    model,
-    servo,
-    q0,
-    y0=None,
+    model: ConstrainedModel,
+    servo: LinearServo,
+    q0: ArrayLike,
+    y0: ArrayLike | None = None,
     *,
-    h,
-    duration,
-    P,
-    D,
-    limits=np.inf,
-    strategy=None,
-    measurement="backward_difference",
-    plant_model=None,
-    plant_substeps=1,
-    weights=None,
-    priority=None,
-    noise=0.0,
-    quantization=0.0,
-    seed=0,
-    check_path=True,
-    preview=None,
+    h: float,
+    duration: float,
+    P: float,
+    D: float,
+    limits: float | ArrayLike = np.inf,
+    strategy: ReductionStrategy | None = None,
+    measurement: str | Measurement = "backward_difference",
+    plant_model: ConstrainedModel | None = None,
+    plant_substeps: int = 1,
+    weights: ArrayLike | None = None,
+    priority: Sequence[int] | None = None,
+    noise: float = 0.0,
+    quantization: float = 0.0,
+    seed: int = 0,
+    check_path: bool = True,
+    preview: Preview | None = None,
 ) -> SimulationResult:
     """Run the closed loop of the seed (SEED_CASES.md, "Loop").
 
