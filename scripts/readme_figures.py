@@ -1,0 +1,84 @@
+"""Write the README's generated blocks: the seed-case figures (and, from benchmarks/run.py, the speed table).
+
+A block stands between ``<!-- NAME:start -->`` and ``<!-- NAME:end -->``; this
+script replaces what is between them, so a figure in the README is always the
+output of a command.  ``tests/test_readme_figures.py`` recomputes the seed block
+from a fresh simulation and fails when the README disagrees.
+
+Usage::
+
+    python scripts/readme_figures.py          # re-simulate the seed cases, rewrite the block
+"""
+
+from __future__ import annotations
+
+import re
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def seed_case_block(results, limit=0.04, transient=2.0):
+    """The Markdown table of the seed cases from their results ``{"A": res, "B": res, "C": res}``."""
+    A, B, C = results["A"], results["B"], results["C"]
+
+    def late_max(res, j):
+        return np.abs(res.servo_error[res.t >= transient, j]).max() * 1e3  # mm
+
+    s = np.abs(A.servo_error)
+    above = np.nonzero(np.any(s >= 2e-4, axis=1))[0]
+    settle = A.t[above[-1] + 1]
+    clipped = int(np.sum(np.abs(B.u_cmd[:-1, 0]) > limit + 1e-9))
+    held = int(C.held[:-1, 0].sum())
+    rows = [
+        ("A", "no limit",
+         f"peak torque {np.nanmax(np.abs(A.u)):.4f} N m; errors under 0.2 mm from {settle:.2f} s on "
+         f"(max {max(late_max(A, 0), late_max(A, 1)):.3f} mm after 2 s)"),
+        ("B", "ignores the limit, actuators clip",
+         f"T1 clipped for {clipped} steps; max error after 2 s: s1 {late_max(B, 0):.1f} mm, "
+         f"s2 {late_max(B, 1):.1f} mm; T2 peaks at {np.nanmax(np.abs(B.u[:, 1])):.4f} N m"),
+        ("C", "`seed`: hold at the limit, keep s1",
+         f"T1 held for {held} steps; T2 recomputed, peak {np.nanmax(np.abs(C.u[:, 1])):.4f} N m; max s1 after 2 s "
+         f"{late_max(C, 0):.3f} mm (B: {late_max(B, 0):.1f} mm); s2, the dropped row, peaks at "
+         f"{np.abs(C.servo_error[:, 1]).max() * 1e3:.1f} mm"),
+    ]
+    lines = ["| case | controller | the run (figures written by `scripts/readme_figures.py`) |", "|---|---|---|"]
+    lines += [f"| {a} | {b} | {c} |" for a, b, c in rows]
+    return "\n".join(lines)
+
+
+def block(text, name):
+    """The content of block ``name`` in ``text`` (None if absent)."""
+    m = re.search(rf"<!-- {name}:start -->\n(.*?)\n<!-- {name}:end -->", text, re.S)
+    return m.group(1) if m else None
+
+
+def replace_block(text, name, content):
+    """``text`` with block ``name`` replaced by ``content``."""
+    if block(text, name) is None:
+        raise KeyError(f"README has no block {name!r}")
+    pattern = rf"(<!-- {name}:start -->\n).*?(\n<!-- {name}:end -->)"
+    return re.sub(pattern, lambda m: m.group(1) + content + m.group(2), text, flags=re.S)
+
+
+def write_block(name, content, readme=ROOT / "README.md"):
+    readme.write_text(replace_block(readme.read_text(), name, content))
+
+
+def seed_results():
+    """Simulate the bundled seed cases A, B, C."""
+    from reduction import simulate
+    from studies.runner import build
+    from studies.spec import load_spec
+
+    _, scenarios = load_spec(ROOT / "studies" / "seed_cases.toml")
+    return {s.label: simulate(**build(s)) for s in scenarios}
+
+
+if __name__ == "__main__":
+    sys.path.insert(0, str(ROOT))
+    write_block("seed-cases", seed_case_block(seed_results()))
+    print("README.md: seed-cases block written")
