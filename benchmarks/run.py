@@ -17,12 +17,21 @@ import time
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
+import datetime  # noqa: E402
+import sys  # noqa: E402
+
 import numpy as np  # noqa: E402
 
 from dynamics import CTCStep, Plant  # noqa: E402
-from reduction import simulate
+from reduction import simulate  # noqa: E402
 from studies.runner import build  # noqa: E402
 from studies.spec import load_spec  # noqa: E402
+
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "scripts"))
+from readme_figures import write_block  # noqa: E402
+
+#: (figure, value) rows for the README's table, filled by the benchmarks as they run.
+FIGURES = []
 
 SEED = os.path.join(os.path.dirname(__file__), "..", "studies", "seed_cases.toml")
 
@@ -59,6 +68,10 @@ def bench_kernels(repeat):
     print(f"CTC step, reduced (T1 held, S = [1 0])                 : {1e6 * step_red:8.1f} us")
     print(f"task linearization B                                    : {1e6 * sens:8.1f} us")
     print(f"plant step (RK4 + projection)                           : {1e6 * plant_step:8.1f} us")
+    FIGURES.append((f"CTC step, warm start, {prev.iterations} Newton iterations / reduced step",
+                    f"{1e6 * step_full:.1f} µs / {1e6 * step_red:.1f} µs"))
+    FIGURES.append(("task linearization `B` / plant step (RK4 + projection)",
+                    f"{1e6 * sens:.1f} µs / {1e6 * plant_step:.1f} µs"))
 
 
 def bench_strategies(repeat):
@@ -103,6 +116,11 @@ def bench_strategies(repeat):
         label = f"{name} {params}" if params else name
         whole[(name, params.get("backend", params.get("form")))] = step_us
         print(f"{label:<34} {1e6 * red_us:8.1f}us {1e6 * step_us:9.1f}us {1e6 * (step_us - base):7.1f}us {wall:7.2f} s")
+    shown = [k for k in whole if k[0] in ("seed", "wls", "qp") and k[1] != "redistributed"]
+    FIGURES.append((
+        "saturated step with " + " / ".join(f"`{n}`" + (f" ({b})" if b else "") for n, b in shown),
+        " / ".join(f"{1e6 * whole[k]:.0f}" for k in shown) + " µs",
+    ))
     ref = whole[("wls", None)]  # the active-set WLS reaches the same reduction without a QP solver
     extra = ", ".join(f"{b or 'osqp'} {1e6 * (whole[('qp', b)] - ref):+.1f} us" for b in (None, "clarabel", "cvxpy"))
     print(f"QP backends on a saturated step, over the active-set wls (same reduction): {extra}")
@@ -110,6 +128,7 @@ def bench_strategies(repeat):
 
 def bench_seed_cases(repeat):
     _, scenarios = load_spec(SEED)
+    walls = {}
     for sc in scenarios:
         kw = build(sc)
         res = {}
@@ -125,15 +144,26 @@ def bench_seed_cases(repeat):
             f"({1e6 * wall / steps:6.1f} us/step; controller {r.timings['controller']:.3f} s, "
             f"plant {r.timings['plant']:.3f} s)"
         )
+        walls[sc.label] = (wall, steps)
+    FIGURES.append((
+        "seed case " + " / ".join(walls) + f", {steps:,} steps each",
+        " / ".join(f"{w:.3f} s" for w, _ in walls.values()),
+    ))
 
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--repeat", type=int, default=3)
+    p.add_argument("--readme", action="store_true", help="write the figures into the README's table")
     args = p.parse_args(argv)
     bench_kernels(args.repeat)
     bench_seed_cases(args.repeat)
     bench_strategies(args.repeat)
+    if args.readme:
+        table = [f"Measured by `benchmarks/run.py --readme` on {datetime.date.today()} ({os.cpu_count()} cores):", ""]
+        table += ["| figure | value |", "|---|---|"] + [f"| {a} | {b} |" for a, b in FIGURES]
+        write_block("benchmarks", "\n".join(table))
+        print("README.md: benchmarks block written")
 
 
 if __name__ == "__main__":

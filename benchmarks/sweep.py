@@ -10,6 +10,8 @@ timings: expansion, runs and merge, without the final figures.
 from __future__ import annotations
 
 import argparse
+import datetime
+import sys
 import json
 import tempfile
 from pathlib import Path
@@ -46,6 +48,7 @@ def timed(spec, workers, folder):
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--runs", type=int, default=40, help="about this many runs (multiples of 20)")
+    p.add_argument("--readme", action="store_true", help="write the figures into the README's table")
     args = p.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
         spec = subset_spec(tmp, args.runs)
@@ -61,6 +64,19 @@ def main(argv=None):
         f"{phases['consolidate']:.2f} s), serial: {(wall1 - sim) / n * 1e3:6.1f} ms per run "
         f"= {100 * (wall1 - sim) / sim:4.1f}% of the run's own {sim / n:5.3f} s"
     )
+    if args.readme:
+        sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+        from readme_figures import write_block
+
+        rows = [
+            (f"limits study ({n} runs): 1 worker / 2 workers",
+             f"{n / wall1:.2f} / {n / wall2:.2f} runs/s ({wall1 / wall2:.2f}×)"),
+            ("overhead per run outside the simulation (expansion, storage, merge)",
+             f"{(wall1 - sim) / n * 1e3:.1f} ms = {100 * (wall1 - sim) / sim:.1f} % of a run"),
+        ]
+        table = [f"Measured by `benchmarks/sweep.py --runs {args.runs} --readme` on {datetime.date.today()}:", ""]
+        write_block("sweep-benchmark", "\n".join(table + ["| figure | value |", "|---|---|"]
+                                                  + [f"| {a} | {b} |" for a, b in rows]))
 
 
 if __name__ == "__main__":
