@@ -53,7 +53,93 @@ def run_metrics(res, transient=TRANSIENT):
     out["strategy_calls"] = int(res.timings.get("strategy_calls", 0))
     out["qp_solves"] = int(res.timings.get("qp_solves", 0))
     out["steps"] = int(t.size - 1)
+    out.update(whole_run_metrics(res, transient))
     for key, agg in getattr(res, "strategy_info", {}).items():
         if key != "qp_solves":
             out[f"info.{key}_sum"], out[f"info.{key}_max"] = agg["sum"], agg["max"]
     return out
+
+
+def whole_run_metrics(res, transient=TRANSIENT):
+    """Metrics of the whole run, for comparing strategies over runs rather than steps.
+
+    * ``norm_max_late``, ``norm_rms_late``: max and RMS of ``||s(t)||`` (m),
+      the Euclidean norm over the servo rows, for ``t >= transient``;
+    * ``ise``: integrated squared error ``h sum_{k>=1} ||s(t_k)||^2`` (m^2 s),
+      the cost the offline optimum minimises;
+    * ``u<j>_tv`` and ``u_tv``: total variation ``sum_k |u_{k+1} - u_k|`` of the
+      applied torques (N m), a measure of chattering;
+    * ``u<j>_time_at_limit``: time (s) with ``|u_j|`` at its limit.
+    """
+    t, s = res.t, res.servo_error
+    h = t[1] - t[0] if t.size > 1 else 0.0
+    norm = np.sqrt(np.sum(s * s, axis=1))
+    late = t >= transient
+    out = {
+        "norm_max_late": float(norm[late].max()) if late.any() else np.nan,
+        "norm_rms_late": float(np.sqrt(np.mean(norm[late] ** 2))) if late.any() else np.nan,
+        "ise": float(np.sum(norm[1:] ** 2) * h),
+    }
+    u = res.u[: max(t.size - 1, 0)]
+    tv = np.abs(np.diff(u, axis=0)).sum(axis=0) if u.shape[0] > 1 else np.zeros(u.shape[1])
+    for j in range(u.shape[1]):
+        out[f"u{j + 1}_tv"] = float(tv[j])
+        U = res.upper[j]
+        at = np.abs(u[:, j]) >= U * (1 - 1e-9) if np.isfinite(U) else np.zeros(u.shape[0], bool)
+        out[f"u{j + 1}_time_at_limit"] = float(at.sum() * h)
+    out["u_tv"] = float(tv.sum())
+    return out
+
+
+#: Window (s) behind and ahead of ``t`` searched for the nearest path point.
+LAG_WINDOW = (2.0, 1.0)
+
+
+def path_metrics(res, reference, transient=TRANSIENT, window=LAG_WINDOW):
+    """Contour error and time lag along a planar path (``None`` for tasks without one).
+
+    The tracked point is ``p(t) = r(t) + s(t)`` on the path rows; its contour
+    error is the distance to the nearest point of the path ``r(tau)`` with
+    ``tau`` within ``[t - window[0], t + window[1]]`` (projected onto the
+    path's polyline on the step grid), and its lag ``t - tau`` (s): positive
+    when the point is behind the reference.
+
+    Parameters
+    ----------
+    res : SimulationResult
+    reference : callable
+        ``reference(t) -> (T, 2)`` path points (m) at times ``t`` (T,).
+
+    Returns
+    -------
+    dict
+        ``contour_max_late``, ``contour_rms_late`` (m), ``lag_max_late``,
+        ``lag_mean_late`` (s), over ``t >= transient``.
+    """
+    t = res.t
+    r = reference(t)
+    p = r + res.servo_error[:, :2]
+    h = t[1] - t[0]
+    back, ahead = int(round(window[0] / h)), int(round(window[1] / h))
+    late = np.nonzero(t >= transient)[0]
+    contour, lag = np.full(late.size, np.nan), np.full(late.size, np.nan)
+    for c0 in range(0, late.size, 200):
+        ks = late[c0 : c0 + 200]
+        idx = np.clip(ks[:, None] + np.arange(-back, ahead + 1)[None, :], 0, t.size - 1)
+        a, b = r[idx[:, :-1]], r[idx[:, 1:]]  # polyline segments (K, W, 2)
+        d = b - a
+        lam = np.clip(np.sum((p[ks, None] - a) * d, axis=2) / np.maximum(np.sum(d * d, axis=2), 1e-300), 0, 1)
+        dist = np.linalg.norm(a + lam[..., None] * d - p[ks, None], axis=2)
+        j = np.argmin(dist, axis=1)
+        rows = np.arange(ks.size)
+        contour[c0 : c0 + ks.size] = dist[rows, j]
+        tau = t[idx[rows, j]] + lam[rows, j] * (t[idx[rows, j + 1]] - t[idx[rows, j]])
+        lag[c0 : c0 + ks.size] = t[ks] - tau
+    if not late.size:
+        return {k: np.nan for k in ("contour_max_late", "contour_rms_late", "lag_max_late", "lag_mean_late")}
+    return {
+        "contour_max_late": float(contour.max()),
+        "contour_rms_late": float(np.sqrt(np.mean(contour**2))),
+        "lag_max_late": float(lag[np.argmax(np.abs(lag))]),
+        "lag_mean_late": float(lag.mean()),
+    }

@@ -12,11 +12,12 @@ import pandas as pd
 
 from dynamics import Measurement, make_path
 from reduction import simulate
+from reduction.preview import nominal_preview
 from dynamics.systems import assemble, get_system
 from dynamics.errors import ServoreduceError, SpecError
 from reduction.registry import get_strategy, load_plugin, strategy_identity
 
-from .metrics import run_metrics
+from .metrics import path_metrics, run_metrics
 from .spec import spec_field
 
 
@@ -90,6 +91,28 @@ def build(scenario):
     )
 
 
+#: Previews computed in this process, by what they depend on (see :func:`cached_preview`).
+_PREVIEWS = {}
+
+
+def cached_preview(scenario, kw):
+    """The nominal linearization of a run, computed once per (system, trajectory, h, gains, start).
+
+    Strategies that need the preview share it across the runs of a study
+    (within a worker process); it does not depend on limits or strategy.
+    """
+    key = json.dumps(
+        [scenario.system, scenario.system_params, scenario.trajectory, scenario.h, scenario.duration,
+         scenario.gains.model_dump(), scenario.initial_state.model_dump()],
+        sort_keys=True,
+    )
+    if key not in _PREVIEWS:
+        n_steps = int(round(kw["duration"] / kw["h"]))
+        _PREVIEWS[key] = nominal_preview(kw["model"], kw["servo"], kw["q0"], h=kw["h"], P=kw["P"], D=kw["D"],
+                                         n_steps=n_steps)
+    return _PREVIEWS[key]
+
+
 def flat_parameters(scenario):
     """Run parameters as flat columns for ``runs.parquet``."""
     p = scenario_params(scenario)
@@ -126,7 +149,10 @@ def execute(scenario, storage=None, plugins=()):
     rid = run_id(scenario)
     record = {"run_id": rid, **flat_parameters(scenario)}
     try:
-        res = simulate(**build(scenario))
+        kw = build(scenario)
+        if kw["strategy"].needs_preview:
+            kw["preview"] = cached_preview(scenario, kw)
+        res = simulate(**kw)
     except ServoreduceError as exc:
         record.update(status="invalid", message=str(exc), wall_time=time.perf_counter() - wall0)
         return record, empty_timeseries()
@@ -136,6 +162,9 @@ def execute(scenario, storage=None, plugins=()):
         return record, empty_timeseries()
     record.update(status=res.status, message=res.message)
     record.update(run_metrics(res))
+    servo = kw["servo"]
+    if tuple(getattr(servo, "path_axes", ())) == (0, 1) and res.t.size > 2:
+        record.update(path_metrics(res, lambda t: servo.reference(t)[0][:, :2]))
     record.update(
         wall_time=time.perf_counter() - wall0,
         controller_time=res.timings["controller"],

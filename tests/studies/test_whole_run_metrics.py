@@ -1,0 +1,53 @@
+"""Whole-run metrics on constructed results with known answers."""
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from studies.metrics import path_metrics, whole_run_metrics
+
+H = 0.002
+T = np.arange(0, 6.0 + H / 2, H)
+
+
+def result(servo_error, u=None, upper=(1.0, 1.0)):
+    u = np.zeros((T.size, 2)) if u is None else u
+    return SimpleNamespace(t=T, servo_error=servo_error, u=u, upper=np.asarray(upper, float))
+
+
+def line(t, v=0.05):
+    """A straight path along x at v (m/s)."""
+    t = np.atleast_1d(t)
+    return np.stack([v * t, np.zeros_like(t)], axis=1)
+
+
+def test_a_point_following_the_path_late_by_a_tenth_of_a_second():
+    p = line(T - 0.1)
+    m = path_metrics(result(p - line(T)), line)
+    assert m["lag_mean_late"] == pytest.approx(0.1, abs=1e-9)
+    assert m["lag_max_late"] == pytest.approx(0.1, abs=1e-9)
+    assert m["contour_max_late"] < 1e-12  # on the path, only late
+
+
+def test_a_point_beside_the_path_has_contour_error_and_no_lag():
+    s = np.zeros((T.size, 2))
+    s[:, 1] = 0.01
+    m = path_metrics(result(s), line)
+    assert m["contour_max_late"] == pytest.approx(0.01, rel=1e-9)
+    assert m["contour_rms_late"] == pytest.approx(0.01, rel=1e-9)
+    assert abs(m["lag_mean_late"]) < 1e-9
+
+
+def test_norms_ise_total_variation_and_time_at_limit():
+    s = np.zeros((T.size, 2))
+    s[:, 0], s[:, 1] = 0.003, 0.004  # ||s|| = 5 mm
+    u = np.zeros((T.size, 2))
+    u[:, 0] = np.where(T < 3.0, 1.0, -1.0)  # at the limit all along, one jump of 2 N m
+    u[-1] = np.nan  # the last sample has no applied torque
+    m = whole_run_metrics(result(s, u))
+    assert m["norm_max_late"] == pytest.approx(0.005) and m["norm_rms_late"] == pytest.approx(0.005)
+    assert m["ise"] == pytest.approx(0.005**2 * (T.size - 1) * H)
+    assert m["u1_tv"] == pytest.approx(2.0) and m["u2_tv"] == 0.0 and m["u_tv"] == pytest.approx(2.0)
+    assert m["u1_time_at_limit"] == pytest.approx((T.size - 1) * H)
+    assert m["u2_time_at_limit"] == 0.0
