@@ -25,6 +25,21 @@ def scenario_params(scenario):
     return params
 
 
+def strategy_defaults(name):
+    """Default parameters of a built-in or installed strategy, as ``manifest.json`` records them.
+
+    None for a strategy loaded from a loose plugin file: the report then
+    names every parameter its runs set (as it always has for plugins).
+
+    Raises
+    ------
+    ServoreduceError
+        If no strategy ``name`` is available.
+    """
+    cls = get_strategy(name)
+    return None if getattr(cls, "source_digest", None) else dict(cls.parameters)
+
+
 def run_id(scenario):
     """Deterministic id: hash of the resolved parameters and the strategy's identity."""
     payload = scenario_params(scenario)

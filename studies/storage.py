@@ -20,6 +20,8 @@ import pyarrow.parquet as pq
 RUNS = "runs.parquet"
 TIMESERIES = "timeseries.parquet"
 MANIFEST = "manifest.json"
+#: Key of ``manifest.json``: ``{strategy: its default parameters}`` when the study ran (null for a plugin file).
+STRATEGY_DEFAULTS = "strategy_defaults"
 
 
 def atomic_write_text(path, text):

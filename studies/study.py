@@ -17,9 +17,9 @@ from tqdm import tqdm
 
 from .executors import SerialExecutor
 from .report import build_report
-from .runner import execute, run_id
+from .runner import execute, run_id, strategy_defaults
 from .spec import check_strategies, load_spec
-from .storage import ResultStore
+from .storage import STRATEGY_DEFAULTS, ResultStore
 
 PACKAGES = ("numpy", "scipy", "numba", "pandas", "pyarrow", "matplotlib", "cvxpy", "osqp", "clarabel", "pydantic", "dask")
 
@@ -124,11 +124,14 @@ def run_study(spec_path, out=None, resume=False, log=print, plugins=(), executor
     clock = time.perf_counter()
     store.consolidate(keep=set(ids))
     timings["consolidate"] = time.perf_counter() - clock
+    # what the report names the variants by: the defaults now, not those installed when it is rebuilt
+    defaults = {s: strategy_defaults(s) for s in dict.fromkeys(sc.strategy for sc in scenarios)}
     store.write_manifest(
         {
             "study": spec.name,
             "description": spec.description,
             "spec": jsonable(spec.model_dump(mode="python")),
+            STRATEGY_DEFAULTS: jsonable(defaults),
             "spec_path": str(spec_path),
             "command": sys.argv,
             "started": started,
