@@ -15,7 +15,7 @@ import pytest
 
 from studies import report as rp
 from studies.cli import main
-from studies.figures import saturation_intervals, saturation_mask
+from studies.report.time_histories import saturation_intervals, saturation_mask
 from studies.runner import run_id
 from studies.spec import load_spec, parse_spec
 from studies.study import jsonable

@@ -1,0 +1,133 @@
+"""What ``report.md`` and ``report.html`` both say: summary, variants, axes, provenance, table cells."""
+
+from __future__ import annotations
+
+import shlex
+
+import pandas as pd
+
+from ..metrics import TRANSIENT
+from .tables import SCORE
+from .values import fmt, text
+from .variants import param_columns, parameters_text
+
+RANKING_TEXT = (
+    "Aggregates are over each variant's ok runs: the mean over the sweep, and for the maxima also the worst run. "
+    f"s_j RMS: over the whole run; s_j max: the largest |s_j| after the initial transient (t >= {TRANSIENT:g} s); "
+    "time at limit: the fraction of steps with |u_j| = U_j; mean |u|/U: the mean utilisation of actuator j. "
+    "Lower is better in every column (utilisation: lower leaves more torque headroom; clipped: the torque the "
+    "actuator cut off, h sum max(|u_cmd| - U, 0)); the best value of each column is marked (among the variants "
+    "whose runs all succeeded). "
+    "Score: the variant's tracking error, the mean over servo rows of its s_j RMS columns; rank orders by score, "
+    "lowest first (equal scores as shown share a rank), a variant with failed runs after every variant whose runs "
+    "all succeeded."
+)
+NO_AXIS = "No swept axis: every variant is one run or a set of runs with the same parameters."
+
+
+def provenance(res):
+    """``(what, value)`` rows of where the study comes from (empty without a manifest)."""
+    m = res.manifest
+    rows = []
+    if not m:
+        return rows
+    rows.append(("spec file", m.get("spec_path", "-")))
+    if m.get("command"):
+        rows.append(("command", shlex.join(map(str, m["command"]))))
+    rows.append(("started", m.get("started", "-")))
+    rows.append(("finished", m.get("finished", "-")))
+    git = m.get("git") or {}
+    if git.get("commit"):
+        rows.append(("git commit", f"{git['commit']}" + (" (working tree dirty)" if git.get("dirty") else "")))
+    versions = m.get("versions") or {}
+    if versions:
+        rows.append(("versions", ", ".join(f"{k} {v}" for k, v in versions.items() if v)))
+    if m.get("platform"):
+        rows.append(("platform", m["platform"]))
+    return rows
+
+
+def provenance_frame(res):
+    """:func:`provenance` as a two-column frame; None without a manifest."""
+    rows = provenance(res)
+    return pd.DataFrame(rows, columns=["", "value"]) if rows else None
+
+
+def study_summary(res):
+    """One sentence of run counts (and runs the spec expands to but that are not stored)."""
+    runs = res.runs
+    n_ok = int((runs["status"] == "ok").sum())
+    counts = runs["status"].value_counts()
+    failed = ", ".join(f"{n} {s}" for s, n in counts.items() if s != "ok")
+    outcome = f", {len(runs) - n_ok} failed ({failed})" if n_ok < len(runs) else ", none failed"
+    summary = f"{len(runs)} runs: {n_ok} ok" + outcome + "."
+    expected = _expected_runs(res)
+    if expected is not None and expected != len(runs):
+        summary += (
+            f" The spec expands to {expected} runs; {expected - len(runs)} are not stored (an interrupted sweep?)."
+        )
+    return summary
+
+
+def _expected_runs(res):
+    spec = res.manifest.get("spec")
+    if not spec:
+        return None
+    from ..spec import StudySpec, expand
+
+    try:
+        return sum(1 for _ in expand(StudySpec.model_validate(spec)))
+    except Exception:  # an old or foreign manifest: the count is only informative
+        return None
+
+
+def variant_rows(res):
+    """Variant, strategy, every parameter (recorded defaults spelled out), case parameters, runs."""
+    rows = []
+    pcols = param_columns(res.runs)
+    for v in res.variants:
+        r = res.runs[res.runs["variant"] == v].iloc[0]
+        case = ", ".join(f"{c}={text(r[c])}" for c in res.case_parameters)
+        rows.append({
+            "variant": v,
+            "strategy": r["strategy"],
+            "parameters": parameters_text(r, pcols, res.manifest),
+            **({"case parameters": case} if res.case_parameters else {}),
+            "runs": int((res.runs["variant"] == v).sum()),
+        })  # fmt: skip
+    return pd.DataFrame(rows)
+
+
+def axes_rows(res):
+    """Name, values and value count of each swept axis."""
+    return pd.DataFrame([{"axis": a.name, "values": ", ".join(a.ticks), "count": len(a.values)} for a in res.axes])
+
+
+def table_display(t, columns, best_of, marker):
+    """The comparison table ``t`` as text cells, best values wrapped by ``marker(text)``."""
+    value_cols = [c.header for c in columns]
+    out = pd.DataFrame(index=t.index)
+    out["rank"] = t["rank"].map(str)
+    out["runs (ok/failed)"] = [f"{o}/{f}" for o, f in zip(t["ok"], t["failed"])]
+    for c in [SCORE] + value_cols:
+        best = best_of.get(c, set())
+        out[c] = [marker(fmt(val)) if v in best else fmt(val) for v, val in t[c].items()]
+    out.index.name = "variant"
+    return out.reset_index()
+
+
+def failed_display(rep):
+    """The failed runs as text cells, each message cut to its first line (240 characters at most)."""
+    f = rep.failed.copy()
+    if f.empty:
+        return f
+    f["message"] = f["message"].map(lambda m: (m.strip().splitlines() or [""])[0][:240])
+    return f.map(text) if hasattr(f, "map") else f.applymap(text)
+
+
+def pareto_text(rep):
+    """``Pareto front: a, b.`` of the trade-off figure; None without one."""
+    if rep.tradeoff is None or not len(rep.tradeoff):
+        return None
+    front = [v for v, p in rep.tradeoff.iterrows() if p["pareto"]]
+    return f"Pareto front: {', '.join(front) if front else '-'}."

@@ -1,0 +1,204 @@
+"""Loading a results folder for the report: :func:`load_results` gives a :class:`StudyResults`."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pandas as pd
+
+from ..spec import Scenario
+from ..storage import MANIFEST, RUNS, ResultStore
+from .values import clean, text
+from .variants import variant_names, variant_order
+
+#: Top-level scenario fields that are run parameters (columns ``field`` or ``field.sub``).
+PARAMETER_FIELDS = tuple(f for f in Scenario.model_fields if f not in ("label", "strategy", "strategy_params"))
+
+_PALETTE = [
+    "#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf",
+    "#bcbd22", "#7f7f7f", "#393b79", "#ad494a", "#637939", "#8c6d31", "#7b4173", "#3182bd",
+]  # fmt: skip
+_MARKERS = ["o", "s", "^", "D", "v", "P", "X", "<", ">", "*", "h", "p"]
+
+
+@dataclass(frozen=True)
+class Axis:
+    """A swept axis: one or more parameter columns that vary together."""
+
+    columns: tuple
+    values: tuple  # the distinct values of the first column, in plotting order
+    numeric: bool
+    ticks: tuple  # text of each value ("9 / 6" for a zip axis)
+
+    @property
+    def name(self):
+        return " / ".join(self.columns)
+
+    @property
+    def key(self):
+        """Column of :attr:`StudyResults.runs` holding each run's value on this axis."""
+        return f"axis:{self.name}"
+
+    def position(self, value):
+        """x coordinate of ``value`` in plots."""
+        return float(value) if self.numeric else float(self.values.index(value))
+
+
+@dataclass(frozen=True)
+class StudyResults:
+    """A stored study prepared for the report.
+
+    ``runs`` is ``runs.parquet`` with columns ``variant`` and one
+    ``axis:<name>`` per swept axis added.
+    """
+
+    root: Path
+    runs: pd.DataFrame
+    manifest: dict
+    variants: tuple
+    axes: tuple
+    colours: dict
+    markers: dict
+    case_parameters: tuple = ()  # parameters that differ between variants but not within one
+    notes: tuple = field(default=())
+
+    @property
+    def name(self):
+        return self.manifest.get("study") or self.root.name
+
+    @property
+    def ok(self):
+        return self.runs[self.runs["status"] == "ok"]
+
+    def timeseries(self, run_ids):
+        """Tidy time-series rows of ``run_ids`` (empty if none are stored)."""
+        return ResultStore(self.root).timeseries(run_ids)
+
+
+def _is_parameter(column):
+    return column.split(".")[0] in PARAMETER_FIELDS
+
+
+def _key_series(frame, column):
+    """Hashable, comparable keys of a column (NaN/None -> None)."""
+    return frame[column].map(clean).astype(object)
+
+
+def find_axes(runs, group="variant", order=()):
+    """Swept axes of a study.
+
+    A parameter column is swept if it takes more than one value within at
+    least one ``group``; columns whose values map one-to-one onto each other
+    (a zip axis) form one :class:`Axis`.
+
+    Parameters
+    ----------
+    runs : pandas.DataFrame
+        ``runs.parquet`` with a ``group`` column.
+    group : str
+        Column naming the compared variant.
+    order : sequence of str
+        Preferred order of the columns (the spec's axes).
+
+    Returns
+    -------
+    axes : list of Axis
+    case_parameters : list of str
+        Parameter columns that differ between groups but are constant within
+        each (what defines a labelled case).
+    """
+    params = [c for c in runs.columns if _is_parameter(c)]
+    keyed = {c: _key_series(runs, c).map(text) for c in params}
+    varying = [c for c in params if keyed[c].nunique() > 1]
+    swept = [c for c in varying if (keyed[c].groupby(runs[group]).nunique() > 1).any()]
+    case_params = [c for c in varying if c not in swept]
+    rank = {c: i for i, c in enumerate(order)}
+    swept.sort(key=lambda c: (rank.get(c, len(rank)), params.index(c)))
+    return [_axis(runs, g) for g in _zip_groups(swept, keyed)], case_params
+
+
+def _zip_groups(swept, keyed):
+    """The swept columns grouped: a column joins the first group whose lead it maps one-to-one onto."""
+    groups = []
+    for c in swept:
+        for g in groups:
+            lead = g[0]
+            pairs = pd.DataFrame({"a": keyed[lead], "b": keyed[c]}).drop_duplicates()
+            if len(pairs) == keyed[lead].nunique() == keyed[c].nunique():
+                g.append(c)
+                break
+        else:
+            groups.append([c])
+    return groups
+
+
+def _axis(runs, columns):
+    """The :class:`Axis` of a group of columns: values of the first, sorted; ticks naming every column."""
+    lead = runs[columns[0]]
+    values = [clean(v) for v in pd.unique(lead)]
+    numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in values)
+    if numeric:
+        values = sorted(values)
+    else:
+        values = sorted(values, key=lambda v: (v is None, text(v)))
+    ticks = []
+    for v in values:
+        mask = lead.map(clean) == v
+        ticks.append(" / ".join(text(runs.loc[mask, c].iloc[0]) for c in columns))
+    return Axis(tuple(columns), tuple(values), numeric, tuple(ticks))
+
+
+def load_results(root):
+    """Read a results folder and prepare it for the report.
+
+    Parameters
+    ----------
+    root : path-like
+        Folder with ``runs.parquet`` (``timeseries.parquet`` and
+        ``manifest.json`` are used if present).
+
+    Returns
+    -------
+    StudyResults
+
+    Raises
+    ------
+    FileNotFoundError
+        If there is no ``runs.parquet``.
+    """
+    root = Path(root)
+    runs = pd.read_parquet(root / RUNS)
+    manifest = json.loads((root / MANIFEST).read_text()) if (root / MANIFEST).exists() else {}
+    spec = manifest.get("spec") or {}
+    runs = runs.copy()
+    for col, default in (("label", ""), ("message", ""), ("strategy", "none"), ("status", "ok")):
+        if col not in runs:
+            runs[col] = default
+    runs["label"] = runs["label"].fillna("").astype(str)
+    runs["message"] = runs["message"].fillna("").astype(str)
+    runs["variant"] = variant_names(runs, manifest)
+    variants = variant_order(runs, manifest)
+    axes_spec = spec.get("axes") or {}
+    order = [*(axes_spec.get("product") or {}), *(axes_spec.get("zip") or {})]
+    axes, case_params = find_axes(runs, "variant", order)
+    for ax in axes:
+        runs[ax.key] = runs[ax.columns[0]].map(clean).astype(object)
+    colours = {v: _PALETTE[i % len(_PALETTE)] for i, v in enumerate(variants)}
+    markers = {v: _MARKERS[i % len(_MARKERS)] for i, v in enumerate(variants)}
+    return StudyResults(
+        root, runs, manifest, variants, tuple(axes), colours, markers, tuple(case_params), tuple(_notes(root, manifest))
+    )
+
+
+def _notes(root, manifest):
+    """What the folder lacks: a manifest, or runs not yet consolidated."""
+    notes = []
+    if not manifest:
+        notes.append(f"No {MANIFEST}: the spec and provenance are unknown.")
+    if (root / "parts").exists() and any((root / "parts").glob("*.run.parquet")):
+        n = len(list((root / "parts").glob("*.run.parquet")))
+        notes.append(f"{n} finished runs are still under parts/ (not consolidated) and are not in this report.")
+    return notes

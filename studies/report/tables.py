@@ -1,0 +1,208 @@
+"""The report's numbers: metric columns, the comparison table, failed runs and what they leave out."""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from .values import clean, fmt, sort_key
+
+#: Column of the comparison table that ranks the variants.
+SCORE = "score: mean s_j RMS (mm)"
+
+
+@dataclass(frozen=True)
+class Metric:
+    """A per-run metric family of ``runs.parquet`` as the report shows it.
+
+    ``template`` has ``{j}`` for the servo row or actuator (1-based).
+    Values are multiplied by ``scale`` into ``unit``; lower is better for
+    every metric shown.  ``aggs`` are the aggregates over the sweep:
+    ``mean`` and, for the maxima, ``worst`` (the largest value).
+    """
+
+    template: str
+    title: str
+    unit: str
+    scale: float
+    kind: str  # "tracking" or "utilisation"
+    aggs: tuple = ("mean",)
+    log: bool = False
+
+    def column(self, j):
+        return self.template.format(j=j)
+
+
+METRICS = (
+    Metric("s{j}_rms", "s{j} RMS", "mm", 1e3, "tracking", ("mean",), True),
+    Metric("s{j}_max_late", "s{j} max", "mm", 1e3, "tracking", ("mean", "worst"), True),
+    Metric("u{j}_saturated_fraction", "u{j} time at limit", "%", 100.0, "utilisation"),
+    Metric("u{j}_mean_utilisation", "u{j} mean |u|/U", "%", 100.0, "utilisation"),
+    Metric("u{j}_clipped", "u{j} clipped", "N m s", 1.0, "utilisation"),
+)
+
+
+@dataclass(frozen=True)
+class TableColumn:
+    """One value column of the comparison table."""
+
+    metric: Metric
+    j: int
+    agg: str
+
+    @property
+    def source(self):
+        """The ``runs.parquet`` column it aggregates."""
+        return self.metric.column(self.j)
+
+    @property
+    def header(self):
+        base = f"{self.metric.title.format(j=self.j)} ({self.metric.unit})"
+        return base if self.metric.aggs == ("mean",) else f"{base} {self.agg}"
+
+    @property
+    def label(self):
+        """``title (unit)`` without the aggregate."""
+        return f"{self.metric.title.format(j=self.j)} ({self.metric.unit})"
+
+    @property
+    def kind(self):
+        return self.metric.kind
+
+
+def count(runs, pattern):
+    """The largest ``j`` among the columns matching ``pattern`` (one group: j); 0 if none."""
+    js = [int(m.group(1)) for c in runs.columns if (m := re.fullmatch(pattern, c))]
+    return max(js, default=0)
+
+
+def table_columns(runs):
+    """The metric columns of the comparison table for the rows/actuators present."""
+    n_s, n_u = count(runs, r"s(\d+)_rms"), count(runs, r"u(\d+)_peak")
+    cols = []
+    for m in METRICS:
+        for j in range(1, (n_s if m.template.startswith("s") else n_u) + 1):
+            if m.column(j) in runs:
+                cols.extend(TableColumn(m, j, agg) for agg in m.aggs)
+    return cols
+
+
+def metric_columns(runs):
+    """Every table metric once (its first aggregate): what figures and the list of runs show."""
+    seen, out = set(), []
+    for c in table_columns(runs):
+        if c.source not in seen:
+            seen.add(c.source)
+            out.append(c)
+    return out
+
+
+def comparison_table(res):
+    """Per-variant aggregates over the sweep, with a ranking.
+
+    Only ok runs enter the aggregates.  Each metric column is the mean over
+    the variant's ok runs of ``scale * runs.parquet[column]`` (``worst``: the
+    maximum).  The score (:data:`SCORE`) is the variant's tracking error:
+    the mean over servo rows j of its ``s_j RMS`` column (mm).  ``rank``
+    orders by score, lowest first, except that a variant with failed runs
+    ranks after every variant whose runs all succeeded (its aggregates
+    cover fewer grid points).
+
+    Parameters
+    ----------
+    res : StudyResults
+
+    Returns
+    -------
+    pandas.DataFrame
+        Index: variant (in rank order); columns ``rank``, ``runs``,
+        ``ok``, ``failed``, :data:`SCORE`, one per :func:`table_columns`
+        (named by its header).  Ranks compare the scores as displayed (3
+        significant digits): equal scores share a rank.
+    """
+    runs = res.runs
+    cols = table_columns(runs)
+    ok = res.ok
+    rows = []
+    for v in res.variants:
+        all_v = runs[runs["variant"] == v]
+        ok_v = ok[ok["variant"] == v]
+        row = {"variant": v, "runs": len(all_v), "ok": len(ok_v), "failed": len(all_v) - len(ok_v)}
+        for c in cols:
+            vals = ok_v[c.source].astype(float) * c.metric.scale
+            row[c.header] = (vals.max() if c.agg == "worst" else vals.mean()) if vals.notna().any() else np.nan
+        rows.append(row)
+    table = pd.DataFrame(rows).set_index("variant")
+    rms = [c.header for c in cols if c.metric.template == "s{j}_rms"]
+    table.insert(3, SCORE, table[rms].mean(axis=1, skipna=False) if rms else np.nan)
+    shown = table[SCORE].map(lambda v: float(fmt(v)) if fmt(v) not in ("-", "inf") else np.inf)  # rank what is shown
+    keys = list(zip(table["failed"] > 0, shown))
+    table.insert(0, "rank", [1 + sum(k < mine for k in keys) for mine in keys])
+    table = table.sort_values("rank", kind="stable")
+    return table
+
+
+def best_cells(table, columns):
+    """``{column: set of variants}`` holding the lowest value as displayed.
+
+    Only variants whose runs all succeeded compete (the aggregates of one
+    with failed runs cover fewer grid points), unless every variant has
+    failed runs.  A column where every value is the same marks nothing.
+    """
+    complete = table[table["failed"] == 0]
+    if not complete.empty:
+        table = complete
+    best = {}
+    for c in columns:
+        shown = table[c].map(fmt)
+        vals = table[c].dropna()
+        if vals.empty or vals.nunique() == 1 and len(table) > 1 and table[c].notna().all():
+            best[c] = set()  # all equal: nothing to single out
+            continue
+        target = fmt(vals.min())
+        best[c] = set(shown.index[shown == target])
+    return best
+
+
+def sorted_runs(res, runs):
+    """``runs`` in report order: by variant, then by the swept axes' values."""
+    order = {v: i for i, v in enumerate(res.variants)}
+    keys = ["_o", *[a.key for a in res.axes]]
+    return runs.assign(_o=runs["variant"].map(order)).sort_values(keys, kind="stable", key=sort_key)
+
+
+def failed_runs(res):
+    """Rows of the runs whose status is not ``ok``: id, variant, axis values, status, message."""
+    bad = sorted_runs(res, res.runs[res.runs["status"] != "ok"])
+    cols = ["run_id", "variant", *[a.columns[0] for a in res.axes], "status", "steps", "message"]
+    cols = [c for c in cols if c in bad]
+    return bad[cols].reset_index(drop=True)
+
+
+def grid_point(res, row):
+    """``axis=value`` text of a run's grid point."""
+    return ", ".join(f"{a.name}={a.ticks[a.values.index(clean(row[a.key]))]}" for a in res.axes)
+
+
+def missing_notes(res):
+    """What the failed runs leave out, one sentence per variant."""
+    notes = []
+    bad = res.runs[res.runs["status"] != "ok"]
+    if res.axes:
+        bad = bad.sort_values([a.key for a in res.axes], kind="stable", key=sort_key)
+    for v in res.variants:
+        b = bad[bad["variant"] == v]
+        if b.empty:
+            continue
+        n = int((res.runs["variant"] == v).sum())
+        where = "; ".join(grid_point(res, r) for _, r in b.iterrows()) if res.axes else ""
+        text = f"{v}: {len(b)} of {n} runs failed, so its aggregates cover {n - len(b)} run(s)"
+        if where:
+            text += f" and miss the grid points {where}"
+        if n == len(b):
+            text = f"{v}: all {n} runs failed; it has no aggregates and appears in no metric figure"
+        notes.append(text + ".")
+    return notes
