@@ -6,6 +6,7 @@ import json
 import re
 import shutil
 import subprocess
+import sys
 import tomllib
 from pathlib import Path
 
@@ -312,6 +313,70 @@ def test_strategy_variant_names_only_non_default_parameters():
     assert rp.strategy_variant("qp", {"backend": "clarabel"}, {"backend": "osqp", "regularization": 1e-6}) == "qp[backend=clarabel]"
     assert rp.strategy_variant("row-drop", {"mode": "best", "priority": "[1, 0]"}, {"mode": "best", "priority": []}) == "row-drop[priority=[1,0]]"
     assert rp.strategy_variant("mine", {"k": 2.0, "unset": float("nan")}, None) == "mine[k=2]"
+
+
+def test_run_records_the_strategy_defaults_in_the_manifest(small):
+    manifest = json.loads((small / "manifest.json").read_text())
+    assert manifest["strategy_defaults"] == {"none": {}, "seed": {}, "wls": {"form": "active-set"}, "fragile": None}
+
+
+def _strategies_copy(tmp_path, edit=None):
+    """runs.parquet and manifest.json of results/strategies in ``tmp_path``, the manifest passed through ``edit``."""
+    shutil.copy(ROOT / "results" / "strategies" / "runs.parquet", tmp_path / "runs.parquet")
+    manifest = json.loads((ROOT / "results" / "strategies" / "manifest.json").read_text())
+    (tmp_path / "manifest.json").write_text(json.dumps(edit(manifest) if edit else manifest))
+    return tmp_path
+
+
+def test_variants_are_named_from_the_stored_defaults_never_the_installed_strategies(tmp_path, monkeypatch):
+    def forbidden(*a, **k):
+        raise AssertionError("the report must not ask the installed strategies")
+
+    for name in ("get_strategy", "registered", "make_strategy"):
+        monkeypatch.setattr(f"reduction.registry.{name}", forbidden)
+    res = rp.load_results(_strategies_copy(tmp_path))
+    assert res.variants == ("none", "seed", "row-drop", "row-drop[mode=priority]", "wls", "wls[form=redistributed]",
+                            "qp", "qp[backend=clarabel]", "qp[backend=cvxpy]")  # fmt: skip
+
+    def other_default(m):  # as if the study had run when clarabel was qp's default
+        m["strategy_defaults"]["qp"]["backend"] = "clarabel"
+        return m
+
+    res = rp.load_results(_strategies_copy(tmp_path, other_default))
+    assert [v for v in res.variants if v.startswith("qp")] == ["qp", "qp[backend=cvxpy]", "qp[backend=osqp]"]
+    rows = rp.render_markdown(rp.assemble(tmp_path)).splitlines()
+    assert any(r.startswith("| qp ") and "backend=clarabel, regularization=1e-06" in r for r in rows)
+
+
+def test_variants_of_a_manifest_without_defaults_name_what_varies_within_the_study(tmp_path):
+    res = rp.load_results(_strategies_copy(tmp_path, lambda m: {k: v for k, v in m.items() if k != "strategy_defaults"}))
+    assert res.variants == ("none", "seed", "row-drop[mode=best]", "row-drop[mode=priority]", "wls[form=active-set]",
+                            "wls[form=redistributed]", "qp[backend=clarabel]", "qp[backend=cvxpy]", "qp[backend=osqp]")  # fmt: skip
+    (tmp_path / "manifest.json").unlink()
+    assert set(rp.load_results(tmp_path).variants) == set(res.variants)  # no spec: no strategy order
+
+
+NOTEBOOK = """
+import sys
+import matplotlib
+
+matplotlib.use("svg")  # a notebook's or a user's backend, not Agg
+import studies, studies.cli, studies.study
+from studies.report import build_report
+
+build_report(sys.argv[1])
+assert matplotlib.get_backend() == "svg", matplotlib.get_backend()
+assert "matplotlib.pyplot" not in sys.modules
+"""
+
+
+def test_the_report_leaves_matplotlib_backend_alone_and_writes_the_same_figures(tmp_path):
+    for name in ("runs.parquet", "timeseries.parquet", "manifest.json"):
+        shutil.copy(ROOT / "results" / "seed_cases" / name, tmp_path / name)
+    subprocess.run([sys.executable, "-c", NOTEBOOK, str(tmp_path)], check=True, cwd=ROOT)
+    for f in ("time_histories.png", "pareto.png"):
+        assert (tmp_path / "figures" / f).read_bytes() == (ROOT / "results" / "seed_cases" / "figures" / f).read_bytes()
+    assert (tmp_path / "report.md").read_text() == (ROOT / "results" / "seed_cases" / "report.md").read_text()
 
 
 def test_zip_axes_form_one_axis_and_case_parameters_are_not_axes():
