@@ -349,9 +349,11 @@ def test_variants_are_named_from_the_stored_defaults_never_the_installed_strateg
 
 
 def test_variants_of_a_manifest_without_defaults_name_what_varies_within_the_study(tmp_path):
-    res = rp.load_results(_strategies_copy(tmp_path, lambda m: {k: v for k, v in m.items() if k != "strategy_defaults"}))
-    assert res.variants == ("none", "seed", "row-drop[mode=best]", "row-drop[mode=priority]", "wls[form=active-set]",
-                            "wls[form=redistributed]", "qp[backend=clarabel]", "qp[backend=cvxpy]", "qp[backend=osqp]")  # fmt: skip
+    res = rp.load_results(_strategies_copy(tmp_path, lambda m: {k: m[k] for k in m if k != "strategy_defaults"}))
+    assert res.variants == (
+        "none", "seed", "row-drop[mode=best]", "row-drop[mode=priority]", "wls[form=active-set]",
+        "wls[form=redistributed]", "qp[backend=clarabel]", "qp[backend=cvxpy]", "qp[backend=osqp]",
+    )  # fmt: skip
     (tmp_path / "manifest.json").unlink()
     assert set(rp.load_results(tmp_path).variants) == set(res.variants)  # no spec: no strategy order
 
