@@ -258,12 +258,21 @@ def build_figures(res, folder):
         figs += _heatmaps(res, folder, notes)
         tradeoff = pareto_figure(res, folder / "pareto.png")
         figs.append(Figure("pareto.png", PARETO_CAPTION, "tradeoff"))
-    chosen, how, th_notes = time_history_figure(res, folder / "time_histories.png")
-    notes["time"].extend(th_notes)
-    if len(chosen):
+    kept = not res.has_timeseries and (folder / "time_histories.png").exists()
+    if kept:  # the results policy: the time series is not committed, the figure drawn from it is
+        how = "as drawn when the study ran (its timeseries.parquet is not in this checkout)"
+        notes["time"].append(
+            "The time series is not stored here (`timeseries.parquet` is regenerable and not committed): "
+            "the figure is the one drawn when the study ran. Rerun the study to redraw it."
+        )
         figs.append(Figure("time_histories.png", TIME_CAPTION, "time"))
     else:
-        notes["time"].append("No time history to draw.")
+        chosen, how, th_notes = time_history_figure(res, folder / "time_histories.png")
+        notes["time"].extend(th_notes)
+        if len(chosen):
+            figs.append(Figure("time_histories.png", TIME_CAPTION, "time"))
+        else:
+            notes["time"].append("No time history to draw.")
     written = {f.file for f in figs}
     for p in folder.glob("*.png"):
         if p.name not in written and p.name.startswith(FIGURE_PREFIXES):

@@ -10,7 +10,7 @@ from pathlib import Path
 import pandas as pd
 
 from ..spec import Scenario
-from ..storage import MANIFEST, RUNS, ResultStore
+from ..storage import TIMESERIES, MANIFEST, RUNS, ResultStore
 from .values import clean, text
 from .variants import variant_names, variant_order
 
@@ -76,6 +76,11 @@ class StudyResults:
     def timeseries(self, run_ids):
         """Tidy time-series rows of ``run_ids`` (empty if none are stored)."""
         return ResultStore(self.root).timeseries(run_ids)
+
+    @property
+    def has_timeseries(self):
+        """Whether ``timeseries.parquet`` is here (a fresh clone of the repository has none: it is not committed)."""
+        return (self.root / TIMESERIES).exists()
 
 
 def _is_parameter(column):

@@ -70,6 +70,28 @@ every = 10
 
 
 @pytest.fixture(scope="module")
+def seed_study(tmp_path_factory):
+    """The bundled seed study run into a temporary folder (the tests never read results/)."""
+    out = tmp_path_factory.mktemp("seed") / "seed_cases"
+    assert main(["run", str(ROOT / "studies" / "seed_cases.toml"), "--out", str(out), "--quiet"]) == 0
+    return out
+
+
+VARIANTS_SPEC = (ROOT / "studies" / "strategies.toml").read_text()
+
+
+@pytest.fixture(scope="module")
+def variants_study(tmp_path_factory):
+    """Every variant of the bundled strategies study at one grid point, for 0.3 s."""
+    tmp = tmp_path_factory.mktemp("variants")
+    text = re.sub(r"\[axes\.product\].*?\n\n", "", VARIANTS_SPEC, flags=re.S).replace("duration = 10.0", "duration = 0.3")
+    (tmp / "strategies.toml").write_text(text)
+    out = tmp / "out"
+    assert main(["run", str(tmp / "strategies.toml"), "--out", str(out), "--quiet"]) == 0
+    return out
+
+
+@pytest.fixture(scope="module")
 def small(tmp_path_factory):
     """A stored 16-run study (4 variants x 2 limits x 2 speeds; 2 runs fail), its report written by `run`."""
     tmp = tmp_path_factory.mktemp("small")
@@ -177,9 +199,9 @@ def test_every_table_value_traces_to_runs_parquet(small):
     assert [ranks[v] for v in by_score] == [1, 2, 3]
 
 
-def test_report_command_rebuilds_from_stored_files_without_running(tmp_path, monkeypatch, capsys):
+def test_report_command_rebuilds_from_stored_files_without_running(seed_study, tmp_path, monkeypatch, capsys):
     for name in ("runs.parquet", "timeseries.parquet", "manifest.json"):
-        shutil.copy(ROOT / "results" / "seed_cases" / name, tmp_path / name)
+        shutil.copy(seed_study / name, tmp_path / name)
     (tmp_path / "figures").mkdir()
     (tmp_path / "figures" / "metrics_vs_gone.png").write_bytes(b"stale")  # a figure of an older report
     (tmp_path / "figures" / "mine.png").write_bytes(b"not the report's")
@@ -298,8 +320,8 @@ def test_report_renders_in_headless_chromium_with_every_image_loaded(chromium, s
     assert loaded == total
 
 
-def test_the_browser_check_detects_a_broken_image(chromium, tmp_path):
-    good = base64.b64encode((ROOT / "results" / "seed_cases" / "figures" / "time_histories.png").read_bytes()).decode()
+def test_the_browser_check_detects_a_broken_image(chromium, seed_study, tmp_path):
+    good = base64.b64encode((seed_study / "figures" / "time_histories.png").read_bytes()).decode()
     page = (f'<!DOCTYPE html><html><body><img src="data:image/png;base64,{good}">'
             '<img src="data:image/png;base64,bm90IGEgcG5n"></body></html>')  # fmt: skip
     assert _images_loaded(chromium, page, tmp_path) == (1, 2)
@@ -320,21 +342,21 @@ def test_run_records_the_strategy_defaults_in_the_manifest(small):
     assert manifest["strategy_defaults"] == {"none": {}, "seed": {}, "wls": {"form": "active-set"}, "fragile": None}
 
 
-def _strategies_copy(tmp_path, edit=None):
-    """runs.parquet and manifest.json of results/strategies in ``tmp_path``, the manifest passed through ``edit``."""
-    shutil.copy(ROOT / "results" / "strategies" / "runs.parquet", tmp_path / "runs.parquet")
-    manifest = json.loads((ROOT / "results" / "strategies" / "manifest.json").read_text())
+def _strategies_copy(source, tmp_path, edit=None):
+    """runs.parquet and manifest.json of ``source`` in ``tmp_path``, the manifest passed through ``edit``."""
+    shutil.copy(source / "runs.parquet", tmp_path / "runs.parquet")
+    manifest = json.loads((source / "manifest.json").read_text())
     (tmp_path / "manifest.json").write_text(json.dumps(edit(manifest) if edit else manifest))
     return tmp_path
 
 
-def test_variants_are_named_from_the_stored_defaults_never_the_installed_strategies(tmp_path, monkeypatch):
+def test_variants_are_named_from_the_stored_defaults_never_the_installed_strategies(variants_study, tmp_path, monkeypatch):
     def forbidden(*a, **k):
         raise AssertionError("the report must not ask the installed strategies")
 
     for name in ("get_strategy", "registered", "make_strategy"):
         monkeypatch.setattr(f"reduction.registry.{name}", forbidden)
-    res = rp.load_results(_strategies_copy(tmp_path))
+    res = rp.load_results(_strategies_copy(variants_study, tmp_path))
     assert res.variants == ("none", "seed", "row-drop", "row-drop[mode=priority]", "wls", "wls[form=redistributed]",
                             "qp", "qp[backend=clarabel]", "qp[backend=cvxpy]")  # fmt: skip
 
@@ -342,14 +364,14 @@ def test_variants_are_named_from_the_stored_defaults_never_the_installed_strateg
         m["strategy_defaults"]["qp"]["backend"] = "clarabel"
         return m
 
-    res = rp.load_results(_strategies_copy(tmp_path, other_default))
+    res = rp.load_results(_strategies_copy(variants_study, tmp_path, other_default))
     assert [v for v in res.variants if v.startswith("qp")] == ["qp", "qp[backend=cvxpy]", "qp[backend=osqp]"]
     rows = rp.render_markdown(rp.assemble(tmp_path)).splitlines()
     assert any(r.startswith("| qp ") and "backend=clarabel, regularization=1e-06" in r for r in rows)
 
 
-def test_variants_of_a_manifest_without_defaults_name_what_varies_within_the_study(tmp_path):
-    res = rp.load_results(_strategies_copy(tmp_path, lambda m: {k: m[k] for k in m if k != "strategy_defaults"}))
+def test_variants_of_a_manifest_without_defaults_name_what_varies_within_the_study(variants_study, tmp_path):
+    res = rp.load_results(_strategies_copy(variants_study, tmp_path, lambda m: {k: m[k] for k in m if k != "strategy_defaults"}))
     assert res.variants == (
         "none", "seed", "row-drop[mode=best]", "row-drop[mode=priority]", "wls[form=active-set]",
         "wls[form=redistributed]", "qp[backend=clarabel]", "qp[backend=cvxpy]", "qp[backend=osqp]",
@@ -372,13 +394,13 @@ assert "matplotlib.pyplot" not in sys.modules
 """
 
 
-def test_the_report_leaves_matplotlib_backend_alone_and_writes_the_same_figures(tmp_path):
+def test_the_report_leaves_matplotlib_backend_alone_and_writes_the_same_figures(seed_study, tmp_path):
     for name in ("runs.parquet", "timeseries.parquet", "manifest.json"):
-        shutil.copy(ROOT / "results" / "seed_cases" / name, tmp_path / name)
+        shutil.copy(seed_study / name, tmp_path / name)
     subprocess.run([sys.executable, "-c", NOTEBOOK, str(tmp_path)], check=True, cwd=ROOT)
     for f in ("time_histories.png", "pareto.png"):
-        assert (tmp_path / "figures" / f).read_bytes() == (ROOT / "results" / "seed_cases" / "figures" / f).read_bytes()
-    assert (tmp_path / "report.md").read_text() == (ROOT / "results" / "seed_cases" / "report.md").read_text()
+        assert (tmp_path / "figures" / f).read_bytes() == (seed_study / "figures" / f).read_bytes()
+    assert (tmp_path / "report.md").read_text() == (seed_study / "report.md").read_text()
 
 
 def test_zip_axes_form_one_axis_and_case_parameters_are_not_axes():
@@ -402,9 +424,9 @@ def test_pareto_front_minimises_both():
     assert list(rp.pareto_front(x, y)) == [True, True, True, False, False, False]
 
 
-def test_saturation_intervals_of_seed_case_c_cover_its_held_steps():
-    runs = pd.read_parquet(ROOT / "results" / "seed_cases" / "runs.parquet").set_index("label")
-    ts = pd.read_parquet(ROOT / "results" / "seed_cases" / "timeseries.parquet", filters=[("run_id", "==", runs.loc["C", "run_id"])])
+def test_saturation_intervals_of_seed_case_c_cover_its_held_steps(seed_study):
+    runs = pd.read_parquet(seed_study / "runs.parquet").set_index("label")
+    ts = pd.read_parquet(seed_study / "timeseries.parquet", filters=[("run_id", "==", runs.loc["C", "run_id"])])
     wide = ts.pivot(index="t", columns="signal", values="value")
     t = wide.index.to_numpy()
     spans = saturation_intervals(t, saturation_mask(wide["u1"], 0.04, wide["held1"]))
@@ -424,11 +446,22 @@ def test_spec_written_back_as_toml_expands_to_the_same_runs(spec):
     assert again.report == parsed.report and again.storage == parsed.storage
 
 
+def test_a_report_built_without_the_time_series_keeps_the_committed_figure(seed_study, tmp_path):
+    """The results policy: timeseries.parquet is not committed; the report builds from what is."""
+    for name in ("runs.parquet", "manifest.json"):
+        shutil.copy(seed_study / name, tmp_path / name)
+    shutil.copytree(seed_study / "figures", tmp_path / "figures")
+    assert main(["report", str(tmp_path)]) == 0
+    md = (tmp_path / "report.md").read_text()
+    assert "figures/time_histories.png" in md and "not committed" in md
+    assert (tmp_path / "figures" / "time_histories.png").read_bytes() == (seed_study / "figures" / "time_histories.png").read_bytes()
+    assert rp.comparison_markdown(rp.load_results(tmp_path)) in md
+
+
 @pytest.mark.parametrize("study", sorted(p.parent.name for p in (ROOT / "results").glob("*/runs.parquet")))
 def test_committed_reports_match_their_stored_results(study):
     """Each bundled study's committed report.md holds the comparison table its runs.parquet gives now."""
     folder = ROOT / "results" / study
-    assert (folder / "report.html").exists(), f"results/{study} has no report: run `servoreduce report results/{study}`"
     res = rp.load_results(folder)
     table = rp.comparison_markdown(res)
     assert table in (folder / "report.md").read_text(), f"results/{study}/report.md is stale: run `servoreduce report results/{study}`"
