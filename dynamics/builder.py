@@ -91,7 +91,7 @@ class PlanarSystem:
             M[2 * k + 1, 2 * k + 1] += mass
             Q[2 * k + 1] -= mass * self.gravity
         E = []
-        for name, bar, reaction in self.torques:
+        for _name, bar, reaction in self.torques:
             a, b, length, _ = self.bars[bar]
             Ej = bar_torque_tensor(n, a, b, length)
             if reaction is not None:
