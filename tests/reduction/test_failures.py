@@ -7,7 +7,7 @@ import pytest
 from dynamics import simulate
 from reduction import Reduction, ReductionStrategy
 from reduction.qp import BoxQP
-from reduction.qp_backends import QPSolution
+from reduction.qp import QPSolution
 from strategy_cases import seed_run
 from studies.cli import main
 

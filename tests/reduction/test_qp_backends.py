@@ -6,10 +6,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from reduction import ServoTask
-from reduction.qp import servo_qp
-from reduction.qp_backends import BACKENDS, make_backend
+from reduction.qp import available_backends, make_backend, servo_qp
 from reduction.errors import SpecError
 from reduction.wls import WeightedLeastSquares
+
+BACKENDS = available_backends()
 
 
 def random_task(seed, l):

@@ -1,13 +1,29 @@
-"""``qp``: the torque box as a quadratic program, refined on the nonlinear step."""
+"""``qp``: the torque box as a quadratic program, refined on the nonlinear step.
+
+The strategy :class:`BoxQP` is defined here (its module, ``reduction.qp``, is
+part of its identity in run ids).  The QP backends are one module each:
+
+* :mod:`.base`: :class:`QPProblem`, :class:`QPSolution` and the checks,
+  :class:`QPBackend` (the interface);
+* :mod:`.backends`: :func:`available_backends`, :func:`make_backend`;
+* :mod:`.osqp_backend`, :mod:`.clarabel_backend`, :mod:`.cvxpy_backend`:
+  one backend each, importing its library.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 
-from .base import Reduction, ReductionStrategy, ServoTask
-from .errors import StrategyError
-from .qp_backends import make_backend
-from .wls import wls_reduction
+from ..base import Reduction, ReductionStrategy, ServoTask
+from ..errors import QPError, StrategyError
+from ..wls import wls_reduction
+from .backends import BACKEND_MODULES, available_backends, make_backend, unavailable_backends
+from .base import CHECK_EPS, EPS, QPBackend, QPProblem, QPSolution
+
+__all__ = [
+    "ACTIVE_TOL", "BACKEND_MODULES", "BoxQP", "CHECK_EPS", "EPS", "QPBackend", "QPError", "QPProblem",
+    "QPSolution", "available_backends", "make_backend", "servo_qp", "unavailable_backends",
+]
 
 #: Distance (N m) within which a QP solution counts as at its bound.
 ACTIVE_TOL = 1e-7
@@ -18,6 +34,18 @@ def servo_qp(task, regularization):
 
     ``||W^(1/2) B (u - u*)||^2 + rho ||u - u_prev||^2`` gives
     ``P = 2 (B^T W B + rho I)`` and ``q = -2 (B^T W B u* + rho u_prev)``.
+
+    Parameters
+    ----------
+    task : ServoTask
+        ``B`` (l, l), ``weights``, ``u_star`` and ``u_prev`` (l,).
+    regularization : float
+        ``rho``.
+
+    Returns
+    -------
+    P : ndarray, shape (l, l)
+    q : ndarray, shape (l,)
     """
     BWB = task.B.T @ (task.weights[:, None] * task.B)
     I = np.eye(task.l)
@@ -33,6 +61,8 @@ class BoxQP(ReductionStrategy):
     then define the reduction refined on the nonlinear step: inputs at a
     bound (within ``ACTIVE_TOL``) are held there, and for the free inputs F
     the stationarity ``B_F^T W r_s = 0`` (``rho`` -> 0) gives ``S = B_F^T W``.
+    A backend failure (:class:`~reduction.errors.QPError`, or a returned
+    solution not found) raises :class:`~reduction.errors.StrategyError`.
 
     Parameters
     ----------
@@ -55,8 +85,11 @@ class BoxQP(ReductionStrategy):
         fixed, fixed_values = task.clamped() if task.round else (task.held, task.held_values)
         lb = np.where(fixed, fixed_values, task.lower)
         ub = np.where(fixed, fixed_values, task.upper)
-        sol = self._backend(P, q, lb, ub)
-        if not sol.found or not np.all(np.isfinite(sol.x)):
+        try:
+            sol = self._backend(P, q, lb, ub)
+        except QPError as exc:
+            raise StrategyError(f"QP backend {self._backend.name} failed: {exc.reason}") from exc
+        if not sol.found or not np.all(np.isfinite(sol.x)):  # a backend from elsewhere may not check
             raise StrategyError(f"QP backend {self._backend.name} failed: status {sol.status}")
         u = np.clip(sol.x, task.lower, task.upper)
         at_upper = u >= task.upper - ACTIVE_TOL
