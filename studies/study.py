@@ -21,7 +21,9 @@ from .runner import execute, run_id
 from .spec import check_strategies, load_spec
 from .storage import ResultStore
 
-PACKAGES = ("numpy", "scipy", "numba", "pandas", "pyarrow", "matplotlib", "cvxpy", "osqp", "clarabel", "pydantic", "dask")
+PACKAGES = (
+    "numpy", "scipy", "numba", "pandas", "pyarrow", "matplotlib", "cvxpy", "osqp", "clarabel", "daqp", "pydantic", "dask",
+)
 
 
 def provenance():

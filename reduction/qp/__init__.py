@@ -6,8 +6,8 @@ part of its identity in run ids).  The QP backends are one module each:
 * :mod:`.base`: :class:`QPProblem`, :class:`QPSolution` and the checks,
   :class:`QPBackend` (the interface);
 * :mod:`.backends`: :func:`available_backends`, :func:`make_backend`;
-* :mod:`.osqp_backend`, :mod:`.clarabel_backend`, :mod:`.cvxpy_backend`:
-  one backend each, importing its library.
+* :mod:`.osqp_backend`, :mod:`.clarabel_backend`, :mod:`.cvxpy_backend`,
+  :mod:`.daqp_backend`: one backend each, importing its library.
 """
 
 from __future__ import annotations
@@ -66,14 +66,14 @@ class BoxQP(ReductionStrategy):
 
     Parameters
     ----------
-    backend : {"osqp", "clarabel", "cvxpy"}
+    backend : {"osqp", "clarabel", "cvxpy", "daqp"}
     regularization : float
         ``rho`` ((m/s^2)^2 per (N m)^2), small: it only breaks ties.
     """
 
     name = "qp"
     parameters = {"backend": "osqp", "regularization": 1e-6}
-    choices = {"backend": ("osqp", "clarabel", "cvxpy")}
+    choices = {"backend": ("osqp", "clarabel", "cvxpy", "daqp")}
 
     def __init__(self, **params):
         super().__init__(**params)

@@ -17,6 +17,7 @@ BACKEND_MODULES = {
     "osqp": ("osqp_backend", "OSQPBackend"),
     "clarabel": ("clarabel_backend", "ClarabelBackend"),
     "cvxpy": ("cvxpy_backend", "CvxpyBackend"),
+    "daqp": ("daqp_backend", "DAQPBackend"),
 }
 
 _classes: dict[str, type] = {}
