@@ -87,6 +87,14 @@ def test_dask_local_cluster_gives_the_serial_results(tmp_path, serial_runs):
     pd.testing.assert_frame_equal(runs[METRICS], serial_runs[METRICS])
 
 
+def test_executors_import_without_dask():
+    """One module holds every executor; Dask is imported only when a Dask executor is made."""
+    code = "import sys, studies.executors as e, studies.cli; print(e.DaskExecutor.name, 'dask' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                         cwd=Path(__file__).resolve().parents[2], env={**os.environ, "PYTHONPATH": "."})
+    assert out.stdout.split() == ["dask", "False"]
+
+
 def test_dask_existing_scheduler_on_loopback(tmp_path, serial_runs):
     from dask.distributed import LocalCluster
 
