@@ -104,18 +104,19 @@ class QPSolution:
         float
             ``max(lb - x, x - ub, 0)``, in units of ``x`` (``inf`` if ``x`` is not finite).
         """
-        if not np.all(np.isfinite(self.x)):
+        if not np.isfinite(self.x).all():
             return np.inf
-        return float(max(np.max(lb - self.x, initial=0.0), np.max(self.x - ub, initial=0.0)))
+        return _primal(self.x, lb, ub)
 
     def dual_residual(self, P, q, lb, ub):
         """Residual of the optimality conditions: the projected gradient step.
 
         ``x`` is optimal for the convex box QP if and only if
         ``x = clip(x - t (P x + q), lb, ub)`` for some (every) ``t > 0``.  With
-        ``t = 1 / ||P||_inf`` the residual is invariant to scaling the
-        objective and has the units of ``x``: it is about how far ``x`` is
-        from the optimum along the well-conditioned directions.
+        ``t = 1 / max_i P_ii`` (the largest entry of a semidefinite ``P``)
+        the residual is invariant to scaling the objective and has the units
+        of ``x``: it is about how far ``x`` is from the optimum along the
+        well-conditioned directions.
 
         Parameters
         ----------
@@ -127,12 +128,9 @@ class QPSolution:
         float
             ``||x - clip(x - t (P x + q), lb, ub)||_inf`` (``inf`` if ``x`` is not finite).
         """
-        if not np.all(np.isfinite(self.x)):
+        if not np.isfinite(self.x).all():
             return np.inf
-        norm = np.max(np.abs(P).sum(axis=1), initial=0.0)
-        t = 1.0 / norm if norm > 0 else 1.0
-        step = np.clip(self.x - t * (P @ self.x + q), lb, ub)
-        return float(np.max(np.abs(self.x - step), initial=0.0))
+        return _dual(self.x, P, q, lb, ub)
 
     def failure(self, eps=CHECK_EPS, problem=None):
         """Why this is not an optimal solution of ``problem``, or None if it is.
@@ -154,13 +152,16 @@ class QPSolution:
             raise ValueError("QPSolution.failure: the solution carries no problem; pass one")
         if not self.found:
             return f"status {self.status}"
-        if not np.all(np.isfinite(self.x)) or self.x.shape != (problem.k,):
-            return f"status {self.status}, but x is not finite of shape ({problem.k},)"
-        tol = eps * max(1.0, float(np.max(np.abs(self.x), initial=0.0)))
-        primal = self.primal_residual(problem.lb, problem.ub)
+        x = self.x
+        if x.shape != (problem.k,) or not np.isfinite(x).all():
+            return f"status {self.status}, but x is not a finite array of shape ({problem.k},)"
+        if not x.size:
+            return None
+        tol = eps * max(1.0, float(np.abs(x).max()))
+        primal = _primal(x, problem.lb, problem.ub)
         if primal > tol:
             return f"status {self.status}, but x violates a bound by {primal:.3g} > {tol:.3g}"
-        dual = self.dual_residual(problem.P, problem.q, problem.lb, problem.ub)
+        dual = _dual(x, problem.P, problem.q, problem.lb, problem.ub)
         if dual > tol:
             return f"status {self.status}, but the optimality residual is {dual:.3g} > {tol:.3g}"
         return None
@@ -248,6 +249,21 @@ class QPBackend:
             The library's status code, a key of ``STATUS``.
         """
         raise NotImplementedError
+
+
+def _primal(x, lb, ub):
+    """:meth:`QPSolution.primal_residual` of a finite ``x`` (few numpy calls: it runs every solve)."""
+    return max(float(np.maximum(lb - x, x - ub).max()), 0.0) if x.size else 0.0
+
+
+def _dual(x, P, q, lb, ub):
+    """:meth:`QPSolution.dual_residual` of a finite ``x``."""
+    if not x.size:
+        return 0.0
+    norm = float(P.diagonal().max())  # the largest entry of a semidefinite P
+    t = 1.0 / norm if norm > 0 else 1.0
+    step = np.minimum(np.maximum(x - t * (P @ x + q), lb), ub)
+    return float(np.abs(x - step).max())
 
 
 def upper_csc_pattern(k):
