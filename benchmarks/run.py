@@ -102,7 +102,8 @@ def bench_strategies(repeat):
         whole[(name, params.get("backend", params.get("form")))] = step_us
         print(f"{label:<34} {1e6 * red_us:8.1f}us {1e6 * step_us:9.1f}us {1e6 * (step_us - base):7.1f}us {wall:7.2f} s")
     ref = whole[("wls", None)]  # the active-set WLS reaches the same reduction without a QP solver
-    extra = ", ".join(f"{b or 'osqp'} {1e6 * (whole[('qp', b)] - ref):+.1f} us" for b in (None, "clarabel", "cvxpy"))
+    backends = (None, "clarabel", "cvxpy", "daqp")
+    extra = ", ".join(f"{b or 'osqp'} {1e6 * (whole[('qp', b)] - ref):+.1f} us" for b in backends)
     print(f"QP backends on a saturated step, over the active-set wls (same reduction): {extra}")
 
 
