@@ -222,7 +222,7 @@ def _optimum(k=3):
     [
         (lambda x, lb, ub: np.clip(x + 0.05, lb, ub), "optimality residual"),  # moves the free entries
         (lambda x, lb, ub: np.where(np.isfinite(ub), ub + 1e-3, x), "violates a bound"),
-        (lambda x, lb, ub: np.full_like(x, np.nan), "not finite"),
+        (lambda x, lb, ub: np.full_like(x, np.nan), "not a finite array"),
     ],
     ids=["not-optimal", "out-of-bounds", "nan"],
 )
