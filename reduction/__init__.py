@@ -2,10 +2,10 @@
 phi_sc = S phi_s (l_c rows) when torques saturate."""
 
 from .base import Reduction, ReductionStrategy, ServoTask
-from .errors import ServoreduceError, SpecError, StrategyError, UnknownNameError, WorkspaceError
+from .errors import QPError, ServoreduceError, SpecError, StrategyError, UnknownNameError, WorkspaceError
 from .seed import IgnoreLimits, SeedClampPriority
 
 __all__ = [
-    "IgnoreLimits", "Reduction", "ReductionStrategy", "SeedClampPriority", "ServoTask",
+    "IgnoreLimits", "QPError", "Reduction", "ReductionStrategy", "SeedClampPriority", "ServoTask",
     "ServoreduceError", "SpecError", "StrategyError", "UnknownNameError", "WorkspaceError",
 ]
