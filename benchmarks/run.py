@@ -122,7 +122,8 @@ def bench_strategies(repeat):
         " / ".join(f"{1e6 * whole[k]:.0f}" for k in shown) + " µs",
     ))
     ref = whole[("wls", None)]  # the active-set WLS reaches the same reduction without a QP solver
-    extra = ", ".join(f"{b or 'osqp'} {1e6 * (whole[('qp', b)] - ref):+.1f} us" for b in (None, "clarabel", "cvxpy"))
+    backends = (None, "clarabel", "cvxpy", "daqp")
+    extra = ", ".join(f"{b or 'osqp'} {1e6 * (whole[('qp', b)] - ref):+.1f} us" for b in backends)
     print(f"QP backends on a saturated step, over the active-set wls (same reduction): {extra}")
 
 

@@ -7,7 +7,15 @@ phi_sc = S phi_s (l_c rows) when torques saturate.  The closed loop
 strategy to the CTC step of :mod:`dynamics`.
 """
 
-from dynamics.errors import ParameterError, ServoreduceError, SpecError, StrategyError, UnknownNameError, WorkspaceError
+from dynamics.errors import (
+    ParameterError,
+    QPError,
+    ServoreduceError,
+    SpecError,
+    StrategyError,
+    UnknownNameError,
+    WorkspaceError,
+)
 
 from .base import Preview, Reduction, ReductionStrategy, RunContext, ServoTask
 from .controller import Controller
@@ -20,6 +28,7 @@ __all__ = [
     "IgnoreLimits",
     "Preview",
     "ParameterError",
+    "QPError",
     "Reduction",
     "ReductionStrategy",
     "RunContext",

@@ -255,7 +255,7 @@ class ReductionStrategy:
 
     Callers use ``strategy(task)``, which calls ``reduce`` and checks the
     answer (shapes, finiteness, ``l_c`` rows), raising
-    :class:`~reduction.errors.StrategyError` that names the strategy.
+    :class:`~dynamics.errors.StrategyError` that names the strategy.
     ``handles_limits = False`` declares a strategy that leaves every limit to
     the actuator (the core then does not call it).
 

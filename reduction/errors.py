@@ -2,6 +2,7 @@
 
 from dynamics.errors import (
     ParameterError,
+    QPError,
     ServoreduceError,
     SpecError,
     StrategyError,
@@ -9,4 +10,12 @@ from dynamics.errors import (
     WorkspaceError,
 )
 
-__all__ = ["ParameterError", "ServoreduceError", "SpecError", "StrategyError", "UnknownNameError", "WorkspaceError"]
+__all__ = [
+    "ParameterError",
+    "QPError",
+    "ServoreduceError",
+    "SpecError",
+    "StrategyError",
+    "UnknownNameError",
+    "WorkspaceError",
+]

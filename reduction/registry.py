@@ -20,7 +20,7 @@ from importlib import metadata
 from pathlib import Path
 
 from .base import ReductionStrategy
-from .errors import UnknownNameError
+from dynamics.errors import UnknownNameError
 from .qp import BoxQP
 from .rowdrop import RowDrop
 from .seed import IgnoreLimits, SeedClampPriority

@@ -5,7 +5,7 @@ import pytest
 
 from reduction import Reduction, ReductionStrategy, simulate
 from reduction.qp import BoxQP
-from reduction.qp_backends import QPSolution
+from reduction.qp import QPSolution
 from strategy_cases import seed_run
 
 
