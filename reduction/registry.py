@@ -25,9 +25,10 @@ from .lex import Lexicographic
 from .qp import BoxQP
 from .rowdrop import RowDrop
 from .seed import IgnoreLimits, SeedClampPriority
+from .sns import TaskScaling
 from .wls import WeightedLeastSquares
 
-BUILTINS = (IgnoreLimits, SeedClampPriority, RowDrop, WeightedLeastSquares, BoxQP, Lexicographic)
+BUILTINS = (IgnoreLimits, SeedClampPriority, RowDrop, WeightedLeastSquares, BoxQP, Lexicographic, TaskScaling)
 ENTRY_POINT_GROUP = "servoreduce.strategies"
 
 _registry = {cls.name: (cls, "built-in") for cls in BUILTINS}
