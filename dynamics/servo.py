@@ -145,6 +145,10 @@ class LinearServo:
     reach_offset : ndarray, shape (2,)
         Added to the path's points for the workspace check (the point whose
         reach limits the path, e.g. a wrist behind the end point).
+    rotation : float
+        Angle (rad) of the axes the two path rows are expressed in:
+        ``r[:2] = R(rotation)^T r_d`` (``G``'s rows rotated alike, see
+        :func:`point_rows`); 0 for the x and y axes.
     """
 
     G: np.ndarray
@@ -152,11 +156,14 @@ class LinearServo:
     names: tuple
     path_axes: tuple = (0, 1)
     reach_offset: tuple = (0.0, 0.0)
+    rotation: float = 0.0
 
     def __post_init__(self):
         l, n = self.G.shape
         if l < len(self.path_axes) or len(self.names) != l:
             raise ParameterError("names", f"expected {len(self.path_axes)} or more servo rows with one name each, got {self.names}")
+        if self.rotation and len(self.path_axes) != 2:
+            raise ParameterError("rotation", f"rotates two path rows (x, y); got path_axes {self.path_axes}")
         object.__setattr__(self, "_zeros", np.zeros((l, n)))
         object.__setattr__(self, "_cache", [None, None, None, None])
         object.__setattr__(self, "_table", {})
@@ -170,7 +177,9 @@ class LinearServo:
         out = []
         for a in self.path.evaluate(t):
             full = np.zeros(a.shape[:-1] + (self.l,))
-            full[..., : len(self.path_axes)] = a[..., list(self.path_axes)]
+            part = a[..., list(self.path_axes)]
+            # rows of R^T r_d, as row vectors r_d^T R
+            full[..., : len(self.path_axes)] = part @ _rotation(self.rotation) if self.rotation else part
             out.append(full)
         return out
 
@@ -227,11 +236,21 @@ class LinearServo:
         model.check_reachable(self.path.evaluate(times)[0] + np.asarray(self.reach_offset), times)
 
 
-def point_rows(n, point):
-    """Rows (2, n) of ``G`` selecting the coordinates of point ``point``."""
+def point_rows(n, point, rotation=0.0):
+    """Rows (2, n) of ``G`` selecting the coordinates of point ``point``.
+
+    With ``rotation`` (rad) the coordinates along the axes rotated by it:
+    ``R(rotation)^T (x, y)``, rows ``(cos, sin)`` and ``(-sin, cos)``.
+    """
     G = np.zeros((2, n))
-    G[0, 2 * point] = G[1, 2 * point + 1] = 1.0
+    G[:, 2 * point : 2 * point + 2] = _rotation(rotation).T
     return G
+
+
+def _rotation(angle):
+    """Rotation matrix (2, 2) of ``angle`` (rad)."""
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, -s], [s, c]])
 
 
 def bar_orientation_row(n, a, b, angle):
@@ -246,7 +265,7 @@ def bar_orientation_row(n, a, b, angle):
     return row
 
 
-def PointTracking(n, point, path):
+def PointTracking(n, point, path, rotation=0.0):
     """Servo constraints ``phi_s = r_p(q) - r_d(t)`` for one point p (l = 2).
 
     Parameters
@@ -256,8 +275,12 @@ def PointTracking(n, point, path):
     point : int
         Index of the tracked point (its coordinates are ``q[2p], q[2p+1]``).
     path : ArctanPath | QuinticPath | SinusoidPath
+    rotation : float
+        Express the error along axes rotated by this angle (rad):
+        ``phi_s = R(rotation)^T (r_p(q) - r_d(t))``.  The same task, other
+        servo rows.
     """
-    return LinearServo(point_rows(n, point), path, ("s1", "s2"))
+    return LinearServo(point_rows(n, point, rotation), path, ("s1", "s2"), rotation=float(rotation))
 
 
 def _require_positive(field, value):

@@ -9,7 +9,7 @@ initial state.
 from __future__ import annotations
 
 import inspect
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -120,8 +120,25 @@ def five_bar(base=0.2, L1=0.25, L2=0.35, m1=0.2, m2=0.2, gravity=0.0):
     return fb.build(reach, dict(base=base, L1=L1, L2=L2, m1=m1, m2=m2, gravity=gravity))
 
 
+def rotated_two_link(m1=0.2, m2=0.2, L1=0.4, L2=0.4, gravity=0.0, rotation=45.0):
+    """The seed's two-link arm whose task rows are rotated by ``rotation`` (degrees).
+
+    The same model as :func:`two_link_arm` (its name included); the end-point
+    error is expressed along axes rotated by ``rotation``:
+    ``phi_s = R^T (r_end - r_d)``.  Classical CTC is unchanged, but the
+    commanded task acceleration of a path along x is oblique to both servo
+    rows, which is what tells row-keeping reductions from direction-keeping
+    ones.
+    """
+    if not np.isfinite(rotation):
+        raise ParameterError("rotation", f"expected a finite angle in degrees, got {rotation!r}")
+    model = two_link_arm(m1, m2, L1, L2, gravity)
+    return replace(model, parameters={**model.parameters, "rotation": float(rotation)})
+
+
 def _end_point_servo(model, path):
-    return PointTracking(model.n, model.point_names.index("end"), path)
+    rotation = np.deg2rad(model.parameters.get("rotation", 0.0))
+    return PointTracking(model.n, model.point_names.index("end"), path, rotation)
 
 
 def _three_link_servo(model, path):
@@ -162,6 +179,11 @@ SYSTEMS = {
         "two_link", two_link_arm, _end_point_servo,
         (0, 0, -0.34, -0.22, -0.19, -0.59),
         "the seed's two-link arm in natural coordinates (n=6, m=4, l=2); task: end point",
+    ),
+    "two_link_rotated": SystemEntry(
+        "two_link_rotated", rotated_two_link, _end_point_servo,
+        (0, 0, -0.34, -0.22, -0.19, -0.59),
+        "the seed's two-link arm, task rows rotated by `rotation` degrees (n=6, m=4, l=2); task: end point",
     ),
     "five_bar": SystemEntry(
         "five_bar", five_bar, _end_point_servo,
