@@ -86,13 +86,21 @@ class Lexicographic(ReductionStrategy):
               ``B_{L_j} u = B_{L_j} u_{k-1}`` for every j < k.
 
     Every minimiser of a least-squares level shares its ``B_{L_j} u``, so the
-    equality is exactly "level j stays optimal".  It is imposed by the method
-    of multipliers on box QPs of the backend (``min f_k + lam^T (A u - d) +
-    rho/2 ||A u - d||^2``, ``lam += rho (A u - d)``) when the earlier rows
-    restricted to the free inputs have full row rank; otherwise by a single
-    box QP with the earlier levels weighted ``1e3`` times more.  A tiny
-    ``regularization`` ``||u - u_prev||^2`` (relative to ``trace(B^T W B)``)
-    makes every QP strictly convex.
+    equality is exactly "level j stays optimal".  When the earlier rows
+    restricted to the free inputs lack full row rank, the equality is
+    replaced by weighting the earlier levels ``1e3`` times more in level k.
+
+    ``backend = "active-set"`` (default) solves each level exactly by the
+    primal active-set method of :func:`reduction.lsq.box_lsq` (minimum-norm
+    steps in the null space of the equalities: a level with fewer rows than
+    free inputs is no difficulty).  A QP backend name instead solves box QPs
+    ``1/2 u^T P u + q^T u``, the equality by the method of multipliers
+    (``min f_k + lam^T (A u - d) + rho/2 ||A u - d||^2``, then
+    ``lam += rho (A u - d)``), with a small ``regularization``
+    ``||u - u_prev||^2`` (relative to ``trace(B^T W B)``) so that a level
+    with fewer rows than inputs is strictly convex.  Clarabel at the
+    backends' 1e-10 tolerances stops at "AlmostSolved" on those nearly flat
+    QPs, so it is not offered.
 
     Output: the inputs at a bound of the final ``u`` (within ``ACTIVE_TOL``)
     are held there; the free inputs get the ``S`` of
@@ -113,9 +121,10 @@ class Lexicographic(ReductionStrategy):
     priority : list of int
         Rows, most important first: its first row alone at level 1, the rest
         at level 2; empty: the task's priority.
-    backend : {"osqp", "clarabel", "cvxpy"}
+    backend : {"active-set", "osqp", "cvxpy"}
     regularization : float
-        Tie-breaking weight relative to ``trace(B^T W B)`` (dimensionless).
+        QP backends only: tie-breaking weight relative to ``trace(B^T W B)``
+        (dimensionless).
     """
 
     name = "lex"

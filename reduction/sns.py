@@ -67,10 +67,21 @@ def task_scaling(J, xd, c, lower, upper, held, values, optimal=True, max_iter=No
     :func:`scale_interval`) is recorded if it is the best so far, the most
     critical input is saturated at the bound it crosses, and the loop goes
     on until ``J_F`` loses rank; then the best scaled solution is returned.
-    ``optimal`` adds the opt-SNS multiplier test (T-RO 2015): at a
-    candidate solution the saturated inputs' multipliers
-    ``mu = ((I - (J W)^# J)(I - W))^T u`` (sign flipped at upper bounds) are
-    computed and the inputs with ``mu < 0`` released before going on.
+    ``optimal`` adds the opt-SNS multiplier tests (T-RO 2015), which make
+    the answer the largest feasible scale (the LP ``max s``):
+
+    * at ``s = 1``, the minimum-norm multipliers of the saturated inputs,
+      ``mu = ((I - (J W)^# J)(I - W))^T u`` (sign flipped at upper bounds):
+      inputs with ``mu < 0`` are released;
+    * at a scaled candidate with ``J_F`` square (saturating the critical
+      input would end the loop), the task multiplier ``nu``
+      (``J_{F - crit}^T nu = 0``, ``xd^T nu = 1``) gives the scale's rate
+      ``ds = (J_i^T nu) delta`` for a saturated input moved by ``delta``; if
+      one can move inward and raise s, it is swapped with the critical
+      input (a simplex pivot of that LP), otherwise the candidate is
+      optimal and returned.
+
+    With a square J the first candidate is returned at once.
 
     Parameters
     ----------
@@ -94,6 +105,7 @@ def task_scaling(J, xd, c, lower, upper, held, values, optimal=True, max_iter=No
     best = None
     max_iter = 4 * p + 4 if max_iter is None else max_iter
     for it in range(1, max_iter + 1):
+        uN = np.where(sat, uN, 0.0)  # released inputs are free again
         F = np.nonzero(~sat)[0]
         JF = J[:, F]
         sv = np.linalg.svd(JF, compute_uv=False) if F.size else np.zeros(0)
@@ -108,18 +120,48 @@ def task_scaling(J, xd, c, lower, upper, held, values, optimal=True, max_iter=No
                 continue
             return Scaling(a + b, 1.0, sat, -1, it)
         s = min(s_hi, 1.0)
-        if s >= max(s_lo, 0.0):
-            if optimal and _release(J, F, pinv, b + s * a, sat, held, upper):
-                continue
-            if best is None or s > best.s:
-                best = Scaling(b + s * a, s, sat.copy(), int(F[crit]), it)
+        valid = crit >= 0 and s >= max(s_lo, 0.0)
+        if valid and (best is None or s > best.s):
+            best = Scaling(b + s * a, s, sat.copy(), int(F[crit]), it)
         u1 = a + b
+        if valid and optimal and F.size == k:
+            # saturating the critical input alone would leave J_F rank deficient:
+            # the scale is optimal, or a saturated input is swapped for it
+            if not _release_for_scale(J, xd, F, int(F[crit]), b + s * a, sat, held, upper):
+                return Scaling(b + s * a, s, sat.copy(), int(F[crit]), it)
+            j = int(F[crit])
+            uN[j], sat[j] = (upper[j] if a[j] > 0 else lower[j]), True
+            continue
         j = int(F[crit]) if s_hi < 1.0 else int(F[np.argmax(np.maximum(u1[F] - upper[F], lower[F] - u1[F]))])
         uN[j] = np.clip(u1[j], lower[j], upper[j])
         sat[j] = True
     if best is None:
         return Scaling(np.clip(uN, lower, upper), np.nan, sat, -1, it)
     return Scaling(best.u, best.s, best.saturated, best.critical, it)
+
+
+def _release_for_scale(J, xd, F, crit, u, sat, held, upper, tol=1e-12):
+    """Opt-SNS for the scale: release the saturated input whose inward move raises s most; whether one was.
+
+    With ``F' = F - {crit}`` and the multiplier ``nu`` of the task
+    (``J_F'^T nu = 0``, ``xd^T nu = 1``), moving a saturated input by
+    ``delta`` changes the scale by ``ds = (J_i^T nu) delta``: an input at an
+    upper bound with ``J_i^T nu < 0`` (at a lower bound, ``> 0``) can move
+    inward and raise s.
+    """
+    S = np.nonzero(sat & ~held)[0]
+    if S.size == 0:
+        return False
+    Fp = F[F != crit]
+    nu = np.linalg.lstsq(np.vstack([J[:, Fp].T, xd[None, :]]), np.r_[np.zeros(Fp.size), 1.0], rcond=None)[0]
+    g = J[:, S].T @ nu
+    at_upper = u[S] >= upper[S] - BOUND_TOL
+    eps = tol * (1.0 + np.abs(J.T @ nu).max())
+    gain = np.where(at_upper, -g, g)  # ds per unit inward move
+    if gain.max() <= eps:
+        return False
+    sat[S[int(np.argmax(gain))]] = False
+    return True
 
 
 def _release(J, F, pinv, u, sat, held, upper, tol=1e-12):
