@@ -62,8 +62,34 @@ def make_task(state, limit):
     B = ctc.servo_sensitivity(q0, y0, t, full)
     l = full.u.size
     lim = np.broadcast_to(np.asarray(limit, float), (l,))
+    h = kw["h"]
     task = ServoTask(
         B=B, u_star=full.u, u_trial=full.u, lower=-lim, upper=lim, weights=np.ones(l),
         priority=(0, 1), u_prev=full.u * 0.9, held=np.zeros(l, bool), held_values=full.u, t=t,
+        alpha_des=kw["servo"].jacobian(full.q, t) @ (full.y - y0) / h, h=h, P=kw["P"], D=kw["D"],
     )
     return ctc, (q0, y0, t), full, task
+
+
+def hand_task(B, u_star, bound, **over):
+    """A :class:`ServoTask` from a hand-built ``B`` (l, l), ``u*`` and the box ``|u_j| <= bound``."""
+    B = np.asarray(B, float)
+    l = B.shape[0]
+    lim = np.broadcast_to(np.asarray(bound, float), (l,)).copy()
+    u_star = np.asarray(u_star, float)
+    fields = dict(
+        B=B, u_star=u_star, u_trial=u_star, lower=-lim, upper=lim, weights=np.ones(l),
+        priority=tuple(range(l)), u_prev=np.zeros(l), held=np.zeros(l, bool), held_values=u_star.copy(),
+    )
+    fields.update(over)
+    return ServoTask(**fields)
+
+
+def linear_step(task, red):
+    """The torque (l,) of the linearized reduced step: held inputs at their values, ``S B (u - u*) = 0``."""
+    held, free = red.held, ~red.held
+    u = np.where(held, red.values, task.u_star)
+    if free.any():
+        du_H = u[held] - task.u_star[held]
+        u[free] += np.linalg.solve(red.S @ task.B[:, free], -red.S @ task.B[:, held] @ du_H)
+    return u
