@@ -10,7 +10,7 @@ from .controller import Controller, outside_bounds
 from .simulate import simulate
 
 
-def servo_costs_on_reference(strategies, reference, **run):
+def servo_costs_on_reference(strategies, reference, rows=None, **run):
     """Weighted servo error of each strategy on every saturated step of a reference run.
 
     The reference run (``simulate(**run, strategy=reference)``) gives the
@@ -23,6 +23,9 @@ def servo_costs_on_reference(strategies, reference, **run):
     strategies : dict of str -> ReductionStrategy
     reference : ReductionStrategy
         Strategy of the reference run.
+    rows : sequence of int or None
+        Servo rows entering the cost (``sum_{j in rows} w_j R7_j^2``); all
+        by default.
     **run
         Keyword arguments of :func:`reduction.simulate` (a ``strategy`` among
         them is ignored; ``measurement`` must be ``"backward_difference"`` or
@@ -59,5 +62,18 @@ def servo_costs_on_reference(strategies, reference, **run):
             c.guess = (full.y, full.lam, full.u)
             c.u_prev = ref.u[k - 1] if k else np.zeros(model.l)
             out = c(q0, y0, t)
-            costs[name].append(out.servo_cost if out.ok else np.nan)
+            if out.ok and rows is not None:
+                costs[name].append(_row_cost(ctc, c, q0, y0, t, full, out.u, rows))
+            else:
+                costs[name].append(out.servo_cost if out.ok else np.nan)
     return np.array(times), {name: np.array(v) for name, v in costs.items()}
+
+
+def _row_cost(ctc, controller, q0, y0, t, full, u, rows):
+    """``sum_{j in rows} w_j R7_j^2`` of the step with torque ``u`` (eqs. 4-6 solved for it)."""
+    l = u.size
+    step = ctc.solve(q0, y0, t, (full.y, full.lam, full.u), np.ones(l, bool), u, np.zeros((0, l)))
+    if not step.converged:
+        return np.nan
+    r = ctc.servo_residual(q0, y0, t, step)[list(rows)]
+    return float(np.sum(controller.weights[list(rows)] * r * r))

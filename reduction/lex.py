@@ -98,9 +98,10 @@ class Lexicographic(ReductionStrategy):
     (``min f_k + lam^T (A u - d) + rho/2 ||A u - d||^2``, then
     ``lam += rho (A u - d)``), with a small ``regularization``
     ``||u - u_prev||^2`` (relative to ``trace(B^T W B)``) so that a level
-    with fewer rows than inputs is strictly convex.  Clarabel at the
-    backends' 1e-10 tolerances stops at "AlmostSolved" on those nearly flat
-    QPs, so it is not offered.
+    with fewer rows than inputs is strictly convex.  Only OSQP is offered:
+    Clarabel at the backends' 1e-10 tolerances stops at "AlmostSolved" on
+    those nearly flat QPs, and cvxpy's re-solves make a saturated run ~10x
+    slower (one box QP per multiplier iteration).
 
     Output: the inputs at a bound of the final ``u`` (within ``ACTIVE_TOL``)
     are held there; the free inputs get the ``S`` of
@@ -121,7 +122,7 @@ class Lexicographic(ReductionStrategy):
     priority : list of int
         Rows, most important first: its first row alone at level 1, the rest
         at level 2; empty: the task's priority.
-    backend : {"active-set", "osqp", "cvxpy"}
+    backend : {"active-set", "osqp"}
     regularization : float
         QP backends only: tie-breaking weight relative to ``trace(B^T W B)``
         (dimensionless).
@@ -129,7 +130,7 @@ class Lexicographic(ReductionStrategy):
 
     name = "lex"
     parameters = {"levels": [], "priority": [], "backend": "active-set", "regularization": 1e-7}
-    choices = {"backend": ("active-set", "osqp", "cvxpy")}
+    choices = {"backend": ("active-set", "osqp")}
 
     def __init__(self, **params):
         super().__init__(**params)

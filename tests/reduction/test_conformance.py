@@ -32,8 +32,9 @@ def variant_run(request):
 
 def test_every_builtin_is_in_the_suite():
     names = {n for n, _ in VARIANTS}
-    assert {"none", "seed", "row-drop", "wls", "qp", "keep-heaviest"} <= names
+    assert {"none", "seed", "row-drop", "wls", "qp", "lex", "sns", "keep-heaviest"} <= names
     assert ("qp", {"backend": "cvxpy"}) in VARIANTS and ("wls", {"form": "redistributed"}) in VARIANTS
+    assert ("lex", {"backend": "osqp"}) in VARIANTS
 
 
 def test_run_completes_and_applied_torques_stay_in_bounds(variant_run):
