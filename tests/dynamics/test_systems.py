@@ -223,3 +223,30 @@ def test_two_link_through_the_builder_is_the_seed_arm_written_out():
         w1 = np.array([y2 - y1, -(x2 - x1), -(y2 - y1), x2 - x1, 0, 0]) / L1**2
         w2 = np.array([0, 0, y3 - y2, -(x3 - x2), -(y3 - y2), x3 - x2]) / L2**2
         np.testing.assert_allclose(arm.input_matrix(q), np.column_stack([w1, w2 - w1]), rtol=1e-13, atol=1e-15)
+
+
+def test_rotated_task_rows_are_the_same_task_in_other_axes():
+    """two_link_rotated: phi_s = R^T (r_end - r_d); 0 degrees is the seed arm's servo; CTC is unchanged."""
+    from dynamics.systems import rotated_two_link
+
+    path = make_path("arctan")
+    base = SYSTEMS["two_link"]
+    arm = base.build()
+    plain = base.servo(arm, path)
+    entry = SYSTEMS["two_link_rotated"]
+    same = entry.servo(entry.build(rotation=0.0), path)
+    q, t = np.asarray(base.guess, float), 4.7
+    np.testing.assert_array_equal(same.G, plain.G)
+    np.testing.assert_array_equal(same.value(q, t), plain.value(q, t))
+    model = rotated_two_link(rotation=30.0)
+    assert model.name == "two_link" and model.parameters["rotation"] == 30.0
+    rot = entry.servo(model, path)
+    c, s = np.cos(np.pi / 6), np.sin(np.pi / 6)
+    R = np.array([[c, -s], [s, c]])
+    np.testing.assert_allclose(rot.value(q, t), R.T @ plain.value(q, t), atol=1e-15)
+    np.testing.assert_allclose(rot.velocity_term(t), R.T @ plain.velocity_term(t), atol=1e-15)
+    np.testing.assert_allclose(rot.bias(q, q, t), R.T @ plain.bias(q, q, t), atol=1e-15)
+    q0 = [0, 0, -0.33623458, -0.21667097, -0.18752428, -0.588]
+    runs = [simulate(model, sv, q0, h=0.002, duration=1.0, P=25, D=10) for sv in (plain, rot)]
+    np.testing.assert_allclose(runs[1].u_cmd, runs[0].u_cmd, rtol=0, atol=1e-9)  # Newton tolerance
+    np.testing.assert_allclose(runs[1].servo_error, runs[0].servo_error @ R, rtol=0, atol=1e-11)
