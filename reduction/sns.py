@@ -187,6 +187,9 @@ class TaskScaling(ReductionStrategy):
     task acceleration (m/s^2) and ``kappa = 1 + h D + h^2 P`` (exact for
     servo constraints linear in q: ``R7 = kappa a + const``).  Zero task
     acceleration needs ``u_z = u* - kappa B^{-1} alpha_des``, and
+    (``R7`` is eq. 7 divided by h, in m/s^2, so the factor is kappa, not the
+    h of eq. 7 itself; on the seed arm the step re-solved at this ``u_z``
+    leaves ``|a| / |alpha_des| = 5e-6``, at ``u* - h B^{-1} alpha_des`` 0.998)
 
         u(s) = u_z + s (u* - u_z),   a(u(s)) = s alpha_des,   s in [0, 1].
 
