@@ -1,0 +1,213 @@
+"""Compiled kernels of the offline optimum for natural-coordinate plants (numba).
+
+* :func:`rollout`: the plant's discrete map (:func:`dynamics._kernels.plant_step`)
+  applied to a whole torque sequence, open loop;
+* :func:`linearize`: its tangent-linear map along a trajectory, in the
+  minimal tangent coordinates of the state manifold
+  ``{phi(q) = 0, Phi_q(q) y = 0}``: ``dx_k = T_k z_k`` with ``T_k`` (2n, 2n-2m)
+  an orthonormal basis of the tangent space at ``x_k`` and
+  ``z_{k+1} = T_{k+1}^T (A_k T_k z_k + B_k du_k)``.
+
+``A_k T_k`` and ``B_k`` are the directional derivatives of one RK4 step with
+projection (forward mode, the same operations as the plant kernel
+differentiated by hand); they lie in the tangent space at ``x_{k+1}`` because
+the step ends with the projection onto the manifold, so ``T_{k+1}^T`` loses
+nothing (``tests/reduction/test_offline.py`` checks both against finite
+differences of the plant map).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from dynamics._kernels import _input_matrix, _phi_q, plant_step
+
+
+@njit(cache=True)
+def _rows(A, v):
+    """``R`` (m, n) with ``R[k] = A_k v``."""
+    m, n = A.shape[0], A.shape[1]
+    R = np.empty((m, n))
+    for k in range(m):
+        R[k] = A[k] @ v
+    return R
+
+
+@njit(cache=True)
+def _combine(A, w):
+    """``sum_k w_k A_k`` (n, n)."""
+    K = np.zeros((A.shape[1], A.shape[2]))
+    for k in range(A.shape[0]):
+        K += w[k] * A[k]
+    return K
+
+
+@njit(cache=True)
+def _acc_jvp(q, y, u, Dq, Dy, Du, M_inv, A, b, E, Q):
+    """Accelerations ``a`` of the plant and their derivatives ``Da`` along directions (n, d).
+
+    ``M a + Phi^T lam = Q + H(q) u``, ``Phi a = -gamma``, ``gamma_k = y^T A_k y``.
+    With ``g = H Du + (sum_j u_j E_j - sum_k lam_k A_k) Dq``:
+    ``Dlam = S^{-1} (R_a Dq + 2 R_y Dy + W^T g)``, ``Da = M^{-1} g - W Dlam``,
+    ``W = M^{-1} Phi^T``, ``S = Phi W``, ``R_v[k] = (A_k v)^T``.
+    """
+    Phi = _phi_q(A, b, q)
+    H = _input_matrix(E, q)
+    W = M_inv @ Phi.T
+    S = Phi @ W
+    a0 = M_inv @ (Q + H @ u)
+    m = b.shape[0]
+    gamma = np.empty(m)
+    for k in range(m):
+        gamma[k] = y @ (A[k] @ y)
+    lam = np.linalg.solve(S, Phi @ a0 + gamma)
+    a = a0 - W @ lam
+    g = H @ Du + (_combine(E, u) - _combine(A, lam)) @ Dq
+    Dlam = np.linalg.solve(S, _rows(A, a) @ Dq + 2.0 * (_rows(A, y) @ Dy) + W.T @ g)
+    return a, M_inv @ g - W @ Dlam
+
+
+@njit(cache=True)
+def _project_jvp(q, y, Dq, Dy, M_inv, A, b, c, iterations):
+    """The plant's projection and its derivative.
+
+    Each position iteration ``q <- q - W mu``, ``mu = S^{-1} phi``, and the
+    velocity projection ``y <- y - W nu``, ``nu = S^{-1} Phi y``, differentiated.
+    The first position iteration is always differentiated: a perturbed state
+    leaves ``phi = 0`` at first order even where the unperturbed one is within
+    round-off (the kernel's early exit).
+    """
+    m = b.shape[0]
+    for it in range(iterations):
+        Phi = _phi_q(A, b, q)
+        phi = np.empty(m)
+        for k in range(m):
+            phi[k] = 0.5 * np.dot(Phi[k] + b[k], q) + c[k]
+        if it > 0 and np.max(np.abs(phi)) < 1e-15:
+            break
+        W = M_inv @ Phi.T
+        S = Phi @ W
+        mu = np.linalg.solve(S, phi)
+        Lmu = _combine(A, mu)
+        dmu = np.linalg.solve(S, Phi @ Dq - _rows(A, W @ mu) @ Dq - W.T @ (Lmu @ Dq))
+        Dq = Dq - M_inv @ (Lmu @ Dq) - W @ dmu
+        q = q - W @ mu
+    Phi = _phi_q(A, b, q)
+    W = M_inv @ Phi.T
+    S = Phi @ W
+    nu = np.linalg.solve(S, Phi @ y)
+    Lnu = _combine(A, nu)
+    dnu = np.linalg.solve(S, _rows(A, y) @ Dq + Phi @ Dy - _rows(A, W @ nu) @ Dq - W.T @ (Lnu @ Dq))
+    Dy = Dy - M_inv @ (Lnu @ Dq) - W @ dnu
+    return q, y - W @ nu, Dq, Dy
+
+
+@njit(cache=True)
+def step_jvp(q, y, u, Dq, Dy, Du, dt, substeps, M_inv, A, b, c, E, Q, iterations):
+    """One plant step (RK4 substeps with projection) and its derivative along (Dq, Dy, Du)."""
+    dt = dt / substeps
+    for _ in range(substeps):
+        a1, D1 = _acc_jvp(q, y, u, Dq, Dy, Du, M_inv, A, b, E, Q)
+        q2, y2 = q + 0.5 * dt * y, y + 0.5 * dt * a1
+        Dq2, Dy2 = Dq + 0.5 * dt * Dy, Dy + 0.5 * dt * D1
+        a2, D2 = _acc_jvp(q2, y2, u, Dq2, Dy2, Du, M_inv, A, b, E, Q)
+        q3, y3 = q + 0.5 * dt * y2, y + 0.5 * dt * a2
+        Dq3, Dy3 = Dq + 0.5 * dt * Dy2, Dy + 0.5 * dt * D2
+        a3, D3 = _acc_jvp(q3, y3, u, Dq3, Dy3, Du, M_inv, A, b, E, Q)
+        q4, y4 = q + dt * y3, y + dt * a3
+        Dq4, Dy4 = Dq + dt * Dy3, Dy + dt * D3
+        a4, D4 = _acc_jvp(q4, y4, u, Dq4, Dy4, Du, M_inv, A, b, E, Q)
+        q = q + dt / 6 * (y + 2 * y2 + 2 * y3 + y4)
+        y = y + dt / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
+        Dq = Dq + dt / 6 * (Dy + 2 * Dy2 + 2 * Dy3 + Dy4)
+        Dy = Dy + dt / 6 * (D1 + 2 * D2 + 2 * D3 + D4)
+        q, y, Dq, Dy = _project_jvp(q, y, Dq, Dy, M_inv, A, b, c, iterations)
+    return q, y, Dq, Dy
+
+
+@njit(cache=True)
+def rollout(q0, y0, U, dt, substeps, M_inv, A, b, c, E, Q, iterations):
+    """States ``(q, y)`` each (N+1, n) of the plant driven by ``U`` (N, l) from ``(q0, y0)``.
+
+    Stops at the first non-finite state (the rest stays NaN).
+    """
+    N, n = U.shape[0], q0.size
+    qs = np.full((N + 1, n), np.nan)
+    ys = np.full((N + 1, n), np.nan)
+    qs[0], ys[0] = q0, y0
+    for k in range(N):
+        q, y = plant_step(qs[k], ys[k], U[k], dt, substeps, M_inv, A, b, c, E, Q, iterations)
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(y))):
+            break
+        qs[k + 1], ys[k + 1] = q, y
+    return qs, ys
+
+
+@njit(cache=True)
+def tangent_basis(q, y, A, b):
+    """Orthonormal basis (2n, 2n-2m) of the tangent space of ``{phi = 0, Phi_q y = 0}`` at ``(q, y)``.
+
+    The null space of ``[[Phi_q, 0], [R_y, Phi_q]]``, ``R_y[k] = (A_k y)^T``
+    the derivative of ``Phi_q y`` with respect to ``q``.
+    """
+    m, n = b.shape
+    Phi = _phi_q(A, b, q)
+    C = np.zeros((2 * m, 2 * n))
+    C[:m, :n] = Phi
+    C[m:, :n] = _rows(A, y)
+    C[m:, n:] = Phi
+    _, _, Vt = np.linalg.svd(C)
+    return np.ascontiguousarray(Vt[2 * m :].T)
+
+
+@njit(cache=True)
+def linearize(qs, ys, U, dt, substeps, M_inv, A, b, c, E, Q, iterations):
+    """Tangent-linear plant map along a trajectory.
+
+    Parameters
+    ----------
+    qs, ys : ndarray, shape (N+1, n)
+        States of the trajectory driven by ``U`` (N, l).
+
+    Returns
+    -------
+    T : ndarray, shape (N+1, 2n, r)
+        Tangent bases, ``r = 2n - 2m``.
+    Az : ndarray, shape (N, r, r)
+        ``T_{k+1}^T A_k T_k``.
+    Bz : ndarray, shape (N, r, l)
+        ``T_{k+1}^T B_k``.
+    leak : float
+        Largest part of ``[A_k T_k, B_k]`` outside the tangent space at
+        ``x_{k+1}`` relative to its size (round-off when all is well).
+    """
+    N, l = U.shape
+    n, m = qs.shape[1], b.shape[0]
+    r = 2 * n - 2 * m
+    T = np.empty((N + 1, 2 * n, r))
+    for k in range(N + 1):
+        T[k] = tangent_basis(qs[k], ys[k], A, b)
+    Az = np.empty((N, r, r))
+    Bz = np.empty((N, r, l))
+    leak = 0.0
+    d = r + l
+    for k in range(N):
+        Dq = np.zeros((n, d))
+        Dy = np.zeros((n, d))
+        Du = np.zeros((l, d))
+        Dq[:, :r] = T[k, :n]
+        Dy[:, :r] = T[k, n:]
+        for j in range(l):
+            Du[j, r + j] = 1.0
+        _, _, Dq, Dy = step_jvp(qs[k], ys[k], U[k], Dq, Dy, Du, dt, substeps, M_inv, A, b, c, E, Q, iterations)
+        J = np.empty((2 * n, d))
+        J[:n], J[n:] = Dq, Dy
+        Z = T[k + 1].T @ J
+        Az[k] = Z[:, :r]
+        Bz[k] = Z[:, r:]
+        out = J - T[k + 1] @ Z
+        size = np.max(np.abs(J))
+        if size > 0:
+            leak = max(leak, np.max(np.abs(out)) / size)
+    return T, Az, Bz, leak

@@ -1,0 +1,271 @@
+"""The offline optimum: the best torque sequence of a whole run, the future known.
+
+Over a run of N steps, with the plant's own discrete map as the constraint
+(``x_{k+1} = f(x_k, u_k)``: one :meth:`dynamics.Plant.step`, ``u_k`` held over
+``[t_k, t_{k+1}]``, ``x = (q, y)``), minimise the integrated squared servo
+error
+
+    ISE = h sum_{k=1..N} sum_j w_j s_j(t_k)^2          (m^2 s)
+
+of ``s = phi_s(q, t)`` of the plant over ``u_0..u_{N-1}`` within the box
+``lower <= u_k <= upper``.
+
+Method: sequential convex programming with a trust region.
+
+1. Simulate the plant open loop with the current torques (the true cost).
+2. Linearize the plant map along that trajectory in the minimal tangent
+   coordinates of the state manifold (:mod:`reduction._offline_kernels`: the
+   natural coordinates are redundant, ``phi(q) = 0``, ``Phi_q y = 0``; every
+   state change the map produces lies in the tangent space, so ``z_k``
+   (2n - 2m) with ``dx_k = T_k z_k`` describes it without redundancy).
+3. Solve the sparse QP in (z, du) of :mod:`reduction.offline_qp` within the
+   torque box intersected with the trust region ``|du_j| <= radius u_scale_j``.
+4. Re-simulate with the new (clipped) torques; accept if the true ISE fell,
+   else shrink the region.  With ``ratio`` = true over predicted decrease,
+   the radius doubles after a step that reached the region's edge with
+   ``ratio > 0.75``, halves after ``ratio < 0.25`` or a rejection with
+   ``ratio > -1`` and quarters after a worse rejection.
+5. Stop when an accepted step improves the ISE by less than ``tol``
+   (relative) while the model predicts no more (relative reduction < ``tol``),
+   after ``max_iter`` QPs, or when the region collapses.
+
+Only accepted steps change the torques, so the result is never worse than
+the start.  It is a local optimum of a nonconvex problem, not a certificate.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from dynamics import actuator_bounds, project
+from dynamics.errors import ParameterError
+
+from . import offline_qp
+from .offline_plant import plant_map
+
+#: Trust-region radius (fraction of ``u_scale``): initial, smallest, largest.
+RADIUS_START, RADIUS_MIN, RADIUS_MAX = 0.5, 1e-6, 4.0
+
+
+@dataclass(frozen=True, eq=False)
+class OfflineResult:
+    """The offline optimum of one run.
+
+    Attributes
+    ----------
+    u : ndarray, shape (N, l)
+        Torques (N m); ``u[k]`` held over ``[t[k], t[k+1]]``.
+    t : ndarray, shape (N+1,)
+        Time (s).
+    q, y : ndarray, shape (N+1, n)
+        Plant states driven by ``u`` open loop.
+    servo_error : ndarray, shape (N+1, l)
+        ``phi_s(q(t), t)`` (m).
+    ise, ise_start : float
+        ISE (m^2 s) of ``u`` and of the start torques.
+    iterations : int
+        QPs solved (accepted and rejected steps).
+    history : tuple of dict
+        Per iteration: ``ise`` (after it), ``trial`` (the trial's true ISE),
+        ``predicted`` (the linear model's ISE), ``radius``, ``accepted``,
+        ``qp_status``, ``qp_time``, ``linearize_time``.
+    status : str
+        ``"converged"``, ``"iteration_limit"``, ``"stalled"`` (the trust
+        region collapsed), ``"qp_failed"``, ``"start_failed"`` or ``"failed"``.
+    message : str
+    wall_time : float
+        Seconds.
+    lower, upper : ndarray, shape (l,)
+    """
+
+    u: np.ndarray
+    t: np.ndarray
+    q: np.ndarray
+    y: np.ndarray
+    servo_error: np.ndarray
+    ise: float
+    ise_start: float
+    iterations: int
+    history: tuple
+    status: str
+    message: str
+    wall_time: float
+    lower: np.ndarray
+    upper: np.ndarray
+
+    @property
+    def improvement(self):
+        """``1 - ise / ise_start``."""
+        return 1.0 - self.ise / self.ise_start if self.ise_start > 0 else 0.0
+
+
+def integrated_squared_error(servo_error, h, weights=None):
+    """``h sum_{k>=1} sum_j w_j s_j(t_k)^2`` (m^2 s) of a servo-error history (T, l)."""
+    s = np.asarray(servo_error, dtype=float)[1:]
+    w = np.ones(s.shape[1]) if weights is None else np.asarray(weights, dtype=float)
+    return float(h * np.sum(s * s * w))
+
+
+def offline_optimum(
+    model,
+    servo,
+    q0,
+    y0,
+    u_start,
+    *,
+    h,
+    limits=np.inf,
+    weights=None,
+    plant_model=None,
+    plant_substeps=1,
+    max_iter=60,
+    tol=1e-4,
+    backend="clarabel",
+    radius=RADIUS_START,
+) -> OfflineResult:
+    """The offline optimum of a run, started from ``u_start`` (see the module text).
+
+    Parameters
+    ----------
+    model : ConstrainedModel
+        The system (the plant, unless ``plant_model`` is given).
+    servo : servo-constraint object
+    q0, y0 : ndarray, shape (n,)
+        Initial state, projected onto the constraints as :func:`simulate`
+        does; ``y0`` None for rest.
+    u_start : ndarray, shape (N, l)
+        Start torques (N m), e.g. a closed-loop run's applied ``u[:-1]``;
+        clipped to the box.
+    h : float
+        Step (s); the run lasts ``N h``.
+    limits : float, array (l,) or (lower, upper)
+        Torque box (N m); ``inf`` for none (the trust region alone bounds
+        each step then).
+    weights : ndarray (l,) or None
+        Servo row weights ``w_j`` (ones).
+    plant_model : ConstrainedModel or None
+        The true plant, for model-mismatch runs.
+    plant_substeps : int
+    max_iter : int
+        Most QPs.
+    tol : float
+        Relative ISE improvement below which the iteration stops.
+    backend : {"clarabel", "osqp"}
+    radius : float
+        Initial trust-region radius, fraction of the torque scale (the limit,
+        or the start's largest torque where there is none).
+
+    Returns
+    -------
+    OfflineResult
+        A numerical failure gives a status and message with the best torques
+        found so far, never an exception.
+    """
+    wall0 = time.perf_counter()
+    plant = plant_model or model
+    l = model.l
+    U0 = np.array(u_start, dtype=float, copy=True)
+    if U0.ndim != 2 or U0.shape[1] != l:
+        raise ParameterError("u_start", f"expected torques of shape (N, {l}), got {U0.shape}")
+    if backend not in offline_qp.BACKENDS:
+        raise ParameterError("backend", f"expected one of {list(offline_qp.BACKENDS)}, got {backend!r}")
+    if not (int(max_iter) >= 0 and tol >= 0):
+        raise ParameterError("max_iter", f"expected max_iter >= 0 and tol >= 0, got {max_iter!r}, {tol!r}")
+    lower, upper = actuator_bounds(limits, l)
+    w = np.ones(servo.l if hasattr(servo, "l") else l) if weights is None else np.asarray(weights, dtype=float)
+    N = U0.shape[0]
+    t = np.arange(N + 1) * h
+    fmap = plant_map(plant, plant_substeps, h)
+    x0 = project(plant, np.asarray(q0, float), np.zeros(plant.n) if y0 is None else np.asarray(y0, float))
+
+    def evaluate(U):
+        qs, ys = fmap.rollout(x0[0], x0[1], U)
+        if not np.all(np.isfinite(qs)):
+            return qs, ys, None, np.inf
+        s = servo.errors(qs, t)
+        return qs, ys, s, integrated_squared_error(s, h, w)
+
+    def finish(U, qs, ys, s, ise, status, message, history, ise_start):
+        return OfflineResult(
+            u=U, t=t, q=qs, y=ys, servo_error=s, ise=ise, ise_start=ise_start, iterations=len(history),
+            history=tuple(history), status=status, message=message, wall_time=time.perf_counter() - wall0,
+            lower=lower, upper=upper,
+        )
+
+    if not np.all(np.isfinite(U0)):
+        nan = np.full((N + 1, plant.n), np.nan)
+        return finish(U0, nan, nan, np.full((N + 1, w.size), np.nan), np.nan, "start_failed",
+                      "start torques are not finite", [], np.nan)
+    U = np.clip(U0, lower, upper)
+    qs, ys, s, ise = evaluate(U)
+    ise_start = ise
+    if s is None:
+        return finish(U, qs, ys, np.full((N + 1, w.size), np.nan), ise, "start_failed",
+                      "the plant driven by the start torques left the finite numbers", [], ise)
+    if N == 0 or ise == 0.0:
+        return finish(U, qs, ys, s, ise, "converged", "nothing to improve", [], ise)
+    u_scale = _torque_scale(U, lower, upper)
+    history, status, message = [], "iteration_limit", f"stopped after {max_iter} QPs"
+    qp_failures = 0
+    try:
+        while len(history) < max_iter:
+            c0 = time.perf_counter()
+            C, Az, Bz = fmap.linearize(qs, ys, U, servo, t)
+            c1 = time.perf_counter()
+            qp = offline_qp.assemble(Az, Bz, C, s[1:], w, h, u_scale, ise)
+            lo = (np.maximum(lower - U, -radius * u_scale) / u_scale).ravel()
+            hi = (np.minimum(upper - U, radius * u_scale) / u_scale).ravel()
+            x, qp_status = offline_qp.solve(qp, lo, hi, backend)
+            c2 = time.perf_counter()
+            entry = dict(radius=radius, qp_status=qp_status, linearize_time=c1 - c0, qp_time=c2 - c1)
+            if x is None:
+                qp_failures += 1
+                history.append(dict(entry, ise=ise, trial=np.nan, predicted=np.nan, accepted=False))
+                if qp_failures >= 3:
+                    status, message = "qp_failed", f"{backend}: {qp_status} in 3 QPs in a row"
+                    break
+                radius *= 0.25
+                continue
+            qp_failures = 0
+            predicted = ise * (1.0 + qp.model_change(x))
+            V = qp.v(x)
+            U_new = np.clip(U + V * u_scale, lower, upper)
+            q_new, y_new, s_new, ise_new = evaluate(U_new)
+            pred_drop = ise - predicted
+            pred_rel = pred_drop / ise
+            ratio = (ise - ise_new) / pred_drop if pred_drop > 0 else -np.inf
+            accepted = ise_new < ise
+            history.append(dict(entry, ise=min(ise, ise_new), trial=ise_new, predicted=predicted, accepted=accepted))
+            at_edge = np.max(np.abs(V)) >= radius * (1 - 1e-3)
+            if accepted:
+                gain = (ise - ise_new) / ise
+                U, qs, ys, s, ise = U_new, q_new, y_new, s_new, ise_new
+                if gain < tol and pred_rel < 10 * tol:
+                    status, message = "converged", f"relative ISE improvement {gain:.2g} < tol {tol:g}"
+                    break
+            if pred_rel < 1e-3 * tol and not at_edge:
+                status, message = "converged", f"the linear model predicts a relative improvement of {pred_rel:.2g}"
+                break
+            if not accepted:
+                radius *= 0.5 if ratio > -1.0 else 0.25
+            elif ratio < 0.25:
+                radius *= 0.5
+            elif ratio > 0.75 and at_edge:
+                radius = min(2.0 * radius, RADIUS_MAX)
+            if radius < RADIUS_MIN:
+                status, message = "stalled", f"trust region below {RADIUS_MIN:g} without an improving step"
+                break
+    except Exception as exc:  # numerical failure: keep the best torques found
+        status, message = "failed", f"{type(exc).__name__}: {exc}"
+    return finish(U, qs, ys, s, ise, status, message, history, ise_start)
+
+
+def _torque_scale(U, lower, upper):
+    """Per-input torque scale (N m): the box's half width, else the largest start torque."""
+    half = 0.5 * (upper - lower)
+    peak = np.max(np.abs(U), axis=0) if U.size else np.zeros(U.shape[1])
+    fallback = np.where(peak > 0, peak, 1.0)
+    return np.where(np.isfinite(half), half, fallback)
