@@ -48,6 +48,8 @@ from .offline_plant import plant_map
 
 #: Trust-region radius (fraction of ``u_scale``): initial, smallest, largest.
 RADIUS_START, RADIUS_MIN, RADIUS_MAX = 0.5, 1e-6, 4.0
+#: Torques closer than this fraction of ``u_scale`` to a bound are put on it.
+SNAP = 1e-7
 
 
 @dataclass(frozen=True, eq=False)
@@ -182,8 +184,11 @@ def offline_optimum(
     x0 = project(plant, np.asarray(q0, float), np.zeros(plant.n) if y0 is None else np.asarray(y0, float))
 
     def evaluate(U):
-        qs, ys = fmap.rollout(x0[0], x0[1], U)
-        if not np.all(np.isfinite(qs)):
+        try:
+            qs, ys = fmap.rollout(x0[0], x0[1], U)
+        except Exception:  # e.g. a singular constraint matrix on the way to infinity
+            qs = ys = np.full((N + 1, plant.n), np.nan)
+        if not (np.all(np.isfinite(qs)) and np.all(np.isfinite(ys))):
             return qs, ys, None, np.inf
         s = servo.errors(qs, t)
         return qs, ys, s, integrated_squared_error(s, h, w)
@@ -232,7 +237,7 @@ def offline_optimum(
             qp_failures = 0
             predicted = ise * (1.0 + qp.model_change(x))
             V = qp.v(x)
-            U_new = np.clip(U + V * u_scale, lower, upper)
+            U_new = _snap(np.clip(U + V * u_scale, lower, upper), lower, upper, u_scale)
             q_new, y_new, s_new, ise_new = evaluate(U_new)
             pred_drop = ise - predicted
             pred_rel = pred_drop / ise
@@ -261,6 +266,13 @@ def offline_optimum(
     except Exception as exc:  # numerical failure: keep the best torques found
         status, message = "failed", f"{type(exc).__name__}: {exc}"
     return finish(U, qs, ys, s, ise, status, message, history, ise_start)
+
+
+def _snap(U, lower, upper, u_scale, rel=SNAP):
+    """``U`` with torques within ``rel u_scale`` of a bound put on it (an interior-point QP stops just inside)."""
+    near = rel * u_scale
+    U = np.where(upper - U < near, upper, U)
+    return np.where(U - lower < near, lower, U)
 
 
 def _torque_scale(U, lower, upper):
