@@ -44,7 +44,7 @@ from dynamics import actuator_bounds, project
 from dynamics.errors import ParameterError
 
 from . import offline_qp
-from .offline_plant import plant_map
+from ._offline_kernels import plant_map
 
 #: Trust-region radius (fraction of ``u_scale``): initial, smallest, largest.
 RADIUS_START, RADIUS_MIN, RADIUS_MAX = 0.5, 1e-6, 4.0
