@@ -50,6 +50,21 @@ def _cmd_report(args):
     return 0
 
 
+def _cmd_bound(args):
+    from .bound import compute_bound
+    from .executors import make_executor
+
+    if args.jobs < 1:
+        raise SpecError(f"-j: expected a number of workers >= 1, got {args.jobs}")
+    if (args.max_iter is not None and args.max_iter < 0) or (args.tol is not None and not args.tol >= 0):
+        raise SpecError(f"--max-iter, --tol: expected numbers >= 0, got {args.max_iter}, {args.tol}")
+    table = compute_bound(args.dir, max_iter=args.max_iter, tol=args.tol, executor=make_executor("local", args.jobs),
+                          log=(lambda *a: None) if args.quiet else print)
+    missing = int(table["ise_bound"].isna().sum()) if len(table) else 0
+    print(f"{len(table)} grid points, {missing} without a bound -> {args.dir}/bound.parquet")
+    return 1 if missing else 0
+
+
 def _cmd_validate(args):
     import pandas as pd
 
@@ -113,6 +128,18 @@ def parser():
     )
     rp.add_argument("dir", help="results folder (e.g. results/strategies)")
     rp.set_defaults(func=_cmd_report)
+    b = sub.add_parser(
+        "bound",
+        help="the offline optimum per grid point of a results folder (bound.parquet)",
+        description="For every grid point (runs differing only in the strategy) of a results folder, start the "
+        "offline optimum from the best causal run's torques and write bound.parquet.",
+    )
+    b.add_argument("dir", help="results folder written by 'servoreduce run'")
+    b.add_argument("--max-iter", type=int, default=None, help="most QPs per grid point (default: the spec's [bound])")
+    b.add_argument("--tol", type=float, default=None, help="relative ISE improvement that ends the iteration")
+    b.add_argument("-j", "--jobs", type=int, default=1, help="worker processes (default 1)")
+    b.add_argument("--quiet", action="store_true", help="only the summary")
+    b.set_defaults(func=_cmd_bound)
     v = sub.add_parser("validate", help="validate a spec and print its run matrix")
     v.add_argument("spec")
     v.add_argument("--rows", type=int, default=10, help="rows of the run matrix to print")

@@ -12,11 +12,12 @@ import numpy as np
 TRANSIENT = 2.0
 
 
-def run_metrics(res, transient=TRANSIENT):
+def run_metrics(res, transient=TRANSIENT, weights=None):
     """Flat dict of metrics (see the README, "Metrics", for the formulas).
 
     Computed over the samples the run reached, so a failed run keeps its
-    metrics up to the failure.
+    metrics up to the failure.  ``weights`` (l,) are the servo row weights
+    of ``ise`` (ones if None).
     """
     out = {}
     t = res.t
@@ -53,20 +54,21 @@ def run_metrics(res, transient=TRANSIENT):
     out["strategy_calls"] = int(res.timings.get("strategy_calls", 0))
     out["qp_solves"] = int(res.timings.get("qp_solves", 0))
     out["steps"] = int(t.size - 1)
-    out.update(whole_run_metrics(res, transient))
+    out.update(whole_run_metrics(res, transient, weights))
     for key, agg in getattr(res, "strategy_info", {}).items():
         if key != "qp_solves":
             out[f"info.{key}_sum"], out[f"info.{key}_max"] = agg["sum"], agg["max"]
     return out
 
 
-def whole_run_metrics(res, transient=TRANSIENT):
+def whole_run_metrics(res, transient=TRANSIENT, weights=None):
     """Metrics of the whole run, for comparing strategies over runs rather than steps.
 
     * ``norm_max_late``, ``norm_rms_late``: max and RMS of ``||s(t)||`` (m),
       the Euclidean norm over the servo rows, for ``t >= transient``;
-    * ``ise``: integrated squared error ``h sum_{k>=1} ||s(t_k)||^2`` (m^2 s),
-      the cost the offline optimum minimises;
+    * ``ise``: integrated squared error ``h sum_{k>=1} sum_j w_j s_j(t_k)^2``
+      (m^2 s), the cost the offline optimum minimises (:mod:`reduction.offline`);
+      ``w`` = ``weights``, else the result's ``weights``, else ones;
     * ``u<j>_tv`` and ``u_tv``: total variation ``sum_k |u_{k+1} - u_k|`` of the
       applied torques (N m), a measure of chattering;
     * ``u<j>_time_at_limit``: time (s) with ``|u_j|`` at its limit.
@@ -78,7 +80,7 @@ def whole_run_metrics(res, transient=TRANSIENT):
     out = {
         "norm_max_late": float(norm[late].max()) if late.any() else np.nan,
         "norm_rms_late": float(np.sqrt(np.mean(norm[late] ** 2))) if late.any() else np.nan,
-        "ise": float(np.sum(norm[1:] ** 2) * h),
+        "ise": float(np.sum(s[1:] ** 2 * _row_weights(res, weights)) * h),
     }
     u = res.u[: max(t.size - 1, 0)]
     tv = np.abs(np.diff(u, axis=0)).sum(axis=0) if u.shape[0] > 1 else np.zeros(u.shape[1])
@@ -89,6 +91,12 @@ def whole_run_metrics(res, transient=TRANSIENT):
         out[f"u{j + 1}_time_at_limit"] = float(at.sum() * h)
     out["u_tv"] = float(tv.sum())
     return out
+
+
+def _row_weights(res, weights):
+    """Servo row weights (l,): ``weights``, else ``res.weights``, else ones."""
+    w = weights if weights is not None else getattr(res, "weights", None)
+    return np.ones(res.servo_error.shape[1]) if w is None else np.asarray(w, dtype=float)
 
 
 #: Window (s) behind and ahead of ``t`` searched for the nearest path point.

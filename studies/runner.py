@@ -176,7 +176,7 @@ def execute(scenario, storage=None, plugins=()):
         record.update(status="error", message=msg, wall_time=time.perf_counter() - wall0)
         return record, empty_timeseries()
     record.update(status=res.status, message=res.message)
-    record.update(run_metrics(res))
+    record.update(run_metrics(res, weights=scenario.weights))
     servo = kw["servo"]
     if tuple(getattr(servo, "path_axes", ())) == (0, 1) and res.t.size > 2:
         record.update(path_metrics(res, lambda t: servo.reference(t)[0][:, :2]))

@@ -119,6 +119,14 @@ class ReportSpec(_Frozen):
     show: list[str] = Field(default_factory=list, description="labels or run ids of runs to plot")
 
 
+class BoundSpec(_Frozen):
+    """The offline optimum per grid point (``servoreduce bound``), at the end of ``servoreduce run`` if enabled."""
+
+    enabled: bool = False
+    max_iter: int = Field(60, ge=0, description="most QPs per grid point")
+    tol: float = Field(1e-4, ge=0, description="relative ISE improvement that ends the iteration")
+
+
 class StudySpec(_Frozen):
     name: str = Field(pattern=r"^[A-Za-z0-9_.-]+$")
     description: str = ""
@@ -129,6 +137,7 @@ class StudySpec(_Frozen):
     plugins: list[str] = Field(default_factory=list)
     storage: StorageSpec = StorageSpec()
     report: ReportSpec = ReportSpec()
+    bound: BoundSpec = BoundSpec()
 
 
 def _format_errors(exc: ValidationError, prefix=""):

@@ -143,5 +143,9 @@ def run_study(spec_path, out=None, resume=False, log=print, plugins=(), executor
         }
     )
     runs = store.runs()
+    if spec.bound.enabled:
+        from .bound import compute_bound
+
+        compute_bound(out, log=log)
     build_report(out)
     return out, runs
