@@ -195,21 +195,50 @@ def offline_optimum(
 
     def finish(U, qs, ys, s, ise, status, message, history, ise_start):
         return OfflineResult(
-            u=U, t=t, q=qs, y=ys, servo_error=s, ise=ise, ise_start=ise_start, iterations=len(history),
-            history=tuple(history), status=status, message=message, wall_time=time.perf_counter() - wall0,
-            lower=lower, upper=upper,
+            u=U,
+            t=t,
+            q=qs,
+            y=ys,
+            servo_error=s,
+            ise=ise,
+            ise_start=ise_start,
+            iterations=len(history),
+            history=tuple(history),
+            status=status,
+            message=message,
+            wall_time=time.perf_counter() - wall0,
+            lower=lower,
+            upper=upper,
         )
 
     if not np.all(np.isfinite(U0)):
         nan = np.full((N + 1, plant.n), np.nan)
-        return finish(U0, nan, nan, np.full((N + 1, w.size), np.nan), np.nan, "start_failed",
-                      "start torques are not finite", [], np.nan)
+        return finish(
+            U0,
+            nan,
+            nan,
+            np.full((N + 1, w.size), np.nan),
+            np.nan,
+            "start_failed",
+            "start torques are not finite",
+            [],
+            np.nan,
+        )
     U = np.clip(U0, lower, upper)
     qs, ys, s, ise = evaluate(U)
     ise_start = ise
     if s is None:
-        return finish(U, qs, ys, np.full((N + 1, w.size), np.nan), ise, "start_failed",
-                      "the plant driven by the start torques left the finite numbers", [], ise)
+        return finish(
+            U,
+            qs,
+            ys,
+            np.full((N + 1, w.size), np.nan),
+            ise,
+            "start_failed",
+            "the plant driven by the start torques left the finite numbers",
+            [],
+            ise,
+        )
     if N == 0 or ise == 0.0:
         return finish(U, qs, ys, s, ise, "converged", "nothing to improve", [], ise)
     u_scale = _torque_scale(U, lower, upper)

@@ -154,8 +154,16 @@ def _osqp(qp, lo, hi, tol):
     upper = np.concatenate([np.zeros(n_eq), hi])
     prob = osqp.OSQP()
     prob.setup(
-        sp.triu(qp.P, format="csc"), qp.c, A, lower, upper, eps_abs=tol, eps_rel=tol,
-        polishing=True, verbose=False, max_iter=200_000,
+        sp.triu(qp.P, format="csc"),
+        qp.c,
+        A,
+        lower,
+        upper,
+        eps_abs=tol,
+        eps_rel=tol,
+        polishing=True,
+        verbose=False,
+        max_iter=200_000,
     )
     res = prob.solve(raise_error=False)
     status = str(res.info.status)

@@ -109,8 +109,17 @@ def bound_point(item, max_iter=60, tol=1e-4, plugins=()):
     key, runs = item
     for p in plugins:
         load_plugin(p)
-    row = {**grid_parameters(runs[0][1]), "grid_key": key, "ise_bound": np.nan, "start_strategy": "",
-           "start_run_id": "", "ise_start": np.nan, "iterations": 0, "status": "", "message": ""}
+    row = {
+        **grid_parameters(runs[0][1]),
+        "grid_key": key,
+        "ise_bound": np.nan,
+        "start_strategy": "",
+        "start_run_id": "",
+        "ise_start": np.nan,
+        "iterations": 0,
+        "status": "",
+        "message": "",
+    }
     ise, results = {}, {}
     try:
         for rid, sc, status, stored in runs:
@@ -129,12 +138,28 @@ def bound_point(item, max_iter=60, tol=1e-4, plugins=()):
             rid, sc = min(causal, key=lambda c: ise[c[0]])
             res, kw = results[rid] if rid in results else closed_loop(sc)
             opt = offline_optimum(
-                kw["model"], kw["servo"], kw["q0"], kw["y0"], res.u[:-1], h=kw["h"], limits=kw["limits"],
-                weights=kw["weights"], plant_model=kw["plant_model"], plant_substeps=kw["plant_substeps"],
-                max_iter=max_iter, tol=tol,
+                kw["model"],
+                kw["servo"],
+                kw["q0"],
+                kw["y0"],
+                res.u[:-1],
+                h=kw["h"],
+                limits=kw["limits"],
+                weights=kw["weights"],
+                plant_model=kw["plant_model"],
+                plant_substeps=kw["plant_substeps"],
+                max_iter=max_iter,
+                tol=tol,
             )
-            row.update(ise_bound=opt.ise, start_strategy=strategy_label(sc), start_run_id=rid, ise_start=opt.ise_start,
-                       iterations=opt.iterations, status=opt.status, message=opt.message)
+            row.update(
+                ise_bound=opt.ise,
+                start_strategy=strategy_label(sc),
+                start_run_id=rid,
+                ise_start=opt.ise_start,
+                iterations=opt.iterations,
+                status=opt.status,
+                message=opt.message,
+            )
     except Exception as exc:  # one grid point's failure must not stop the others
         row.update(status="error", message=f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=3)}")
     row["wall_time"] = time.perf_counter() - wall0
@@ -165,15 +190,21 @@ def compute_bound(root, *, max_iter=None, tol=None, executor=None, log=print):
     spec, scenarios = study_scenarios(root)
     runs = pd.read_parquet(root / RUNS)
     points = grid_points(runs, scenarios)
-    fn = partial(bound_point, max_iter=spec.bound.max_iter if max_iter is None else max_iter,
-                 tol=spec.bound.tol if tol is None else tol, plugins=tuple(spec.plugins))
+    fn = partial(
+        bound_point,
+        max_iter=spec.bound.max_iter if max_iter is None else max_iter,
+        tol=spec.bound.tol if tol is None else tol,
+        plugins=tuple(spec.plugins),
+    )
     executor = executor or SerialExecutor()
     rows = []
     try:
         for _, row in executor.map_unordered(fn, points):
             rows.append(row)
-            log(f"{row['status']:>15}  {row['grid_key']}  ise {row['ise_start']:.4g} -> {row['ise_bound']:.4g} m^2 s"
-                f"  from {row['start_strategy'] or '-'}  {row['iterations']} QPs  {row['wall_time']:.1f} s")
+            log(
+                f"{row['status']:>15}  {row['grid_key']}  ise {row['ise_start']:.4g} -> {row['ise_bound']:.4g} m^2 s"
+                f"  from {row['start_strategy'] or '-'}  {row['iterations']} QPs  {row['wall_time']:.1f} s"
+            )
     finally:
         executor.close()
     order = {key: k for k, (key, _) in enumerate(points)}

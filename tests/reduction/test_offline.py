@@ -8,8 +8,8 @@ import dynamics
 import reduction
 from dynamics.errors import ParameterError
 from reduction import offline_qp
-from reduction.offline import integrated_squared_error, offline_optimum
 from reduction._offline_kernels import plant_map
+from reduction.offline import integrated_squared_error, offline_optimum
 from reduction.registry import make_strategy
 
 H, P, D = 0.002, 25.0, 10.0
@@ -27,8 +27,9 @@ def seed():
 
 def closed_loop(seed, limit, strategy, duration=DURATION):
     model, servo = seed
-    return reduction.simulate(model, servo, Q0, h=H, duration=duration, P=P, D=D, limits=limit,
-                              strategy=make_strategy(strategy))
+    return reduction.simulate(
+        model, servo, Q0, h=H, duration=duration, P=P, D=D, limits=limit, strategy=make_strategy(strategy)
+    )
 
 
 @pytest.fixture(scope="module", params=[0.02, 0.04])
@@ -114,7 +115,9 @@ def test_linear_model_predicts_a_small_torque_change(seed, rng):
         z = Az[k] @ z + Bz[k] @ dU[k]
         dx = np.concatenate([q2[k + 1] - qs[k + 1], y2[k + 1] - ys[k + 1]])
         worst, size = max(worst, np.abs(T[k + 1] @ z - dx).max()), max(size, np.abs(dx).max())
-        ds = servo.errors(q2[k + 1 : k + 2], np.array([(k + 1) * H])) - servo.errors(qs[k + 1 : k + 2], np.array([(k + 1) * H]))
+        ds = servo.errors(q2[k + 1 : k + 2], np.array([(k + 1) * H])) - servo.errors(
+            qs[k + 1 : k + 2], np.array([(k + 1) * H])
+        )
         assert np.abs(C[k] @ z - ds[0]).max() < 1e-4 * size + 1e-12
     assert worst < 1e-4 * size
 

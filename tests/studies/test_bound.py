@@ -51,8 +51,20 @@ def test_bound_parquet_has_one_row_per_grid_point(tiny):
     bound = pd.read_parquet(tiny / BOUND)
     runs = pd.read_parquet(tiny / "runs.parquet")
     assert len(bound) == 2 and sorted(bound["limits"]) == [0.02, 0.04]
-    for col in ("grid_key", "ise_bound", "start_strategy", "start_run_id", "ise_start", "iterations", "status",
-                "message", "wall_time", "trajectory.speed", "h", "gains.P"):
+    for col in (
+        "grid_key",
+        "ise_bound",
+        "start_strategy",
+        "start_run_id",
+        "ise_start",
+        "iterations",
+        "status",
+        "message",
+        "wall_time",
+        "trajectory.speed",
+        "h",
+        "gains.P",
+    ):
         assert col in bound.columns, col
     assert not any(c.startswith("strategy") for c in bound.columns)
     assert set(bound["status"]) <= {"converged", "iteration_limit"}
@@ -93,7 +105,9 @@ def test_study_stored_without_ise_is_re_simulated(tiny, tmp_path):
     runs.to_parquet(old / "runs.parquet")
     assert main(["bound", str(old), "--max-iter", "1", "--quiet"]) == 0
     bound, first = read_bound(old), read_bound(tiny)
-    np.testing.assert_allclose(bound.sort_values("limits")["ise_start"], first.sort_values("limits")["ise_start"], rtol=1e-12)
+    np.testing.assert_allclose(
+        bound.sort_values("limits")["ise_start"], first.sort_values("limits")["ise_start"], rtol=1e-12
+    )
     gaps = gap_table(runs, bound)  # the ise recorded by the bound
     assert (gaps["gap"] >= 1 - 1e-9).all()
 
