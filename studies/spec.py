@@ -138,6 +138,7 @@ class StudySpec(_Frozen):
     storage: StorageSpec = StorageSpec()
     report: ReportSpec = ReportSpec()
     bound: BoundSpec = BoundSpec()
+    repeat: int = Field(1, ge=1, le=1000, description="repetitions over measurement-noise seeds 0..repeat-1")
 
 
 def _format_errors(exc: ValidationError, prefix=""):
@@ -262,6 +263,24 @@ def expand(spec):
         yield deep_merge(override, strat)
 
 
+def repetitions(scenarios, repeat):
+    """Each scenario with random measurement repeated over the seeds 0..repeat-1.
+
+    A run without noise or quantization is deterministic: it is kept once
+    (its repetitions would be identical), with the seed it has.
+    """
+    if repeat == 1:
+        return scenarios
+    out = []
+    for sc in scenarios:
+        m = sc.measurement
+        if m.noise == 0 and m.quantization == 0:
+            out.append(sc)
+        else:
+            out += [sc.model_copy(update={"measurement": m.model_copy(update={"seed": k})}) for k in range(repeat)]
+    return out
+
+
 def parse_spec(data):
     """Validate spec data (a dict as read from TOML); see :func:`load_spec`."""
     try:
@@ -277,4 +296,4 @@ def parse_spec(data):
         labels = [s.label for s in scenarios if s.label]
         if len(set(labels)) != len(labels):
             raise SpecError(f"cases: labels must be unique, got {labels}")
-    return spec, scenarios
+    return spec, repetitions(scenarios, spec.repeat)

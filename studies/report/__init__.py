@@ -38,6 +38,7 @@ grid point
     One combination of values of the swept axes.
 """
 
+from .whole_run import BOUND_ROW, repetition_table, whole_run_table
 from .build import REPORT_HTML, REPORT_MD, Report, assemble, build_report
 from .drawing import DPI, save_png
 from .figures import FIGURE_PREFIXES, FIGURES, Figure, build_figures, heatmap_figure, metric_axis_figure
@@ -63,6 +64,9 @@ from .values import fmt
 from .variants import recorded_defaults, strategy_variant, variant_names
 
 __all__ = [
+    "BOUND_ROW",
+    "repetition_table",
+    "whole_run_table",
     "DPI", "FIGURE_PREFIXES", "FIGURES", "MAX_TIME_HISTORIES", "METRICS", "PARAMETER_FIELDS", "REPORT_HTML",
     "REPORT_MD", "SCORE", "Axis", "Figure", "Metric", "Report", "StudyResults", "TableColumn", "assemble",
     "best_cells", "build_figures", "build_report", "comparison_markdown", "comparison_table", "failed_runs",

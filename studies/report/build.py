@@ -12,6 +12,7 @@ from .figures import FIGURES, build_figures
 from .html import render_html
 from .load import StudyResults, load_results
 from .markdown import render_markdown
+from .whole_run import repetition_table, whole_run_table
 from .tables import SCORE, best_cells, comparison_table, failed_runs, missing_notes, table_columns
 
 REPORT_HTML = "report.html"
@@ -32,6 +33,8 @@ class Report:
     time_history_how: str = ""
     notes: dict = field(default_factory=dict)  # section -> list of notes
     tradeoff: pd.DataFrame | None = None
+    whole_run: pd.DataFrame | None = None
+    repetitions: pd.DataFrame | None = None
 
 
 def assemble(root):
@@ -41,7 +44,10 @@ def assemble(root):
     cols = table_columns(res.runs)
     best = best_cells(table, [SCORE] + [c.header for c in cols])
     figs, notes, how, tradeoff = build_figures(res, Path(root) / FIGURES)
-    return Report(res, table, cols, best, failed_runs(res), missing_notes(res), figs, how, notes, tradeoff)
+    return Report(
+        res, table, cols, best, failed_runs(res), missing_notes(res), figs, how, notes, tradeoff,
+        whole_run_table(res), repetition_table(res),
+    )
 
 
 def build_report(root):

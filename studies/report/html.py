@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from .whole_run import REPETITION_TEXT, WHOLE_RUN_TEXT, display
 from .content import (
     NO_AXIS,
     RANKING_TEXT,
@@ -162,6 +163,12 @@ def _comparison(rep):
     disp_html["variant"] = _swatched(res, disp["variant"])
     body.append(_html_table(disp_html, "comparison", cell_class=cls, raw_cols=("variant",)))
     body += _notes(rep.missing)
+    if rep.whole_run is not None:
+        body.append(f'<h2 id="whole">Whole runs</h2><p>{_h(WHOLE_RUN_TEXT)}</p>')
+        body.append(_html_table(display(rep.whole_run), "comparison"))
+    if rep.repetitions is not None:
+        body.append(f'<h2 id="repetitions">Repetitions</h2><p>{_h(REPETITION_TEXT)}</p>')
+        body.append(_html_table(display(rep.repetitions), "comparison"))
     body.append(_all_runs(res))
     return body
 

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from ..bound import gap_table, read_bound
 from ..spec import Scenario
 from ..storage import TIMESERIES, MANIFEST, RUNS, ResultStore
 from .values import clean, text
@@ -178,7 +179,8 @@ def load_results(root):
     runs = pd.read_parquet(root / RUNS)
     manifest = json.loads((root / MANIFEST).read_text()) if (root / MANIFEST).exists() else {}
     spec = manifest.get("spec") or {}
-    runs = runs.copy()
+    bound = read_bound(root)
+    runs = gap_table(runs, bound) if bound is not None else runs.copy()
     for col, default in (("label", ""), ("message", ""), ("strategy", "none"), ("status", "ok")):
         if col not in runs:
             runs[col] = default
@@ -188,7 +190,8 @@ def load_results(root):
     variants = variant_order(runs, manifest)
     axes_spec = spec.get("axes") or {}
     order = [*(axes_spec.get("product") or {}), *(axes_spec.get("zip") or {})]
-    axes, case_params = find_axes(runs, "variant", order)
+    repeated = (spec.get("repeat") or 1) > 1 and "measurement.seed" in runs  # repetitions, not an axis
+    axes, case_params = find_axes(runs.drop(columns=["measurement.seed"]) if repeated else runs, "variant", order)
     for ax in axes:
         runs[ax.key] = runs[ax.columns[0]].map(clean).astype(object)
     colours = {v: _PALETTE[i % len(_PALETTE)] for i, v in enumerate(variants)}

@@ -14,6 +14,7 @@ from .content import (
     variant_rows,
 )
 from .figures import FIGURES
+from .whole_run import REPETITION_TEXT, WHOLE_RUN_TEXT, display
 from .spec_toml import spec_toml
 from .tables import SCORE, best_cells, comparison_table, table_columns
 
@@ -58,6 +59,7 @@ def render_markdown(rep):
     lines += [md_table(table_display(rep.table, rep.columns, rep.best, _bold)), ""]
     for n in rep.missing:
         lines += [f"> {n}", ""]
+    lines += _whole_run(rep)
     lines += _md_figures(rep, "metrics", "## Metrics against the swept axes")
     lines += _md_figures(rep, "heatmaps", "## Heat maps")
     lines += _md_figures(rep, "tradeoff", "## Tracking error against utilisation")
@@ -72,6 +74,16 @@ def render_markdown(rep):
         lines += [md_table(failed_display(rep)), ""]
         lines += [f"- {n}" for n in rep.missing] + [""]
     return "\n".join(lines).rstrip() + "\n"
+
+
+def _whole_run(rep):
+    """The whole-run comparison and the repetitions, when the runs have them."""
+    lines = []
+    if rep.whole_run is not None:
+        lines += ["## Whole runs", "", WHOLE_RUN_TEXT, "", md_table(display(rep.whole_run)), ""]
+    if rep.repetitions is not None:
+        lines += ["## Repetitions", "", REPETITION_TEXT, "", md_table(display(rep.repetitions)), ""]
+    return lines
 
 
 def _study(res):

@@ -1,0 +1,135 @@
+"""Strategies judged over whole runs: error norms, ISE, the gap to the offline optimum, repetitions.
+
+The per-run metrics come from ``runs.parquet`` (:func:`studies.metrics.whole_run_metrics`,
+:func:`studies.metrics.path_metrics`); the bound from ``bound.parquet``
+(:mod:`studies.bound`), whose ``gap = ise / bound_ise`` ranks the strategies
+when it is there.  The offline optimum is shown as a row of its own and never
+ranked: it knows the future.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from .values import fmt
+
+#: (runs.parquet column, header, scale, aggregates) of the whole-run table.
+WHOLE_RUN = (
+    ("gap", "gap to the bound (ISE ratio)", 1.0, ("mean", "worst")),
+    ("norm_max_late", "‖s‖ max (mm)", 1e3, ("mean", "worst")),
+    ("norm_rms_late", "‖s‖ RMS (mm)", 1e3, ("mean",)),
+    ("ise", "ISE (mm^2 s)", 1e6, ("mean",)),
+    ("contour_max_late", "contour error max (mm)", 1e3, ("mean",)),
+    ("lag_max_late", "lag max (ms)", 1e3, ("worst",)),
+    ("u_tv", "torque variation (N m)", 1.0, ("mean",)),
+)
+#: Label of the offline optimum's row.
+BOUND_ROW = "offline optimum (bound, not ranked)"
+
+WHOLE_RUN_TEXT = (
+    "Each strategy over whole runs (after the 2 s transient for max, RMS, contour and lag): "
+    "||s|| is the Euclidean norm over the servo rows, ISE = h sum_k ||s(t_k)||^2 over the whole run, "
+    "the gap is a run's ISE over the offline optimum's at the same grid point (1 = as good as the bound), "
+    "contour error the distance to the path, lag the time behind it (negative: ahead), torque variation "
+    "sum_k |u_(k+1) - u_k| over both inputs. Means over a variant's ok runs; worst: the largest "
+    "(for the lag, the largest in magnitude). Ranked by the mean gap where the study has a bound, "
+    "else by the mean ||s|| RMS."
+)
+
+REPETITION_TEXT = (
+    "Runs repeated over measurement-noise seeds: mean, standard deviation and range of ||s|| max "
+    "after the transient (mm) over the repetitions of each variant and case."
+)
+
+
+def _header(header, agg, aggs):
+    return header if aggs == ("mean",) else f"{header} {agg}"
+
+
+def whole_run_table(res):
+    """Per-variant whole-run aggregates, ranked; ``None`` when the runs carry no whole-run metric.
+
+    Returns
+    -------
+    pandas.DataFrame or None
+        Index: variant (rank order), then :data:`BOUND_ROW` when there is
+        a bound; columns ``rank`` and one per present metric and aggregate.
+    """
+    runs, ok = res.runs, res.ok
+    present = [m for m in WHOLE_RUN if m[0] in runs and runs[m[0]].notna().any()]
+    if not any(m[0] == "norm_max_late" for m in present):
+        return None
+    rows = []
+    for v in res.variants:
+        ok_v = ok[ok["variant"] == v]
+        row = {"variant": v}
+        for col, header, scale, aggs in present:
+            vals = ok_v[col].astype(float) * scale
+            for agg in aggs:
+                key = _header(header, agg, aggs)
+                if not vals.notna().any():
+                    row[key] = np.nan
+                elif agg == "mean":
+                    row[key] = vals.mean()
+                else:
+                    row[key] = vals.iloc[int(np.nanargmax(np.abs(vals.to_numpy())))]
+        rows.append(row)
+    table = pd.DataFrame(rows).set_index("variant")
+    has_gap = any(m[0] == "gap" for m in present)
+    score = "gap to the bound (ISE ratio) mean" if has_gap else "‖s‖ RMS (mm)"
+    shown = table[score].map(lambda x: float(fmt(x)) if fmt(x) not in ("-", "inf") else np.inf)
+    table.insert(0, "rank", [str(1 + int((shown < s).sum())) for s in shown])
+    table = table.iloc[np.argsort(shown.to_numpy(), kind="stable")]
+    if "bound_ise" in runs and runs["bound_ise"].notna().any():
+        table.loc[BOUND_ROW] = _bound_row(res, table.columns)
+    return table
+
+
+def _bound_row(res, columns):
+    per_point = res.runs.dropna(subset=["bound_ise"]).groupby("grid_key")["bound_ise"].first()
+    row = {c: np.nan for c in columns}
+    row["rank"] = "-"
+    for c in columns:
+        if c.startswith("gap"):
+            row[c] = 1.0
+        elif c.startswith("ISE"):
+            row[c] = per_point.mean() * 1e6
+    return pd.Series(row)
+
+
+def repetition_table(res, metric="norm_max_late", scale=1e3):
+    """Mean, standard deviation and range of ``metric`` over repetitions (measurement-noise seeds).
+
+    Returns
+    -------
+    pandas.DataFrame or None
+        One row per variant and grid point with more than one repetition:
+        ``variant``, ``case``, ``n``, ``mean``, ``std``, ``min``, ``max``
+        (``metric`` times ``scale``); ``None`` when nothing is repeated.
+    """
+    runs = res.ok
+    seed = "measurement.seed"
+    if seed not in runs or metric not in runs or runs[seed].nunique() < 2:
+        return None
+    params = [c for c in runs.columns if c.startswith(("limits", "trajectory.", "gains.", "h", "measurement.", "plant."))]
+    keys = ["variant", "label"] + [c for c in params if c != seed and c in runs]
+    frame = runs.assign(_v=runs[metric].astype(float) * scale)
+    frame[keys] = frame[keys].astype(str)
+    rows = []
+    for key, g in frame.groupby(keys, sort=False):
+        if len(g) < 2:
+            continue
+        v = g["_v"]
+        rows.append({"variant": key[0], "case": key[1], "n": len(g), "mean": v.mean(), "std": v.std(ddof=1),
+                     "min": v.min(), "max": v.max()})
+    return pd.DataFrame(rows) if rows else None
+
+
+def display(table):
+    """``table`` with numbers as the report shows them (3 significant digits) and the variant as a column."""
+    out = table.copy()
+    for c in out.columns:
+        if c not in ("rank", "variant", "case", "n"):
+            out[c] = out[c].map(fmt)
+    return out.reset_index() if out.index.name == "variant" else out
