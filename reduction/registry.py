@@ -21,12 +21,13 @@ from pathlib import Path
 
 from .base import ReductionStrategy
 from .errors import UnknownNameError
+from .mpc import MPC
 from .qp import BoxQP
 from .rowdrop import RowDrop
 from .seed import IgnoreLimits, SeedClampPriority
 from .wls import WeightedLeastSquares
 
-BUILTINS = (IgnoreLimits, SeedClampPriority, RowDrop, WeightedLeastSquares, BoxQP)
+BUILTINS = (IgnoreLimits, SeedClampPriority, RowDrop, WeightedLeastSquares, BoxQP, MPC)
 ENTRY_POINT_GROUP = "servoreduce.strategies"
 
 _registry = {cls.name: (cls, "built-in") for cls in BUILTINS}

@@ -1,0 +1,274 @@
+"""``mpc``: linear time-varying MPC on the servo-error dynamics (PREDICTIVE.md, "mpc").
+
+At every step the strategy predicts the servo error over ``N + 1`` blocks of
+length ``Delta`` from the measured ``(e0, edot0)``, with the torque held per
+block and the task linearization along the reference from the preview
+(:mod:`reduction.mpc_model`), and chooses the torques of all blocks within the
+box by a condensed QP.  Block 0 is applied for one step h; the next step
+solves again.  Most steps never get there: the gate returns ``u*`` unchanged
+when the unconstrained CTC is predicted to stay inside the box.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .base import BOUND_TOL, Reduction, ReductionStrategy, RunContext, ServoTask
+from .errors import StrategyError
+from .mpc_model import (
+    BlockModel, box_qp, box_qp_active_set, hyperplane_segments, restrict, unconstrained_torques,
+)
+
+try:  # the reduction.qp package of the QP backends, where it exists
+    from .qp import BACKEND_MODULES as _KNOWN_BACKENDS
+    from .qp import make_backend
+except ImportError:  # one module of backends
+    from .qp_backends import BACKENDS as _KNOWN_BACKENDS
+    from .qp_backends import make_backend
+
+#: Distance (N m) within which a planned torque counts as at its bound.
+ACTIVE_TOL = 1e-7
+#: Weight ratio of the priority row over the others when the levels cannot be separated exactly.
+PRIORITY_RATIO = 1e3
+#: Largest condition number of ``S B_free`` accepted for ``output = "reduce"``.
+MAX_COND = 1e8
+
+
+class MPC(ReductionStrategy):
+    """LTV-MPC over a preview horizon; box QP in the block torques.
+
+    Model (one servo row j, per block k of length ``Delta``, zero-order hold):
+    ``edd = A_k (u_k - u_ref,k) + d0`` with ``A_k = B_ref / kappa`` (the
+    block's mean over the preview; ``A_0 = B / kappa`` from the task) and
+    ``d0 = alpha_des - A_0 (u* - u_ref,0)`` (``u_ref,0`` the current preview
+    sample), so that ``u_0 = u*`` predicts ``alpha_des``.  Here ``B = dR7/du``
+    of the code, R7 being eq. 7 divided by h: the servo acceleration moves by
+    ``B du / kappa`` (verified against the plant), PREDICTIVE.md's
+    ``B / (h kappa)`` being the same for the unscaled eq. 7.
+
+    Cost: ``sum_k X_k^T Q X_k + r sum_k ||u_k - u_ref,k||^2``, ``X = (e, edot)``
+    after each block, ``Q = diag(W, q_v W)``, ``q_T Q`` on the last block,
+    target X = 0 (the reference), subject to the torque box on every block.
+
+    The gate: the unconstrained CTC makes the error decay as
+    ``edd = -(P e + D edot)`` from ``(e0, edot0)``; the torque it needs at
+    each block start is ``u_ref,k + A_k^{-1} (edd(tau_k) - d0)`` (``u*`` for
+    block 0).  If all of them are inside the box the strategy returns
+    ``Reduction.keep_all``: ``u*`` is applied exactly.
+
+    ``mode = "priority"``: lexicographic over the horizon (Del Prete et al.,
+    ICRA 2014).  Level 1 minimises the predicted error of the first row of
+    ``task.priority`` (with the torque weight r); level 2 the other rows with
+    level 1's accelerations of that row fixed in every block.  For l = 2 the
+    fixed row leaves each block's torque on a segment of a line, so level 2
+    is again a box QP, in the positions on the segments: exact.  For l > 2
+    the QP backends take only boxes, so the first row is weighted
+    ``PRIORITY_RATIO`` times the others in one QP (fallback).
+
+    Output: ``"hold"`` holds every input at ``u_0`` (l_c = 0).  ``"reduce"``
+    holds the inputs ``u_0`` has at a bound and keeps for the free inputs F
+    ``S = B_F^T W (I - r r^T)``, ``r`` the unit planned residual
+    ``B (u_0 - u*)``: the re-solved nonlinear step keeps the residual along
+    the planned one, and the linearized step gives back ``u_0``
+    (``info["cond_SB"]`` = cond(S B_F)).  Without an input at a bound, or
+    with ``cond(S B_F) > MAX_COND``, every input is held.  A later round of
+    the same step (a free torque left the box on the nonlinear step) holds
+    every input, at its bound where it left.
+
+    Parameters
+    ----------
+    horizon : float
+        ``N Delta`` (s); there are ``N + 1`` blocks.
+    block : float
+        ``Delta`` (s), rounded to a multiple of h.
+    q_v : float
+        Weight of the error rate (s^2).
+    q_T : float
+        Terminal factor on the last block's state.
+    r : float
+        Torque weight (m^2 / (N m)^2).
+    backend : str
+        QP backend (``reduction.qp`` ``make_backend``).
+    mode : {"weighted", "priority"}
+    output : {"hold", "reduce"}
+    warm_start : bool
+        Solve each QP first by the primal-dual active-set method from the
+        previous plan shifted by one step (:func:`box_qp_active_set`, exact at
+        its KKT point); the backend only where that fails.
+    """
+
+    name = "mpc"
+    parameters = {
+        "horizon": 0.8, "block": 0.02, "q_v": 0.01, "q_T": 10.0, "r": 1e-4,
+        "backend": "clarabel", "mode": "weighted", "output": "hold", "warm_start": True,
+    }
+    choices = {
+        "backend": tuple(b for b in ("clarabel", "osqp", "daqp") if b in _KNOWN_BACKENDS),
+        "mode": ("weighted", "priority"),
+        "output": ("hold", "reduce"),
+    }
+    needs_preview = True
+    every_step = True
+
+    def __init__(self, **params):
+        super().__init__(**params)
+        p = self.params
+        for key in ("horizon", "block"):
+            if not (np.isfinite(p[key]) and p[key] > 0):
+                from .errors import ParameterError
+
+                raise ParameterError(key, f"expected a positive number of seconds, got {p[key]!r}")
+        self._backend = make_backend(p["backend"])
+        self._plan, self._means = None, None
+
+    def reset(self, run: RunContext) -> None:
+        self._plan, self._means = None, None
+
+    # -- the step -------------------------------------------------------------
+
+    def reduce(self, task: ServoTask) -> Reduction:
+        l = task.l
+        if task.round > 0:  # the nonlinear step pushed a free torque out: hold all
+            values = np.where(task.held, task.held_values, np.clip(task.u_trial, task.lower, task.upper))
+            return Reduction(np.ones(l, bool), values, np.zeros((0, l)), {"active": 0})
+        model = self.block_model(task)
+        U_unc = unconstrained_torques(model, task.P, task.D, task.u_star)
+        if np.all(np.isfinite(U_unc)) and np.all(U_unc <= task.upper + BOUND_TOL) and np.all(
+            U_unc >= task.lower - BOUND_TOL
+        ):
+            self._plan = None
+            return Reduction.keep_all(l)
+        self._solves, self._backend_calls, self._qp_time = 0, 0, 0.0
+        warm = self._shifted_plan(task, model, U_unc)
+        if self.params["mode"] == "priority":
+            U = self._priority(task, model, warm)
+        else:
+            U = self._solve(*box_qp(model, task.weights, *self._weights(), task.lower, task.upper), warm)
+        U = np.clip(U.reshape(model.K, l), task.lower, task.upper)
+        self._plan = (task.step, U)
+        info = {"active": 1, "qp_solves": self._solves, "backend_calls": self._backend_calls,
+                "qp_time_us": 1e6 * self._qp_time}
+        return self._output(task, U[0], info)
+
+    def _shifted_plan(self, task, model, U_unc):
+        """The warm start (K l,): the last plan moved on by the steps since, or the clipped gate prediction."""
+        if self._plan is None:
+            return np.clip(U_unc, task.lower, task.upper).reshape(-1)
+        step, U = self._plan
+        pos = np.arange(model.K) + (task.step - step) * task.h / model.delta  # in old blocks
+        i = np.minimum(pos.astype(int), U.shape[0] - 1)
+        j = np.minimum(i + 1, U.shape[0] - 1)
+        f = np.clip(pos - i, 0.0, 1.0)[:, None]
+        return ((1 - f) * U[i] + f * U[j]).reshape(-1)
+
+    def block_model(self, task: ServoTask) -> BlockModel:
+        """The :class:`BlockModel` of the step: blocks from the preview, block 0 from the task."""
+        h = task.h if task.h > 0 else 1.0
+        m = max(1, int(round(self.params["block"] / h)))
+        K = int(round(self.params["horizon"] / (m * h))) + 1
+        l, kappa = task.l, task.kappa
+        zeros = np.zeros(l)
+        e0 = zeros if task.e0 is None else task.e0
+        edot0 = zeros if task.edot0 is None else task.edot0
+        edd_star = commanded_error_acceleration(task, e0, edot0)
+        A = np.empty((K, l, l))
+        A[0] = task.B / kappa
+        if task.preview is not None:
+            u_mean, B_mean = self._block_means(task.preview, m)
+            idx = np.minimum(task.step + m * np.arange(K), u_mean.shape[0] - 1)
+            u_ref = u_mean[idx]
+            u_ref[0] = task.preview.u_ref[min(task.step, task.preview.u_ref.shape[0] - 1)]
+            A[1:] = B_mean[idx[1:]] / kappa
+        else:  # no preview (a task built by hand): the current linearization held
+            u_ref = np.tile(task.u_star, (K, 1))
+            A[1:] = A[0]
+        d0 = edd_star - A[0] @ (task.u_star - u_ref[0])
+        return BlockModel(delta=m * h, A=A, u_ref=u_ref, d0=d0, e0=e0, edot0=edot0)
+
+    def _block_means(self, preview, m):
+        """Means of ``u_ref`` and ``B_ref`` over the m steps from each step on (the last sample repeated)."""
+        if self._means is None or self._means[0] is not preview or self._means[1] != m:
+            def mean(a):
+                padded = np.concatenate([a, np.repeat(a[-1:], m, axis=0)])
+                c = np.concatenate([np.zeros((1,) + a.shape[1:]), np.cumsum(padded, axis=0)])
+                return (c[m:] - c[:-m])[: a.shape[0]] / m
+
+            self._means = (preview, m, mean(preview.u_ref), mean(preview.B_ref))
+        return self._means[2], self._means[3]
+
+    def _weights(self):
+        p = self.params
+        return float(p["q_v"]), float(p["q_T"]), float(p["r"])
+
+    def _solve(self, P, q, lb, ub, warm=None):
+        """Solve the box QP: the warm-started active set, else the backend."""
+        t0 = time.perf_counter()
+        self._solves += 1
+        try:
+            if warm is not None and self.params["warm_start"]:
+                x = box_qp_active_set(P, q, lb, ub, np.clip(warm, lb, ub))
+                if x is not None:
+                    return x
+            self._backend_calls += 1
+            try:
+                sol = self._backend(P, q, lb, ub)
+            except Exception as exc:  # a backend may raise on failure
+                raise StrategyError(f"QP backend {self.params['backend']} failed: {exc}") from exc
+            if not getattr(sol, "found", True) or not np.all(np.isfinite(sol.x)):
+                raise StrategyError(f"QP backend {self.params['backend']} failed: status {sol.status}")
+            return np.clip(sol.x, lb, ub)
+        finally:
+            self._qp_time += time.perf_counter() - t0
+
+    def _priority(self, task, model, warm):
+        """Lexicographic: the first priority row over the horizon, then the others."""
+        l, first = task.l, task.priority[0]
+        lo, up = task.lower, task.upper
+        w1 = np.zeros(l)
+        w1[first] = 1.0
+        if l != 2:  # box-only backends: the weight ratio
+            w = np.where(w1 > 0, PRIORITY_RATIO, 1.0) * task.weights
+            return self._solve(*box_qp(model, w, *self._weights(), lo, up), warm)
+        U1 = self._solve(*box_qp(model, w1, *self._weights(), lo, up), warm)
+        a = model.A[:, first, :]  # (K, 2)
+        c = np.einsum("ka,ka->k", a, U1.reshape(model.K, l) - model.u_ref)
+        U0, N, tlo, thi = hyperplane_segments(a, c, model.u_ref, lo, up)
+        P2, q2, _, _ = box_qp(model, 1.0 - w1, *self._weights(), lo, up)
+        t = self._solve(*restrict(P2, q2, U0, N), tlo, thi, N.T @ (warm - U0))
+        return U0 + N @ t
+
+    def _output(self, task, u0, info):
+        l = task.l
+        hold_all = Reduction(np.ones(l, bool), u0, np.zeros((0, l)), info)
+        if self.params["output"] == "hold":
+            return hold_all
+        at_upper = u0 >= task.upper - ACTIVE_TOL
+        at_lower = u0 <= task.lower + ACTIVE_TOL
+        held = at_upper | at_lower
+        if not held.any() or held.all():
+            return hold_all
+        values = np.where(at_upper, task.upper, np.where(at_lower, task.lower, u0))
+        r = task.B @ (u0 - task.u_star)
+        norm = np.linalg.norm(r)
+        proj = np.eye(l) - np.outer(r, r) / norm**2 if norm > 0 else np.eye(l)
+        B_F = task.B[:, ~held]
+        S = B_F.T * task.weights[None, :] @ proj
+        cond = np.linalg.cond(S @ B_F)
+        if not np.isfinite(cond) or cond > MAX_COND:
+            return hold_all
+        return Reduction(held, values, S, {**info, "cond_SB": float(cond)})
+
+
+def commanded_error_acceleration(task, e0, edot0):
+    """Servo error acceleration (l,) of the unconstrained CTC step, m/s^2.
+
+    Eq. 7 at ``u*`` makes the error of the step obey
+    ``edd + D edot_i + P e_i = 0`` with ``edot_i = edot0 + h edd`` and
+    ``e_i = e0 + h edot_i`` (backward Euler), so
+    ``edd* = -(D edot0 + P (e0 + h edot0)) / kappa``.  (``task.alpha_des`` is
+    the commanded *task* acceleration ``G_q qdd``: it includes the
+    reference's own acceleration, ``edd* = alpha_des + G_q' y + c'``.)
+    """
+    return -(task.D * edot0 + task.P * (e0 + task.h * edot0)) / task.kappa
