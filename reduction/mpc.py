@@ -18,7 +18,7 @@ import numpy as np
 from .base import BOUND_TOL, Reduction, ReductionStrategy, RunContext, ServoTask
 from .errors import StrategyError
 from .mpc_model import (
-    BlockModel, box_qp, box_qp_active_set, hyperplane_segments, restrict, unconstrained_torques,
+    BlockModel, box_qp, box_qp_active_set, hyperplane_segments, residual_qp, restrict, unconstrained_torques,
 )
 
 try:  # the reduction.qp package of the QP backends, where it exists
@@ -93,6 +93,9 @@ class MPC(ReductionStrategy):
         QP backend (``reduction.qp`` ``make_backend``).
     mode : {"weighted", "priority"}
     output : {"hold", "reduce"}
+    priority_ratio : float
+        0: the exact lexicographic levels (l = 2); a positive number: weight
+        the first priority row this many times the others instead, in one QP.
     warm_start : bool
         Solve each QP first by the primal-dual active-set method from the
         previous plan shifted by one step (:func:`box_qp_active_set`, exact at
@@ -101,8 +104,9 @@ class MPC(ReductionStrategy):
 
     name = "mpc"
     parameters = {
-        "horizon": 0.8, "block": 0.02, "q_v": 0.01, "q_T": 10.0, "r": 1e-4,
+        "horizon": 1.2, "block": 0.04, "q_v": 0.01, "q_T": 10.0, "r": 1e-4,
         "backend": "clarabel", "mode": "weighted", "output": "hold", "warm_start": True,
+        "priority_ratio": 0.0,
     }
     choices = {
         "backend": tuple(b for b in ("clarabel", "osqp", "daqp") if b in _KNOWN_BACKENDS),
@@ -141,22 +145,24 @@ class MPC(ReductionStrategy):
             self._plan = None
             return Reduction.keep_all(l)
         self._solves, self._backend_calls, self._qp_time = 0, 0, 0.0
-        warm = self._shifted_plan(task, model, U_unc)
+        start = np.clip(U_unc, task.lower, task.upper)
+        warm = {key: self._shifted(task, model, start, key) for key in ("U", "U1")}
+        plan = {}
         if self.params["mode"] == "priority":
-            U = self._priority(task, model, warm)
+            U = self._priority(task, model, warm, plan)
         else:
-            U = self._solve(*box_qp(model, task.weights, *self._weights(), task.lower, task.upper), warm)
-        U = np.clip(U.reshape(model.K, l), task.lower, task.upper)
-        self._plan = (task.step, U)
+            U = self._solve(*box_qp(model, task.weights, *self._weights(), task.lower, task.upper), warm["U"])
+        plan["U"] = U = np.clip(U.reshape(model.K, l), task.lower, task.upper)
+        self._plan = (task.step, plan)
         info = {"active": 1, "qp_solves": self._solves, "backend_calls": self._backend_calls,
                 "qp_time_us": 1e6 * self._qp_time}
         return self._output(task, U[0], info)
 
-    def _shifted_plan(self, task, model, U_unc):
-        """The warm start (K l,): the last plan moved on by the steps since, or the clipped gate prediction."""
-        if self._plan is None:
-            return np.clip(U_unc, task.lower, task.upper).reshape(-1)
-        step, U = self._plan
+    def _shifted(self, task, model, start, key):
+        """Warm start (K l,): the last plan's ``key`` moved on by the steps since, else ``start`` (K, l)."""
+        if self._plan is None or key not in self._plan[1]:
+            return start.reshape(-1)
+        step, U = self._plan[0], self._plan[1][key].reshape(model.K, -1)
         pos = np.arange(model.K) + (task.step - step) * task.h / model.delta  # in old blocks
         i = np.minimum(pos.astype(int), U.shape[0] - 1)
         j = np.minimum(i + 1, U.shape[0] - 1)
@@ -222,21 +228,28 @@ class MPC(ReductionStrategy):
         finally:
             self._qp_time += time.perf_counter() - t0
 
-    def _priority(self, task, model, warm):
+    def _priority(self, task, model, warm, plan):
         """Lexicographic: the first priority row over the horizon, then the others."""
         l, first = task.l, task.priority[0]
         lo, up = task.lower, task.upper
         w1 = np.zeros(l)
         w1[first] = 1.0
-        if l != 2:  # box-only backends: the weight ratio
-            w = np.where(w1 > 0, PRIORITY_RATIO, 1.0) * task.weights
-            return self._solve(*box_qp(model, w, *self._weights(), lo, up), warm)
-        U1 = self._solve(*box_qp(model, w1, *self._weights(), lo, up), warm)
+        ratio = float(self.params["priority_ratio"])
+        if ratio > 0 or l != 2:  # box-only backends: the weight ratio
+            w = np.where(w1 > 0, ratio or PRIORITY_RATIO, 1.0) * task.weights
+            return self._solve(*box_qp(model, w, *self._weights(), lo, up), warm["U"])
+        P1, q1 = residual_qp(model, w1, task.P, task.D, task.h, float(self.params["r"]))
+        U1 = plan["U1"] = self._solve(P1, q1, np.tile(lo, model.K), np.tile(up, model.K), warm["U1"])
         a = model.A[:, first, :]  # (K, 2)
         c = np.einsum("ka,ka->k", a, U1.reshape(model.K, l) - model.u_ref)
         U0, N, tlo, thi = hyperplane_segments(a, c, model.u_ref, lo, up)
         P2, q2, _, _ = box_qp(model, 1.0 - w1, *self._weights(), lo, up)
-        t = self._solve(*restrict(P2, q2, U0, N), tlo, thi, N.T @ (warm - U0))
+        t0 = np.clip(N.T @ (warm["U"] - U0), tlo, thi)
+        if self._plan is not None and "side" in self._plan[1]:  # the ends held at the last step, shifted
+            side = self._shifted(task, model, None, "side")
+            t0 = np.where(side > 0.5, thi, np.where(side < -0.5, tlo, t0))
+        t = self._solve(*restrict(P2, q2, U0, N), tlo, thi, t0)
+        plan["side"] = np.where(t >= thi, 1.0, np.where(t <= tlo, -1.0, 0.0))[:, None]
         return U0 + N @ t
 
     def _output(self, task, u0, info):

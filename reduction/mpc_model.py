@@ -167,6 +167,37 @@ def box_qp(model: BlockModel, weights, q_v, q_T, r, lower, upper):
     return 0.5 * (P + P.T), q, np.tile(lower, model.K), np.tile(upper, model.K)
 
 
+def residual_qp(model: BlockModel, weights, P_gain, D_gain, h, r):
+    """``(P, q)`` of the predicted eq.-7 residuals: ``sum_k ||W^(1/2) rho_k||^2 + r sum_k ||u_k - u_ref,k||^2``.
+
+    ``rho_k = edd_k - a(X_k)`` is block k's acceleration minus the one the CTC
+    law commands from the block's initial state ``X_k``,
+    ``a(e, edot) = -(D edot + P (e + h edot)) / kappa`` (zero in block 0 at
+    ``u*``); it is eq. 7's servo residual divided by kappa.
+    """
+    K, l = model.K, model.l
+    Gamma, b = condense(model)
+    kappa = 1.0 + h * D_gain + h * h * P_gain
+    c_e, c_v = -P_gain / kappa, -(P_gain * h + D_gain) / kappa
+    G = Gamma.reshape(K, 2, l, K * l)
+    bb = b.reshape(K, 2, l)
+    # initial states of the blocks: x0, then the state after each block but the last
+    start = np.zeros((K, 2, l, K * l))
+    start[1:] = G[:-1]
+    start_c = np.concatenate([np.stack([model.e0, model.edot0])[None], bb[:-1]])
+    law = (c_e * start[:, 0] + c_v * start[:, 1]).reshape(K * l, K * l)
+    law_c = (c_e * start_c[:, 0] + c_v * start_c[:, 1]).reshape(-1)
+    acc = np.zeros((K, l, K, l))
+    acc[np.arange(K), :, np.arange(K), :] = model.A
+    acc_c = model.d0 - np.einsum("kab,kb->ka", model.A, model.u_ref)
+    R = acc.reshape(K * l, K * l) - law
+    R_c = acc_c.reshape(-1) - law_c
+    RW = R.T * np.tile(np.asarray(weights, dtype=float), K)
+    P = 2.0 * (RW @ R + r * np.eye(K * l))
+    q = 2.0 * (RW @ R_c - r * model.u_ref.reshape(-1))
+    return 0.5 * (P + P.T), q
+
+
 def cost(model: BlockModel, U, weights, q_v, q_T, r):
     """The horizon cost of torques ``U`` by simulating the block model (no condensing)."""
     X = simulate_blocks(model, U)  # (K, 2, l)

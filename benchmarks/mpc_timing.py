@@ -1,0 +1,88 @@
+"""Cost of ``mpc`` on the seed case: ``python benchmarks/mpc_timing.py [--limit 0.04] [--speed 3] [k=v ...]``.
+
+Times every call of the strategy in a 10 s seed run (5,000 steps), split into
+gated steps (``u*`` returned) and active steps (the QP ran), and the whole
+run: the preview, the controller and the plant.  Best of ``--repeat`` runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+import numpy as np  # noqa: E402
+
+from mpc_grid import Q0, seed_arm  # noqa: E402
+from reduction import simulate  # noqa: E402
+from reduction.preview import nominal_preview  # noqa: E402
+from reduction.registry import make_strategy  # noqa: E402
+
+
+def timed_run(limit, speed, params):
+    model, servo = seed_arm(speed)
+    strategy = make_strategy("mpc", **params)
+    calls = []
+    reduce = strategy.reduce
+
+    def timed(task):
+        t0 = time.perf_counter()
+        red = reduce(task)
+        calls.append((time.perf_counter() - t0, red.info.get("active", 0), red.info.get("qp_time_us", 0.0)))
+        return red
+
+    strategy.reduce = timed
+    t0 = time.perf_counter()
+    preview = nominal_preview(model, servo, Q0, h=0.002, P=25, D=10, n_steps=5000)
+    t_preview = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    res = simulate(model, servo, Q0, h=0.002, duration=10.0, P=25, D=10, limits=limit, strategy=strategy,
+                   priority=[0, 1], preview=preview)
+    t_sim = time.perf_counter() - t0
+    return res, np.array(calls), t_preview, t_sim
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__)
+    p.add_argument("--limit", type=float, default=0.04)
+    p.add_argument("--speed", type=float, default=3.0)
+    p.add_argument("--repeat", type=int, default=3)
+    p.add_argument("params", nargs="*", metavar="KEY=VALUE")
+    args = p.parse_args(argv)
+    params = {}
+    for item in args.params:
+        k, v = item.split("=", 1)
+        try:
+            params[k] = float(v)
+        except ValueError:
+            params[k] = v
+    timed_run(args.limit, args.speed, params)  # compile and warm up
+    best = None
+    for _ in range(args.repeat):
+        out = timed_run(args.limit, args.speed, params)
+        if best is None or out[3] + out[2] < best[3] + best[2]:
+            best = out
+    res, calls, t_preview, t_sim = best
+    active = calls[:, 1] > 0
+    us = 1e6 * calls[:, 0]
+    print(f"mpc {params or 'defaults'} on limit {args.limit} N m, speed {args.speed:g} 1/s: "
+          f"{active.sum()} active of {len(calls)} strategy calls")
+    for label, mask in (("gated", ~active), ("active", active)):
+        if mask.any():
+            print(f"  {label:6s} reduce(): median {np.median(us[mask]):7.0f} us, p90 {np.percentile(us[mask], 90):7.0f} us, "
+                  f"max {us[mask].max():7.0f} us")
+    if active.any():
+        print(f"  QP part of active steps: median {np.median(calls[active, 2]):.0f} us")
+    print(f"  run: preview {t_preview:.2f} s + simulate {t_sim:.2f} s (controller {res.timings['controller']:.2f} s, "
+          f"plant {res.timings['plant']:.2f} s) = {t_preview + t_sim:.2f} s")
+
+
+if __name__ == "__main__":
+    main()
