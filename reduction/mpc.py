@@ -16,7 +16,7 @@ import time
 import numpy as np
 
 from .base import BOUND_TOL, Reduction, ReductionStrategy, RunContext, ServoTask
-from .errors import StrategyError
+from .errors import ParameterError, StrategyError
 from .mpc_model import (
     BlockModel, box_qp, box_qp_active_set, hyperplane_segments, residual_qp, restrict, unconstrained_torques,
 )
@@ -39,43 +39,57 @@ MAX_COND = 1e8
 class MPC(ReductionStrategy):
     """LTV-MPC over a preview horizon; box QP in the block torques.
 
-    Model (one servo row j, per block k of length ``Delta``, zero-order hold):
-    ``edd = A_k (u_k - u_ref,k) + d0`` with ``A_k = B_ref / kappa`` (the
-    block's mean over the preview; ``A_0 = B / kappa`` from the task) and
-    ``d0 = alpha_des - A_0 (u* - u_ref,0)`` (``u_ref,0`` the current preview
-    sample), so that ``u_0 = u*`` predicts ``alpha_des``.  Here ``B = dR7/du``
-    of the code, R7 being eq. 7 divided by h: the servo acceleration moves by
-    ``B du / kappa`` (verified against the plant), PREDICTIVE.md's
-    ``B / (h kappa)`` being the same for the unscaled eq. 7.
+    Model (:mod:`reduction.mpc_model`; per servo row, blocks k = 0..N of
+    length ``Delta``, torque held in each): ``edd = A_k (u_k - u_ref,k) + d0``.
+    ``A_k = B_ref / kappa`` and ``u_ref,k`` are the block's means over the
+    preview, ``A_0 = B / kappa`` and ``u_ref,0`` the current step's.  The
+    scaling is ``B / kappa``, not PREDICTIVE.md's ``B / (h kappa)``: here R7
+    is eq. 7 divided by h, so ``B = dR7/du`` is already in (m/s^2)/(N m); a
+    torque change ``du`` held over one step moves the plant's servo
+    acceleration by ``B du / kappa`` (to 0.1 %, ``test_mpc.py``).  The offset
+    ``d0 = edd* - A_0 (u* - u_ref,0)``, held over the horizon, makes
+    ``u_0 = u*`` reproduce the error acceleration of the current CTC step,
+    ``edd* = -(D edot0 + P (e0 + h edot0)) / kappa``
+    (:func:`commanded_error_acceleration`; ``task.alpha_des`` is the task
+    acceleration, the reference's acceleration included, not the error's).
 
-    Cost: ``sum_k X_k^T Q X_k + r sum_k ||u_k - u_ref,k||^2``, ``X = (e, edot)``
-    after each block, ``Q = diag(W, q_v W)``, ``q_T Q`` on the last block,
-    target X = 0 (the reference), subject to the torque box on every block.
+    Cost: ``sum_k X_k^T Q X_k + r sum_k ||u_k - u_ref,k||^2`` over the states
+    ``X = (e, edot)`` after each block, ``Q = diag(W, q_v W)``, ``q_T Q`` on
+    the last block; target X = 0 (the reference); the torque box on every
+    block.  Block 0 lasts ``Delta`` in the prediction and is applied for one
+    step h; the next step solves again, warm-started from this plan.
 
-    The gate: the unconstrained CTC makes the error decay as
-    ``edd = -(P e + D edot)`` from ``(e0, edot0)``; the torque it needs at
-    each block start is ``u_ref,k + A_k^{-1} (edd(tau_k) - d0)`` (``u*`` for
-    block 0).  If all of them are inside the box the strategy returns
-    ``Reduction.keep_all``: ``u*`` is applied exactly.
+    The gate: the unconstrained CTC makes each error decay as
+    ``edd = -(P e + D edot)`` from ``(e0, edot0)``; the torque it would need at
+    each block start ``tau_k = k Delta`` is ``u_ref,k + A_k^{-1} (edd(tau_k) - d0)``
+    (``u*`` itself for block 0).  If every one is inside the box, ``reduce``
+    returns ``Reduction.keep_all``: ``u*`` is applied bit for bit.
 
     ``mode = "priority"``: lexicographic over the horizon (Del Prete et al.,
-    ICRA 2014).  Level 1 minimises the predicted error of the first row of
-    ``task.priority`` (with the torque weight r); level 2 the other rows with
-    level 1's accelerations of that row fixed in every block.  For l = 2 the
-    fixed row leaves each block's torque on a segment of a line, so level 2
-    is again a box QP, in the positions on the segments: exact.  For l > 2
-    the QP backends take only boxes, so the first row is weighted
-    ``PRIORITY_RATIO`` times the others in one QP (fallback).
+    ICRA 2014).  Level 1 minimises the predicted eq.-7 residuals of the first
+    row of ``task.priority`` over the horizon (``residual_qp``: each block's
+    acceleration minus the CTC law's from the block's initial state), with
+    the torque weight r; level 2 minimises the weighted cost of the other
+    rows with level 1's acceleration of that row fixed in every block (which
+    fixes its residuals and errors).  For l = 2 that leaves each block's
+    torque on a segment of a line, so level 2 is again a box QP, in the
+    positions on the segments: exact, with box-only backends.  For l > 2, or
+    with ``priority_ratio > 0``, one QP weights the first row
+    ``priority_ratio`` (default ``PRIORITY_RATIO`` = 1e3) times the others.
 
     Output: ``"hold"`` holds every input at ``u_0`` (l_c = 0).  ``"reduce"``
-    holds the inputs ``u_0`` has at a bound and keeps for the free inputs F
-    ``S = B_F^T W (I - r r^T)``, ``r`` the unit planned residual
-    ``B (u_0 - u*)``: the re-solved nonlinear step keeps the residual along
-    the planned one, and the linearized step gives back ``u_0``
-    (``info["cond_SB"]`` = cond(S B_F)).  Without an input at a bound, or
-    with ``cond(S B_F) > MAX_COND``, every input is held.  A later round of
-    the same step (a free torque left the box on the nonlinear step) holds
-    every input, at its bound where it left.
+    holds the inputs ``u_0`` has at a bound and keeps, for the free inputs F,
+    ``S = B_F^T W (I - rr^T)``, ``r`` the unit planned residual
+    ``B (u_0 - u*)``: ``S r = 0``, so the linearized reduced step gives back
+    ``u_0`` and the nonlinear one keeps the residual along the planned one;
+    ``info["cond_SB"] = cond(S B_F)``.  Without an input at a bound (a plan
+    that slows down ahead of a saturation) or with ``cond(S B_F) > MAX_COND``
+    every input is held.  A further round of a step (a free torque left the
+    box in the nonlinear step) holds every input, at the bound it crossed.
+
+    ``info``: ``active`` (1 when the QP ran), ``qp_solves``, ``backend_calls``
+    (QPs the warm-started active set left to the backend), ``qp_time_us``,
+    ``cond_SB``.
 
     Parameters
     ----------
@@ -84,27 +98,28 @@ class MPC(ReductionStrategy):
     block : float
         ``Delta`` (s), rounded to a multiple of h.
     q_v : float
-        Weight of the error rate (s^2).
+        Weight of the error rate relative to the error (s^2).
     q_T : float
-        Terminal factor on the last block's state.
+        Factor of the last block's state weight.
     r : float
         Torque weight (m^2 / (N m)^2).
     backend : str
-        QP backend (``reduction.qp`` ``make_backend``).
+        QP backend by name (``make_backend``), for the QPs the warm start
+        does not settle.
     mode : {"weighted", "priority"}
     output : {"hold", "reduce"}
     priority_ratio : float
-        0: the exact lexicographic levels (l = 2); a positive number: weight
-        the first priority row this many times the others instead, in one QP.
+        0: the exact two levels (l = 2); positive: the weight ratio instead.
     warm_start : bool
-        Solve each QP first by the primal-dual active-set method from the
-        previous plan shifted by one step (:func:`box_qp_active_set`, exact at
-        its KKT point); the backend only where that fails.
+        Solve each QP first by the primal active-set method from the plan of
+        the previous step shifted by one step (:func:`box_qp_active_set`,
+        which stops only at the KKT point, the exact optimum); the backend
+        where it does not converge.  ``False``: the backend always.
     """
 
     name = "mpc"
     parameters = {
-        "horizon": 1.2, "block": 0.04, "q_v": 0.01, "q_T": 10.0, "r": 1e-4,
+        "horizon": 1.6, "block": 0.04, "q_v": 0.01, "q_T": 10.0, "r": 1e-4,
         "backend": "clarabel", "mode": "weighted", "output": "hold", "warm_start": True,
         "priority_ratio": 0.0,
     }
@@ -121,8 +136,6 @@ class MPC(ReductionStrategy):
         p = self.params
         for key in ("horizon", "block"):
             if not (np.isfinite(p[key]) and p[key] > 0):
-                from .errors import ParameterError
-
                 raise ParameterError(key, f"expected a positive number of seconds, got {p[key]!r}")
         self._backend = make_backend(p["backend"])
         self._plan, self._means = None, None

@@ -8,11 +8,12 @@ Servo-error dynamics over a horizon of ``K = N + 1`` equal blocks of length
     edd_k = A_k (u_k - u_ref,k) + d0                               (m/s^2)
 
 with ``A_k = B_ref(tau_k) / kappa``, ``A_0 = B / kappa`` and the offset
-``d0 = alpha_des - A_0 (u* - u_ref,0)``, so that ``u_0 = u*`` predicts the
-commanded acceleration ``alpha_des`` of the current CTC step.  (In this code
-eq. 7's residual R7 is divided by h, so ``B = dR7/du`` is in (m/s^2)/(N m) and
-``A = B / kappa``; PREDICTIVE.md's ``B / (h kappa)`` refers to the unscaled
-eq. 7.  Checked against the plant in ``tests/reduction/test_mpc.py``.)
+``d0 = edd* - A_0 (u* - u_ref,0)``, so that ``u_0 = u*`` predicts the error
+acceleration ``edd*`` of the current CTC step (:class:`reduction.mpc.MPC`
+builds the model from a task).  In this code eq. 7's residual R7 is divided
+by h, so ``B = dR7/du`` is in (m/s^2)/(N m) and ``A = B / kappa``;
+PREDICTIVE.md's ``B / (h kappa)`` refers to the unscaled eq. 7 (checked
+against the plant in ``tests/reduction/test_mpc.py``).
 
 Each row is a double integrator, discretized exactly over a block by the
 matrix exponential of the augmented matrix ``[[0, 1, 0], [0, 0, 1], [0, 0, 0]]``.
@@ -134,7 +135,7 @@ def state_weights(K, weights, q_v, q_T):
 
 
 def box_qp(model: BlockModel, weights, q_v, q_T, r, lower, upper):
-    """The condensed QP ``min 1/2 U^T P U + q^T U, lb <= U <= ub``.
+    """The condensed QP ``min 1/2 U^T P U + q^T U, lb <= U <= ub`` of the horizon cost.
 
     Parameters
     ----------
@@ -153,18 +154,20 @@ def box_qp(model: BlockModel, weights, q_v, q_T, r, lower, upper):
     Returns
     -------
     P : ndarray, shape (l K, l K)
-        ``2 (Gamma^T Qbar Gamma + r I)``.
+        ``2 (Gamma^T Qbar Gamma + r I)`` (:func:`condense`, :func:`state_weights`).
     q : ndarray, shape (l K,)
         ``2 (Gamma^T Qbar b - r U_ref)``.
     lb, ub : ndarray, shape (l K,)
+
+    Each servo row is a double integrator driven by its own block
+    accelerations ``w_j`` (K,), so the state cost of row j is
+    ``w_j^T M w_j + 2 z_j^T w_j + const`` with ``M`` (K, K) fixed by
+    (K, Delta, q_v, q_T); :func:`acceleration_qp` assembles P and q from it
+    without forming Gamma.
     """
-    Gamma, b = condense(model)
-    qbar = state_weights(model.K, weights, q_v, q_T)
-    GQ = Gamma.T * qbar
-    n = Gamma.shape[1]
-    P = 2.0 * (GQ @ Gamma + r * np.eye(n))
-    q = 2.0 * (GQ @ b - r * model.u_ref.reshape(-1))
-    return 0.5 * (P + P.T), q, np.tile(lower, model.K), np.tile(upper, model.K)
+    M, Zx = _error_weights(model.K, float(model.delta), float(q_v), float(q_T))
+    P, q = acceleration_qp(model, weights, M, Zx, r)
+    return P, q, np.tile(lower, model.K), np.tile(upper, model.K)
 
 
 def residual_qp(model: BlockModel, weights, P_gain, D_gain, h, r):
@@ -173,29 +176,61 @@ def residual_qp(model: BlockModel, weights, P_gain, D_gain, h, r):
     ``rho_k = edd_k - a(X_k)`` is block k's acceleration minus the one the CTC
     law commands from the block's initial state ``X_k``,
     ``a(e, edot) = -(D edot + P (e + h edot)) / kappa`` (zero in block 0 at
-    ``u*``); it is eq. 7's servo residual divided by kappa.
+    ``u*``); it is eq. 7's servo residual divided by kappa.  Per row,
+    ``rho_j = T w_j + T_x x0_j`` with T (K, K) lower triangular.
+    """
+    M, Zx = _residual_weights(model.K, float(model.delta), float(P_gain), float(D_gain), float(h))
+    return acceleration_qp(model, weights, M, Zx, r)
+
+
+def acceleration_qp(model: BlockModel, weights, M, Zx, r):
+    """``(P, q)`` of ``sum_j W_j (w_j^T M w_j + 2 (Zx x0_j)^T w_j) + r ||U - U_ref||^2``.
+
+    ``w_j = (A_k[j] (u_k - u_ref,k) + d0_j)_k`` (K,) are row j's block
+    accelerations, ``x0_j = (e0_j, edot0_j)``; M (K, K), Zx (K, 2).
     """
     K, l = model.K, model.l
-    Gamma, b = condense(model)
+    w = np.asarray(weights, dtype=float)
+    Y = model.A.transpose(1, 0, 2).reshape(l, K * l)  # Y[j, (k, c)] = A_k[j, c]
+    Mk = np.repeat(np.repeat(M, l, axis=0), l, axis=1)  # M[k, i] on each (l, l) block
+    P = 2.0 * (Mk * (Y.T @ (w[:, None] * Y)))
+    P[np.diag_indices_from(P)] += 2.0 * r
+    c = model.d0 - np.einsum("kab,kb->ka", model.A, model.u_ref)  # (K, l): w = Y U + c
+    g = M @ c + Zx @ np.stack([model.e0, model.edot0])  # (K, l)
+    q = 2.0 * np.einsum("kac,ka->kc", model.A, g * w).reshape(-1) - 2.0 * r * model.u_ref.reshape(-1)
+    return P, q
+
+
+@lru_cache(maxsize=32)
+def _error_weights(K, delta, q_v, q_T):
+    """``M = Le^T F Le + q_v Lv^T F Lv`` and ``Zx = Le^T F Fe + q_v Lv^T F Fv`` (F = diag(1, .., 1, q_T))."""
+    Fx, L = propagation(K, delta)
+    f = np.ones(K)
+    f[-1] = q_T
+    Le, Lv = L[:, 0, :], L[:, 1, :]
+    M = Le.T @ (f[:, None] * Le) + q_v * (Lv.T @ (f[:, None] * Lv))
+    Zx = Le.T @ (f[:, None] * Fx[:, 0, :]) + q_v * (Lv.T @ (f[:, None] * Fx[:, 1, :]))
+    return _frozen(0.5 * (M + M.T)), _frozen(Zx)
+
+
+@lru_cache(maxsize=32)
+def _residual_weights(K, delta, P_gain, D_gain, h):
+    """``M = T^T T``, ``Zx = T^T T_x`` of ``rho = T w + T_x x0`` (one row)."""
+    Fx, L = propagation(K, delta)
     kappa = 1.0 + h * D_gain + h * h * P_gain
     c_e, c_v = -P_gain / kappa, -(P_gain * h + D_gain) / kappa
-    G = Gamma.reshape(K, 2, l, K * l)
-    bb = b.reshape(K, 2, l)
-    # initial states of the blocks: x0, then the state after each block but the last
-    start = np.zeros((K, 2, l, K * l))
-    start[1:] = G[:-1]
-    start_c = np.concatenate([np.stack([model.e0, model.edot0])[None], bb[:-1]])
-    law = (c_e * start[:, 0] + c_v * start[:, 1]).reshape(K * l, K * l)
-    law_c = (c_e * start_c[:, 0] + c_v * start_c[:, 1]).reshape(-1)
-    acc = np.zeros((K, l, K, l))
-    acc[np.arange(K), :, np.arange(K), :] = model.A
-    acc_c = model.d0 - np.einsum("kab,kb->ka", model.A, model.u_ref)
-    R = acc.reshape(K * l, K * l) - law
-    R_c = acc_c.reshape(-1) - law_c
-    RW = R.T * np.tile(np.asarray(weights, dtype=float), K)
-    P = 2.0 * (RW @ R + r * np.eye(K * l))
-    q = 2.0 * (RW @ R_c - r * model.u_ref.reshape(-1))
-    return 0.5 * (P + P.T), q
+    start_L = np.zeros((K, 2, K))  # the state at each block's start: x0, then after block k - 1
+    start_L[1:] = L[:-1]
+    start_F = np.concatenate([np.eye(2)[None], Fx[:-1]])
+    T = np.eye(K) - (c_e * start_L[:, 0] + c_v * start_L[:, 1])
+    Tx = -(c_e * start_F[:, 0] + c_v * start_F[:, 1])
+    M = T.T @ T
+    return _frozen(0.5 * (M + M.T)), _frozen(T.T @ Tx)
+
+
+def _frozen(a):
+    a.setflags(write=False)
+    return a
 
 
 def cost(model: BlockModel, U, weights, q_v, q_T, r):
