@@ -87,13 +87,13 @@ def grid(mpc_params, workers=1, limits=LIMITS, speeds=SPEEDS):
 
 
 def table(results, mpc_params, limits=LIMITS, speeds=SPEEDS):
-    """Markdown rows and the judged ratios."""
+    """Markdown rows, the judged ratios (max, RMS) and the priority mode's (s1 - seed's s1, s2 / seed's s2)."""
     key = lambda lim, sp, n, p=None: (lim, sp, n, tuple(sorted((p or {}).items())))  # noqa: E731
-    rows, ratios = [], []
+    rows, ratios, priority = [], [], []
     head = ("| limit N m | speed 1/s | best per-step | its max / RMS mm | mpc max / RMS mm | ratio max / RMS "
-            "| priority s1 / s2 mm | seed s1 / s2 mm |")
+            "| priority s1 / s2 mm | seed s1 / s2 mm | s2 ratio |")
     rows.append(head)
-    rows.append("|" + "---|" * 8)
+    rows.append("|" + "---|" * 9)
     for lim in limits:
         for sp in speeds:
             per = {n: results[key(lim, sp, n)]["metrics"] for n in PER_STEP}
@@ -109,9 +109,12 @@ def table(results, mpc_params, limits=LIMITS, speeds=SPEEDS):
             mark = "" if judged else " (not judged)"
             rows.append(
                 f"| {lim} | {sp:g} | {best}{mark} | {1e3 * b[0]:.2f} / {1e3 * b[1]:.2f} | {1e3 * m[0]:.2f} / {1e3 * m[1]:.2f} "
-                f"| {rmax:.2f} / {rrms:.2f} | {1e3 * pr[2]:.2f} / {1e3 * pr[3]:.2f} | {1e3 * sd[2]:.2f} / {1e3 * sd[3]:.2f} |"
+                f"| {rmax:.2f} / {rrms:.2f} | {1e3 * pr[2]:.3f} / {1e3 * pr[3]:.2f} | {1e3 * sd[2]:.3f} / {1e3 * sd[3]:.2f} "
+                f"| {pr[3] / sd[3]:.2f} |"
             )
-    return rows, ratios
+            if judged:
+                priority.append((pr[2] - sd[2], pr[3] / sd[3]))
+    return rows, ratios, priority
 
 
 def main(argv=None):
@@ -128,12 +131,15 @@ def main(argv=None):
             params[k] = v
     t0 = time.perf_counter()
     results = grid(params, args.j)
-    rows, ratios = table(results, params)
+    rows, ratios, priority = table(results, params)
     print(f"mpc parameters: {params or 'defaults'}")
     print("\n".join(rows))
     r = np.array(ratios)
     print(f"\njudged points: {len(r)}; worst ratio max {r[:, 0].max():.2f}, RMS {r[:, 1].max():.2f}; "
           f"median max {np.median(r[:, 0]):.2f}, RMS {np.median(r[:, 1]):.2f}")
+    pr = np.array(priority)
+    print(f"priority mode: max s1 - seed's max s1 at most {1e6 * pr[:, 0].max():+.1f} um; "
+          f"max s2 / seed's: {pr[:, 1].min():.2f}..{pr[:, 1].max():.2f}")
     bad = [k for k, v in results.items() if not (v["ok"] and v["bounded"])]
     print(f"runs failed or out of bounds: {bad or 'none'}")
     mpc_walls = [v["wall"] for k, v in results.items() if k[2] == "mpc"]

@@ -21,6 +21,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 import numpy as np  # noqa: E402
 
 from mpc_grid import Q0, seed_arm  # noqa: E402
+import reduction.simulate as simulate_module  # noqa: E402
 from reduction import simulate  # noqa: E402
 from reduction.preview import nominal_preview  # noqa: E402
 from reduction.registry import make_strategy  # noqa: E402
@@ -39,6 +40,17 @@ def timed_run(limit, speed, params):
         return red
 
     strategy.reduce = timed
+    steps = []
+    base = simulate_module.Controller
+
+    class TimedController(base):  # the whole controller step: CTC solve, B, strategy, reduced solve
+        def __call__(self, q0, y0, t):
+            t0 = time.perf_counter()
+            out = super().__call__(q0, y0, t)
+            steps.append(time.perf_counter() - t0)
+            return out
+
+    simulate_module.Controller = TimedController
     t0 = time.perf_counter()
     preview = nominal_preview(model, servo, Q0, h=0.002, P=25, D=10, n_steps=5000)
     t_preview = time.perf_counter() - t0
@@ -46,7 +58,8 @@ def timed_run(limit, speed, params):
     res = simulate(model, servo, Q0, h=0.002, duration=10.0, P=25, D=10, limits=limit, strategy=strategy,
                    priority=[0, 1], preview=preview)
     t_sim = time.perf_counter() - t0
-    return res, np.array(calls), t_preview, t_sim
+    simulate_module.Controller = base
+    return res, np.array(calls), np.array(steps), t_preview, t_sim
 
 
 def main(argv=None):
@@ -67,9 +80,9 @@ def main(argv=None):
     best = None
     for _ in range(args.repeat):
         out = timed_run(args.limit, args.speed, params)
-        if best is None or out[3] + out[2] < best[3] + best[2]:
+        if best is None or out[3] + out[4] < best[3] + best[4]:
             best = out
-    res, calls, t_preview, t_sim = best
+    res, calls, steps, t_preview, t_sim = best
     active = calls[:, 1] > 0
     us = 1e6 * calls[:, 0]
     print(f"mpc {params or 'defaults'} on limit {args.limit} N m, speed {args.speed:g} 1/s: "
@@ -80,6 +93,9 @@ def main(argv=None):
                   f"max {us[mask].max():7.0f} us")
     if active.any():
         print(f"  QP part of active steps: median {np.median(calls[active, 2]):.0f} us")
+    for label, mask in (("gated", ~active), ("active", active)):
+        if mask.any() and len(steps) == len(calls):  # one strategy call per step
+            print(f"  whole controller step, {label:6s}: median {1e6 * np.median(steps[mask]):7.0f} us")
     print(f"  run: preview {t_preview:.2f} s + simulate {t_sim:.2f} s (controller {res.timings['controller']:.2f} s, "
           f"plant {res.timings['plant']:.2f} s) = {t_preview + t_sim:.2f} s")
 

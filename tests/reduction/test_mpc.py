@@ -322,10 +322,15 @@ def test_mpc_beats_the_best_per_step_strategy(limit, speed):
     assert mpc[0] <= 0.8 * per[best][0] and mpc[1] <= 0.8 * per[best][1], (best, per[best], mpc)
 
 
+#: Where row 1 can be kept, both the seed's rule and level 1 of the priority mode hold it on the CTC
+#: law, and max |s1| is the CTC's own lag (0.19 mm; case A: 0.186 mm): equal to a few um.
+S1_TIE = 5e-6
+
+
 def test_priority_mode_dominates_the_seed_rule_on_the_seed_case():
     seed = tail(seed_run(0.04, 3.0, "seed"))
     prio = tail(seed_run(0.04, 3.0, "mpc", mode="priority"))
-    assert prio[2] <= seed[2] + 1e-6  # s1 kept as well as the seed's rule keeps it (to 1 um)
+    assert prio[2] <= seed[2] + S1_TIE  # s1 kept as well as the seed's rule keeps it
     assert prio[3] <= 0.5 * seed[3]  # s2 far smaller
 
 
@@ -342,6 +347,7 @@ def test_claims_over_the_grid():
             rmax, rrms = mpc[0] / per[best][0], mpc[1] / per[best][1]
             assert rmax <= 0.8 and rrms <= 0.8, (limit, speed, best, rmax, rrms)
             ratios.append((rmax, rrms))
-            assert prio[2] <= per["seed"][2] + 1e-6, (limit, speed)
+            assert prio[2] <= per["seed"][2] + S1_TIE, (limit, speed)
+            assert prio[3] <= 0.9 * per["seed"][3], (limit, speed)
     assert len(ratios) == 8
     assert np.median(np.array(ratios), axis=0).max() <= 0.6
