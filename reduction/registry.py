@@ -22,13 +22,14 @@ from pathlib import Path
 from .base import ReductionStrategy
 from dynamics.errors import UnknownNameError
 from .lex import Lexicographic
+from .mpc import MPC
 from .qp import BoxQP
 from .rowdrop import RowDrop
 from .seed import IgnoreLimits, SeedClampPriority
 from .sns import TaskScaling
 from .wls import WeightedLeastSquares
 
-BUILTINS = (IgnoreLimits, SeedClampPriority, RowDrop, WeightedLeastSquares, BoxQP, Lexicographic, TaskScaling)
+BUILTINS = (IgnoreLimits, SeedClampPriority, RowDrop, WeightedLeastSquares, BoxQP, Lexicographic, TaskScaling, MPC)
 ENTRY_POINT_GROUP = "servoreduce.strategies"
 
 _registry = {cls.name: (cls, "built-in") for cls in BUILTINS}
