@@ -16,7 +16,11 @@ class ClarabelBackend(QPBackend):
 
     Rows of infinite bounds are left out.  The solver is set up once per size
     and pattern of finite bounds, then its data are updated.  Only ``Solved``
-    is a solution.
+    is a solution.  The problem is solved in scaled units, ``x = sigma y``
+    with ``sigma`` the largest finite bound and the objective divided by the
+    largest diagonal entry of ``sigma^2 P``: an interior-point method's
+    tolerances are absolute-ish, and a box of 0.02 N m with curvatures near
+    1e-4 otherwise ends 1e-6 away from the optimum.
     """
 
     name = "clarabel"
@@ -54,7 +58,8 @@ class ClarabelBackend(QPBackend):
         x : ndarray, shape (k,)
         code : clarabel.SolverStatus
         """
-        P, q, lb, ub, k = problem.P, problem.q, problem.lb, problem.ub, problem.k
+        k = problem.k
+        P, q, lb, ub, sigma = _scaled(problem)
         up, lo = np.isfinite(ub), np.isfinite(lb)
         rows, cols = upper_csc_pattern(k)
         b = np.concatenate([ub[up], -lb[lo]])
@@ -69,4 +74,23 @@ class ClarabelBackend(QPBackend):
         else:
             self._solver.update(P=P[rows, cols], q=q, b=b)
         sol = self._solver.solve()
-        return np.array(sol.x, dtype=float), sol.status
+        return sigma * np.array(sol.x, dtype=float), sol.status
+
+
+def _scaled(problem):
+    """``P, q, lb, ub`` in the units ``y = x / sigma``, objective over its largest curvature.
+
+    Returns
+    -------
+    P : ndarray, shape (k, k)
+    q, lb, ub : ndarray, shape (k,)
+    sigma : float
+        The largest finite absolute bound, or 1.
+    """
+    bounds = np.abs(np.concatenate([problem.lb, problem.ub]))
+    bounds = bounds[np.isfinite(bounds) & (bounds > 0)]
+    sigma = float(bounds.max()) if bounds.size else 1.0
+    P, q = sigma * sigma * problem.P, sigma * problem.q
+    d = float(P.diagonal().max()) if problem.k else 0.0
+    c = 1.0 / d if d > 0 else 1.0
+    return c * P, c * q, problem.lb / sigma, problem.ub / sigma, sigma

@@ -25,7 +25,7 @@ from reduction.mpc_model import (
     unconstrained_torques,
 )
 from reduction.preview import nominal_preview
-from reduction.qp_backends import make_backend
+from reduction.qp import make_backend
 from reduction.registry import make_strategy
 
 H, P_GAIN, D_GAIN = 0.002, 25.0, 10.0
