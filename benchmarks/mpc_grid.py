@@ -49,15 +49,21 @@ def run(limit, speed, name, params=None, duration=10.0):
     """One seed run; returns the simulation result."""
     model, servo = seed_arm(speed)
     strategy = None if name == "none" else make_strategy(name, **(params or {}))
-    return simulate(model, servo, Q0, h=0.002, duration=duration, P=25, D=10, limits=limit,
-                    strategy=strategy, priority=[0, 1])
+    return simulate(
+        model, servo, Q0, h=0.002, duration=duration, P=25, D=10, limits=limit, strategy=strategy, priority=[0, 1]
+    )
 
 
 def tail_metrics(res, t_tail=T_TAIL):
     """``(max ||s||, RMS ||s||, max |s1|, max |s2|)`` (m) after ``t_tail``."""
     s = res.servo_error[res.t > t_tail]
     norm = np.linalg.norm(s, axis=1)
-    return float(norm.max()), float(np.sqrt(np.mean(norm**2))), float(np.abs(s[:, 0]).max()), float(np.abs(s[:, 1]).max())
+    return (
+        float(norm.max()),
+        float(np.sqrt(np.mean(norm**2))),
+        float(np.abs(s[:, 0]).max()),
+        float(np.abs(s[:, 1]).max()),
+    )
 
 
 def _job(args):
@@ -69,7 +75,8 @@ def _job(args):
     bounded = bool(np.nanmax(np.abs(res.u_cmd)) <= limit + 1e-9) if name != "none" else True
     info = {k: v["sum"] for k, v in res.strategy_info.items()}
     return (limit, speed, name, tuple(sorted((params or {}).items()))), dict(
-        metrics=tail_metrics(res), ok=ok, bounded=bounded, wall=wall, info=info)
+        metrics=tail_metrics(res), ok=ok, bounded=bounded, wall=wall, info=info
+    )
 
 
 def grid(mpc_params, workers=1, limits=LIMITS, speeds=SPEEDS):
@@ -78,8 +85,7 @@ def grid(mpc_params, workers=1, limits=LIMITS, speeds=SPEEDS):
     for limit in limits:
         for speed in speeds:
             jobs += [(limit, speed, n, {}) for n in PER_STEP]
-            jobs += [(limit, speed, "mpc", dict(mpc_params)),
-                     (limit, speed, "mpc", {**mpc_params, "mode": "priority"})]
+            jobs += [(limit, speed, "mpc", dict(mpc_params)), (limit, speed, "mpc", {**mpc_params, "mode": "priority"})]
     if workers > 1:
         with ProcessPoolExecutor(workers) as pool:
             return dict(pool.map(_job, jobs))
@@ -90,8 +96,10 @@ def table(results, mpc_params, limits=LIMITS, speeds=SPEEDS):
     """Markdown rows, the judged ratios (max, RMS) and the priority mode's (s1 - seed's s1, s2 / seed's s2)."""
     key = lambda lim, sp, n, p=None: (lim, sp, n, tuple(sorted((p or {}).items())))  # noqa: E731
     rows, ratios, priority = [], [], []
-    head = ("| limit N m | speed 1/s | best per-step | its max / RMS mm | mpc max / RMS mm | ratio max / RMS "
-            "| priority s1 / s2 mm | seed s1 / s2 mm | s2 ratio |")
+    head = (
+        "| limit N m | speed 1/s | best per-step | its max / RMS mm | mpc max / RMS mm | ratio max / RMS "
+        "| priority s1 / s2 mm | seed s1 / s2 mm | s2 ratio |"
+    )
     rows.append(head)
     rows.append("|" + "---|" * 9)
     for lim in limits:
@@ -135,16 +143,22 @@ def main(argv=None):
     print(f"mpc parameters: {params or 'defaults'}")
     print("\n".join(rows))
     r = np.array(ratios)
-    print(f"\njudged points: {len(r)}; worst ratio max {r[:, 0].max():.2f}, RMS {r[:, 1].max():.2f}; "
-          f"median max {np.median(r[:, 0]):.2f}, RMS {np.median(r[:, 1]):.2f}")
+    print(
+        f"\njudged points: {len(r)}; worst ratio max {r[:, 0].max():.2f}, RMS {r[:, 1].max():.2f}; "
+        f"median max {np.median(r[:, 0]):.2f}, RMS {np.median(r[:, 1]):.2f}"
+    )
     pr = np.array(priority)
-    print(f"priority mode: max s1 - seed's max s1 at most {1e6 * pr[:, 0].max():+.1f} um; "
-          f"max s2 / seed's: {pr[:, 1].min():.2f}..{pr[:, 1].max():.2f}")
+    print(
+        f"priority mode: max s1 - seed's max s1 at most {1e6 * pr[:, 0].max():+.1f} um; "
+        f"max s2 / seed's: {pr[:, 1].min():.2f}..{pr[:, 1].max():.2f}"
+    )
     bad = [k for k, v in results.items() if not (v["ok"] and v["bounded"])]
     print(f"runs failed or out of bounds: {bad or 'none'}")
     mpc_walls = [v["wall"] for k, v in results.items() if k[2] == "mpc"]
-    print(f"mpc run wall time (s): median {np.median(mpc_walls):.2f}, max {max(mpc_walls):.2f}; "
-          f"grid {time.perf_counter() - t0:.0f} s")
+    print(
+        f"mpc run wall time (s): median {np.median(mpc_walls):.2f}, max {max(mpc_walls):.2f}; "
+        f"grid {time.perf_counter() - t0:.0f} s"
+    )
 
 
 if __name__ == "__main__":

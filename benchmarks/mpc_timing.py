@@ -55,8 +55,19 @@ def timed_run(limit, speed, params):
     preview = nominal_preview(model, servo, Q0, h=0.002, P=25, D=10, n_steps=5000)
     t_preview = time.perf_counter() - t0
     t0 = time.perf_counter()
-    res = simulate(model, servo, Q0, h=0.002, duration=10.0, P=25, D=10, limits=limit, strategy=strategy,
-                   priority=[0, 1], preview=preview)
+    res = simulate(
+        model,
+        servo,
+        Q0,
+        h=0.002,
+        duration=10.0,
+        P=25,
+        D=10,
+        limits=limit,
+        strategy=strategy,
+        priority=[0, 1],
+        preview=preview,
+    )
     t_sim = time.perf_counter() - t0
     simulate_module.Controller = base
     return res, np.array(calls), np.array(steps), t_preview, t_sim
@@ -85,19 +96,25 @@ def main(argv=None):
     res, calls, steps, t_preview, t_sim = best
     active = calls[:, 1] > 0
     us = 1e6 * calls[:, 0]
-    print(f"mpc {params or 'defaults'} on limit {args.limit} N m, speed {args.speed:g} 1/s: "
-          f"{active.sum()} active of {len(calls)} strategy calls")
+    print(
+        f"mpc {params or 'defaults'} on limit {args.limit} N m, speed {args.speed:g} 1/s: "
+        f"{active.sum()} active of {len(calls)} strategy calls"
+    )
     for label, mask in (("gated", ~active), ("active", active)):
         if mask.any():
-            print(f"  {label:6s} reduce(): median {np.median(us[mask]):7.0f} us, p90 {np.percentile(us[mask], 90):7.0f} us, "
-                  f"max {us[mask].max():7.0f} us")
+            print(
+                f"  {label:6s} reduce(): median {np.median(us[mask]):7.0f} us, p90 {np.percentile(us[mask], 90):7.0f} us, "
+                f"max {us[mask].max():7.0f} us"
+            )
     if active.any():
         print(f"  QP part of active steps: median {np.median(calls[active, 2]):.0f} us")
     for label, mask in (("gated", ~active), ("active", active)):
         if mask.any() and len(steps) == len(calls):  # one strategy call per step
             print(f"  whole controller step, {label:6s}: median {1e6 * np.median(steps[mask]):7.0f} us")
-    print(f"  run: preview {t_preview:.2f} s + simulate {t_sim:.2f} s (controller {res.timings['controller']:.2f} s, "
-          f"plant {res.timings['plant']:.2f} s) = {t_preview + t_sim:.2f} s")
+    print(
+        f"  run: preview {t_preview:.2f} s + simulate {t_sim:.2f} s (controller {res.timings['controller']:.2f} s, "
+        f"plant {res.timings['plant']:.2f} s) = {t_preview + t_sim:.2f} s"
+    )
 
 
 if __name__ == "__main__":

@@ -68,10 +68,15 @@ def bench_kernels(repeat):
     print(f"CTC step, reduced (T1 held, S = [1 0])                 : {1e6 * step_red:8.1f} us")
     print(f"task linearization B                                    : {1e6 * sens:8.1f} us")
     print(f"plant step (RK4 + projection)                           : {1e6 * plant_step:8.1f} us")
-    FIGURES.append((f"CTC step, warm start, {prev.iterations} Newton iterations / reduced step",
-                    f"{1e6 * step_full:.1f} µs / {1e6 * step_red:.1f} µs"))
-    FIGURES.append(("task linearization `B` / plant step (RK4 + projection)",
-                    f"{1e6 * sens:.1f} µs / {1e6 * plant_step:.1f} µs"))
+    FIGURES.append(
+        (
+            f"CTC step, warm start, {prev.iterations} Newton iterations / reduced step",
+            f"{1e6 * step_full:.1f} µs / {1e6 * step_red:.1f} µs",
+        )
+    )
+    FIGURES.append(
+        ("task linearization `B` / plant step (RK4 + projection)", f"{1e6 * sens:.1f} µs / {1e6 * plant_step:.1f} µs")
+    )
 
 
 def bench_strategies(repeat):
@@ -91,8 +96,19 @@ def bench_strategies(repeat):
     full = ctc.solve(q0, y0, t)
     lower, upper = actuator_bounds(0.04, model.l)
     B = ctc.servo_sensitivity(q0, y0, t, full)
-    task = ServoTask(B=B, u_star=full.u, u_trial=full.u, lower=lower, upper=upper, weights=np.ones(2),
-                     priority=(0, 1), u_prev=full.u, held=np.zeros(2, bool), held_values=full.u, t=t)
+    task = ServoTask(
+        B=B,
+        u_star=full.u,
+        u_trial=full.u,
+        lower=lower,
+        upper=upper,
+        weights=np.ones(2),
+        priority=(0, 1),
+        u_prev=full.u,
+        held=np.zeros(2, bool),
+        held_values=full.u,
+        t=t,
+    )
     n = 300
     guess = (full.y, full.lam, full.u)
     base = best(lambda: [ctc.solve(q0, y0, t, guess) for _ in range(n)], repeat) / n
@@ -117,10 +133,12 @@ def bench_strategies(repeat):
         whole[(name, params.get("backend", params.get("form")))] = step_us
         print(f"{label:<34} {1e6 * red_us:8.1f}us {1e6 * step_us:9.1f}us {1e6 * (step_us - base):7.1f}us {wall:7.2f} s")
     shown = [k for k in whole if k[0] in ("seed", "wls", "qp") and k[1] != "redistributed"]
-    FIGURES.append((
-        "saturated step with " + " / ".join(f"`{n}`" + (f" ({b})" if b else "") for n, b in shown),
-        " / ".join(f"{1e6 * whole[k]:.0f}" for k in shown) + " µs",
-    ))
+    FIGURES.append(
+        (
+            "saturated step with " + " / ".join(f"`{n}`" + (f" ({b})" if b else "") for n, b in shown),
+            " / ".join(f"{1e6 * whole[k]:.0f}" for k in shown) + " µs",
+        )
+    )
     ref = whole[("wls", None)]  # the active-set WLS reaches the same reduction without a QP solver
     backends = (None, "clarabel", "cvxpy", "daqp")
     extra = ", ".join(f"{b or 'osqp'} {1e6 * (whole[('qp', b)] - ref):+.1f} us" for b in backends)
@@ -146,10 +164,12 @@ def bench_seed_cases(repeat):
             f"plant {r.timings['plant']:.3f} s)"
         )
         walls[sc.label] = (wall, steps)
-    FIGURES.append((
-        "seed case " + " / ".join(walls) + f", {steps:,} steps each",
-        " / ".join(f"{w:.3f} s" for w, _ in walls.values()),
-    ))
+    FIGURES.append(
+        (
+            "seed case " + " / ".join(walls) + f", {steps:,} steps each",
+            " / ".join(f"{w:.3f} s" for w, _ in walls.values()),
+        )
+    )
 
 
 def main(argv=None):

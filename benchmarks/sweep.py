@@ -69,14 +69,20 @@ def main(argv=None):
         from readme_figures import write_block
 
         rows = [
-            (f"limits study ({n} runs): 1 worker / 2 workers",
-             f"{n / wall1:.2f} / {n / wall2:.2f} runs/s ({wall1 / wall2:.2f}×)"),
-            ("overhead per run outside the simulation (expansion, storage, merge)",
-             f"{(wall1 - sim) / n * 1e3:.1f} ms = {100 * (wall1 - sim) / sim:.1f} % of a run"),
+            (
+                f"limits study ({n} runs): 1 worker / 2 workers",
+                f"{n / wall1:.2f} / {n / wall2:.2f} runs/s ({wall1 / wall2:.2f}×)",
+            ),
+            (
+                "overhead per run outside the simulation (expansion, storage, merge)",
+                f"{(wall1 - sim) / n * 1e3:.1f} ms = {100 * (wall1 - sim) / sim:.1f} % of a run",
+            ),
         ]
         table = [f"Measured by `benchmarks/sweep.py --runs {args.runs} --readme` on {datetime.date.today()}:", ""]
-        write_block("sweep-benchmark", "\n".join(table + ["| figure | value |", "|---|---|"]
-                                                  + [f"| {a} | {b} |" for a, b in rows]))
+        write_block(
+            "sweep-benchmark",
+            "\n".join(table + ["| figure | value |", "|---|---|"] + [f"| {a} | {b} |" for a, b in rows]),
+        )
 
 
 if __name__ == "__main__":

@@ -128,28 +128,21 @@ class CTCStep:
         bias_q, bias_y = servo.bias_jacobian(q, y, t)
         J = np.empty((R.size, R.size))
         J[:n, :n] = (
-            self._M_h
-            - F_y
-            + h * (model.constraint_hessian_product(q, lam) - F_q - model.input_matrix_jacobian(q, u))
+            self._M_h - F_y + h * (model.constraint_hessian_product(q, lam) - F_q - model.input_matrix_jacobian(q, u))
         )
         J[:n, n : n + m] = Phi_q.T
         J[:n, n + m :] = -H
         J[n : n + m, :n] = Phi_q / h
         J[n:, n:] = 0.0
         J[n + m :, :n] = (
-            G_q * (1.0 / h + D + P * h)
-            + servo.jacobian_product_jacobian(q, dy + D * h * y, t)
-            + bias_y
-            + h * bias_q
+            G_q * (1.0 / h + D + P * h) + servo.jacobian_product_jacobian(q, dy + D * h * y, t) + bias_y + h * bias_q
         )
         return R, J
 
     def _fused_residual(self, q0, y0, t, y, lam, u, jacobian=True):
         """:meth:`residual_jacobian` by the compiled kernel (natural coordinates, linear servo)."""
         G, r, c_s, bias = self.servo.linear_terms(t)
-        R, J = _kernels.ctc_residual(
-            q0, y0, y, lam, u, self.h, self.P, self.D, *self._data, G, r, c_s, bias, jacobian
-        )
+        R, J = _kernels.ctc_residual(q0, y0, y, lam, u, self.h, self.P, self.D, *self._data, G, r, c_s, bias, jacobian)
         return R, (J if jacobian else None)
 
     # -- solve -----------------------------------------------------------------
@@ -226,10 +219,7 @@ class CTCStep:
                 converged = True
                 break
             if it == self.max_iter:
-                message = (
-                    f"Newton did not converge in {self.max_iter} iterations at "
-                    f"t={t:.6g} s (residual {norm:.3g})"
-                )
+                message = f"Newton did not converge in {self.max_iter} iterations at t={t:.6g} s (residual {norm:.3g})"
                 break
             try:
                 dx = solve(J, R)

@@ -116,7 +116,9 @@ class Measurement:
         if kind not in self.KINDS:
             raise ParameterError("kind", f"expected one of {list(self.KINDS)}, got {kind!r}")
         if not (noise >= 0 and quantization >= 0):
-            raise ParameterError("noise", f"noise and quantization: expected numbers >= 0 (m), got {noise!r}, {quantization!r}")
+            raise ParameterError(
+                "noise", f"noise and quantization: expected numbers >= 0 (m), got {noise!r}, {quantization!r}"
+            )
         self.kind, self.noise, self.quantization = kind, float(noise), float(quantization)
         self.rng = np.random.default_rng(seed)
         self._q_last = None

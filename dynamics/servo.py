@@ -161,7 +161,9 @@ class LinearServo:
     def __post_init__(self):
         l, n = self.G.shape
         if l < len(self.path_axes) or len(self.names) != l:
-            raise ParameterError("names", f"expected {len(self.path_axes)} or more servo rows with one name each, got {self.names}")
+            raise ParameterError(
+                "names", f"expected {len(self.path_axes)} or more servo rows with one name each, got {self.names}"
+            )
         if self.rotation and len(self.path_axes) != 2:
             raise ParameterError("rotation", f"rotates two path rows (x, y); got path_axes {self.path_axes}")
         object.__setattr__(self, "_zeros", np.zeros((l, n)))

@@ -176,26 +176,37 @@ class SystemEntry:
 
 SYSTEMS = {
     "two_link": SystemEntry(
-        "two_link", two_link_arm, _end_point_servo,
+        "two_link",
+        two_link_arm,
+        _end_point_servo,
         (0, 0, -0.34, -0.22, -0.19, -0.59),
         "the seed's two-link arm in natural coordinates (n=6, m=4, l=2); task: end point",
     ),
     "two_link_rotated": SystemEntry(
-        "two_link_rotated", rotated_two_link, _end_point_servo,
+        "two_link_rotated",
+        rotated_two_link,
+        _end_point_servo,
         (0, 0, -0.34, -0.22, -0.19, -0.59),
         "the seed's two-link arm, task rows rotated by `rotation` degrees (n=6, m=4, l=2); task: end point",
     ),
     "five_bar": SystemEntry(
-        "five_bar", five_bar, _end_point_servo,
+        "five_bar",
+        five_bar,
+        _end_point_servo,
         (-0.1, 0, 0.1, 0, -0.3, 0.14, 0.2, 0.22, -0.09, 0.41),
         "five-bar parallel manipulator, closed chain (n=10, m=8, l=2); task: end point",
     ),
     "three_link": SystemEntry(
-        "three_link", three_link_arm, _three_link_servo, (0, 0, -0.35, -0.2, -0.2, -0.45, -0.2, -0.6),
+        "three_link",
+        three_link_arm,
+        _three_link_servo,
+        (0, 0, -0.35, -0.2, -0.2, -0.45, -0.2, -0.6),
         "three-link arm (n=8, m=5, l=3); task: end point and last bar's orientation",
     ),
     "passive_elbow": SystemEntry(
-        "passive_elbow", passive_elbow, _elbow_x_servo,
+        "passive_elbow",
+        passive_elbow,
+        _elbow_x_servo,
         (0, 0, -0.1, -0.39, -0.1, -0.79),
         "two-link arm with a passive elbow in a vertical plane (n=6, m=4, l=1 < n-m=2); task: elbow x",
     ),

@@ -201,8 +201,10 @@ class Reduction:
 
     @property
     def is_identity(self):
-        return not self.held.any() and self.S.shape[0] == self.S.shape[1] and np.array_equal(
-            self.S, np.eye(self.S.shape[0])
+        return (
+            not self.held.any()
+            and self.S.shape[0] == self.S.shape[1]
+            and np.array_equal(self.S, np.eye(self.S.shape[0]))
         )
 
     def same_as(self, other):
@@ -318,9 +320,7 @@ class ReductionStrategy:
         values = np.asarray(red.values, dtype=float)
         S = np.asarray(red.S, dtype=float)
         if held.shape != (l,) or values.shape != (l,):
-            raise StrategyError(
-                f"{where}: held and values must have shape ({l},), got {held.shape} and {values.shape}"
-            )
+            raise StrategyError(f"{where}: held and values must have shape ({l},), got {held.shape} and {values.shape}")
         held = held.astype(bool)
         l_c = int((~held).sum())
         if S.shape != (l_c, l):

@@ -62,7 +62,9 @@ class Controller:
         ctc = self.step
         full = ctc.solve(q0, y0, t, self.guess)
         if not full.converged:
-            return ControlOutput(full.u, np.zeros(ctc.l, bool), full.iterations, 0, False, full.message, "newton_failed")
+            return ControlOutput(
+                full.u, np.zeros(ctc.l, bool), full.iterations, 0, False, full.message, "newton_failed"
+            )
         self.guess = (full.y, full.lam, full.u)
         calls = self.strategy is not None and (
             self.strategy.every_step or outside_bounds(full.u, self.lower, self.upper)
@@ -88,16 +90,30 @@ class Controller:
         out, held, iterations, rounds, previous = full, np.zeros(ctc.l, dtype=bool), full.iterations, 0, None
         for rounds in range(1, ctc.l + 1):
             task = ServoTask(
-                B=B, u_star=full.u, u_trial=out.u, lower=self.lower, upper=self.upper,
-                weights=self.weights, priority=self.priority, u_prev=self.u_prev,
-                held=held, held_values=out.u, t=t, round=rounds - 1, **context,
+                B=B,
+                u_star=full.u,
+                u_trial=out.u,
+                lower=self.lower,
+                upper=self.upper,
+                weights=self.weights,
+                priority=self.priority,
+                u_prev=self.u_prev,
+                held=held,
+                held_values=out.u,
+                t=t,
+                round=rounds - 1,
+                **context,
             )
             self.strategy_calls += 1
             try:
                 red = self.strategy(task)
             except StrategyError as exc:
-                return out, held, iterations, rounds, ControlOutput(
-                    out.u, held, iterations, rounds, False, str(exc), "strategy_failed"
+                return (
+                    out,
+                    held,
+                    iterations,
+                    rounds,
+                    ControlOutput(out.u, held, iterations, rounds, False, str(exc), "strategy_failed"),
                 )
             self._record(red.info)
             if red.same_as(previous) or (previous is None and red.is_identity):
@@ -106,8 +122,12 @@ class Controller:
             iterations += out.iterations
             if not out.converged:
                 msg = f"reduced step ({self.strategy.name}): {out.message}"
-                return out, red.held, iterations, rounds, ControlOutput(
-                    out.u, red.held, iterations, rounds, False, msg, "newton_failed"
+                return (
+                    out,
+                    red.held,
+                    iterations,
+                    rounds,
+                    ControlOutput(out.u, red.held, iterations, rounds, False, msg, "newton_failed"),
                 )
             held, previous = red.held, red
             if not outside_bounds(out.u[~held], self.lower[~held], self.upper[~held]):

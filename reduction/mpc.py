@@ -18,7 +18,13 @@ import numpy as np
 from .base import BOUND_TOL, Reduction, ReductionStrategy, RunContext, ServoTask
 from .errors import ParameterError, StrategyError
 from .mpc_model import (
-    BlockModel, box_qp, box_qp_active_set, hyperplane_segments, residual_qp, restrict, unconstrained_torques,
+    BlockModel,
+    box_qp,
+    box_qp_active_set,
+    hyperplane_segments,
+    residual_qp,
+    restrict,
+    unconstrained_torques,
 )
 
 from .qp import BACKEND_MODULES as _KNOWN_BACKENDS
@@ -115,8 +121,15 @@ class MPC(ReductionStrategy):
 
     name = "mpc"
     parameters = {
-        "horizon": 1.6, "block": 0.04, "q_v": 0.01, "q_T": 10.0, "r": 1e-4,
-        "backend": "clarabel", "mode": "weighted", "output": "hold", "warm_start": True,
+        "horizon": 1.6,
+        "block": 0.04,
+        "q_v": 0.01,
+        "q_T": 10.0,
+        "r": 1e-4,
+        "backend": "clarabel",
+        "mode": "weighted",
+        "output": "hold",
+        "warm_start": True,
         "priority_ratio": 0.0,
     }
     choices = {
@@ -148,8 +161,10 @@ class MPC(ReductionStrategy):
             return Reduction(np.ones(l, bool), values, np.zeros((0, l)), {"active": 0})
         model = self.block_model(task)
         U_unc = unconstrained_torques(model, task.P, task.D, task.u_star)
-        if np.all(np.isfinite(U_unc)) and np.all(U_unc <= task.upper + BOUND_TOL) and np.all(
-            U_unc >= task.lower - BOUND_TOL
+        if (
+            np.all(np.isfinite(U_unc))
+            and np.all(U_unc <= task.upper + BOUND_TOL)
+            and np.all(U_unc >= task.lower - BOUND_TOL)
         ):
             self._plan = None
             return Reduction.keep_all(l)
@@ -163,8 +178,12 @@ class MPC(ReductionStrategy):
             U = self._solve(*box_qp(model, task.weights, *self._weights(), task.lower, task.upper), warm["U"])
         plan["U"] = U = np.clip(U.reshape(model.K, l), task.lower, task.upper)
         self._plan = (task.step, plan)
-        info = {"active": 1, "qp_solves": self._solves, "backend_calls": self._backend_calls,
-                "qp_time_us": 1e6 * self._qp_time}
+        info = {
+            "active": 1,
+            "qp_solves": self._solves,
+            "backend_calls": self._backend_calls,
+            "qp_time_us": 1e6 * self._qp_time,
+        }
         return self._output(task, U[0], info)
 
     def _shifted(self, task, model, start, key):
@@ -205,6 +224,7 @@ class MPC(ReductionStrategy):
     def _block_means(self, preview, m):
         """Means of ``u_ref`` and ``B_ref`` over the m steps from each step on (the last sample repeated)."""
         if self._means is None or self._means[0] is not preview or self._means[1] != m:
+
             def mean(a):
                 padded = np.concatenate([a, np.repeat(a[-1:], m, axis=0)])
                 c = np.concatenate([np.zeros((1,) + a.shape[1:]), np.cumsum(padded, axis=0)])

@@ -350,8 +350,7 @@ def box_qp_active_set(P, q, lb, ub, x0, max_iter=60):
         if free.any():
             rhs = -(q[free] + P[np.ix_(free, held)] @ x[held])
             try:
-                target[free] = cho_solve(cho_factor(P[np.ix_(free, free)], check_finite=False), rhs,
-                                         check_finite=False)
+                target[free] = cho_solve(cho_factor(P[np.ix_(free, free)], check_finite=False), rhs, check_finite=False)
             except np.linalg.LinAlgError:
                 return None
         p = target - x

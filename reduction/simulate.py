@@ -97,8 +97,9 @@ def simulate(
         preview = nominal_preview(model, servo, q0, h=h, P=P, D=D, n_steps=n_steps)
     controller = Controller(ctc, lower, upper, strategy, weights, priority, preview)
     if strategy is not None:
-        strategy.reset(RunContext(h=float(h), P=float(P), D=float(D), lower=lower, upper=upper,
-                                  n_steps=n_steps, preview=preview))
+        strategy.reset(
+            RunContext(h=float(h), P=float(P), D=float(D), lower=lower, upper=upper, n_steps=n_steps, preview=preview)
+        )
     plant = Plant(plant_model or model, plant_substeps)
     meas = measurement if isinstance(measurement, Measurement) else Measurement(measurement, noise, quantization, seed)
 
@@ -154,6 +155,10 @@ def simulate(
         input_names=tuple(model.input_names),
         servo_names=tuple(servo.names),
         strategy_info={k: {"sum": v[0], "max": v[1]} for k, v in controller.info.items()},
-        timings={"controller": t_ctrl, "plant": t_plant, "strategy_calls": controller.strategy_calls,
-                 "qp_solves": controller.qp_solves},
+        timings={
+            "controller": t_ctrl,
+            "plant": t_plant,
+            "strategy_calls": controller.strategy_calls,
+            "qp_solves": controller.qp_solves,
+        },
     )

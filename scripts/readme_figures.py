@@ -34,16 +34,25 @@ def seed_case_block(results, limit=0.04, transient=2.0):
     clipped = int(np.sum(np.abs(B.u_cmd[:-1, 0]) > limit + 1e-9))
     held = int(C.held[:-1, 0].sum())
     rows = [
-        ("A", "no limit",
-         f"peak torque {np.nanmax(np.abs(A.u)):.4f} N m; errors under 0.2 mm from {settle:.2f} s on "
-         f"(max {max(late_max(A, 0), late_max(A, 1)):.3f} mm after 2 s)"),
-        ("B", "ignores the limit, actuators clip",
-         f"T1 clipped for {clipped} steps; max error after 2 s: s1 {late_max(B, 0):.1f} mm, "
-         f"s2 {late_max(B, 1):.1f} mm; T2 peaks at {np.nanmax(np.abs(B.u[:, 1])):.4f} N m"),
-        ("C", "`seed`: hold at the limit, keep s1",
-         f"T1 held for {held} steps; T2 recomputed, peak {np.nanmax(np.abs(C.u[:, 1])):.4f} N m; max s1 after 2 s "
-         f"{late_max(C, 0):.3f} mm (B: {late_max(B, 0):.1f} mm); s2, the dropped row, peaks at "
-         f"{np.abs(C.servo_error[:, 1]).max() * 1e3:.1f} mm"),
+        (
+            "A",
+            "no limit",
+            f"peak torque {np.nanmax(np.abs(A.u)):.4f} N m; errors under 0.2 mm from {settle:.2f} s on "
+            f"(max {max(late_max(A, 0), late_max(A, 1)):.3f} mm after 2 s)",
+        ),
+        (
+            "B",
+            "ignores the limit, actuators clip",
+            f"T1 clipped for {clipped} steps; max error after 2 s: s1 {late_max(B, 0):.1f} mm, "
+            f"s2 {late_max(B, 1):.1f} mm; T2 peaks at {np.nanmax(np.abs(B.u[:, 1])):.4f} N m",
+        ),
+        (
+            "C",
+            "`seed`: hold at the limit, keep s1",
+            f"T1 held for {held} steps; T2 recomputed, peak {np.nanmax(np.abs(C.u[:, 1])):.4f} N m; max s1 after 2 s "
+            f"{late_max(C, 0):.3f} mm (B: {late_max(B, 0):.1f} mm); s2, the dropped row, peaks at "
+            f"{np.abs(C.servo_error[:, 1]).max() * 1e3:.1f} mm",
+        ),
     ]
     lines = ["| case | controller | the run (figures written by `scripts/readme_figures.py`) |", "|---|---|---|"]
     lines += [f"| {a} | {b} | {c} |" for a, b, c in rows]

@@ -12,6 +12,11 @@ from studies import runner  # noqa: F401
 
 _arm = two_link_arm()
 simulate(
-    _arm, PointTracking(_arm.n, 2, ArctanPath()), np.array([0, 0, -0.33623458, -0.21667097, -0.18752428, -0.588]),
-    h=0.002, duration=0.02, P=25.0, D=10.0,
+    _arm,
+    PointTracking(_arm.n, 2, ArctanPath()),
+    np.array([0, 0, -0.33623458, -0.21667097, -0.18752428, -0.588]),
+    h=0.002,
+    duration=0.02,
+    P=25.0,
+    D=10.0,
 )

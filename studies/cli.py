@@ -58,8 +58,13 @@ def _cmd_bound(args):
         raise SpecError(f"-j: expected a number of workers >= 1, got {args.jobs}")
     if (args.max_iter is not None and args.max_iter < 0) or (args.tol is not None and not args.tol >= 0):
         raise SpecError(f"--max-iter, --tol: expected numbers >= 0, got {args.max_iter}, {args.tol}")
-    table = compute_bound(args.dir, max_iter=args.max_iter, tol=args.tol, executor=make_executor("local", args.jobs),
-                          log=(lambda *a: None) if args.quiet else print)
+    table = compute_bound(
+        args.dir,
+        max_iter=args.max_iter,
+        tol=args.tol,
+        executor=make_executor("local", args.jobs),
+        log=(lambda *a: None) if args.quiet else print,
+    )
     missing = int(table["ise_bound"].isna().sum()) if len(table) else 0
     print(f"{len(table)} grid points, {missing} without a bound -> {args.dir}/bound.parquet")
     return 1 if missing else 0
@@ -106,7 +111,9 @@ def _cmd_strategies(args):
 
 
 def parser():
-    p = argparse.ArgumentParser(prog="servoreduce", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        prog="servoreduce", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     sub = p.add_subparsers(dest="command", required=True)
     r = sub.add_parser("run", help="run a study spec and write its results")
     r.add_argument("spec", help="study spec (TOML)")

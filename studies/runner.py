@@ -68,7 +68,9 @@ def build(scenario):
     with spec_field("system_params"):
         model = system.build(**scenario.system_params)
     with spec_field("plant.mismatch"):
-        plant_model = system.build(**{**scenario.system_params, **scenario.plant.mismatch}) if scenario.plant.mismatch else None
+        plant_model = (
+            system.build(**{**scenario.system_params, **scenario.plant.mismatch}) if scenario.plant.mismatch else None
+        )
     traj = dict(scenario.trajectory)
     with spec_field("trajectory"):
         servo = system.servo(model, make_path(traj.pop("kind"), **traj))
@@ -117,14 +119,22 @@ def cached_preview(scenario, kw):
     (within a worker process); it does not depend on limits or strategy.
     """
     key = json.dumps(
-        [scenario.system, scenario.system_params, scenario.trajectory, scenario.h, scenario.duration,
-         scenario.gains.model_dump(), scenario.initial_state.model_dump()],
+        [
+            scenario.system,
+            scenario.system_params,
+            scenario.trajectory,
+            scenario.h,
+            scenario.duration,
+            scenario.gains.model_dump(),
+            scenario.initial_state.model_dump(),
+        ],
         sort_keys=True,
     )
     if key not in _PREVIEWS:
         n_steps = int(round(kw["duration"] / kw["h"]))
-        _PREVIEWS[key] = nominal_preview(kw["model"], kw["servo"], kw["q0"], h=kw["h"], P=kw["P"], D=kw["D"],
-                                         n_steps=n_steps)
+        _PREVIEWS[key] = nominal_preview(
+            kw["model"], kw["servo"], kw["q0"], h=kw["h"], P=kw["P"], D=kw["D"], n_steps=n_steps
+        )
     return _PREVIEWS[key]
 
 
@@ -190,7 +200,12 @@ def execute(scenario, storage=None, plugins=()):
 
 def empty_timeseries():
     return pd.DataFrame(
-        {"run_id": pd.Series(dtype=str), "t": pd.Series(dtype=float), "signal": pd.Series(dtype=str), "value": pd.Series(dtype=float)}
+        {
+            "run_id": pd.Series(dtype=str),
+            "t": pd.Series(dtype=float),
+            "signal": pd.Series(dtype=str),
+            "value": pd.Series(dtype=float),
+        }
     )
 
 

@@ -22,7 +22,18 @@ from .spec import check_strategies, load_spec
 from .storage import STRATEGY_DEFAULTS, ResultStore
 
 PACKAGES = (
-    "numpy", "scipy", "numba", "pandas", "pyarrow", "matplotlib", "cvxpy", "osqp", "clarabel", "daqp", "pydantic", "dask",
+    "numpy",
+    "scipy",
+    "numba",
+    "pandas",
+    "pyarrow",
+    "matplotlib",
+    "cvxpy",
+    "osqp",
+    "clarabel",
+    "daqp",
+    "pydantic",
+    "dask",
 )
 
 
@@ -41,7 +52,9 @@ def provenance():
             ["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True
         ).stdout.strip()
         git["dirty"] = bool(
-            subprocess.run(["git", "status", "--porcelain", "--", ".", ":!results"], cwd=root, capture_output=True, text=True).stdout.strip()
+            subprocess.run(
+                ["git", "status", "--porcelain", "--", ".", ":!results"], cwd=root, capture_output=True, text=True
+            ).stdout.strip()
         )
     except (OSError, subprocess.CalledProcessError):
         pass
@@ -118,7 +131,9 @@ def run_study(spec_path, out=None, resume=False, log=print, plugins=(), executor
             failed += record["status"] != "ok"
             bar.update()
             bar.set_postfix(failed=failed, skipped=len(scenarios) - len(todo))
-            log(f"{record['status']:>14}  {sc.label or record['run_id']}  {record['wall_time']:.2f} s  {record['message']}")
+            log(
+                f"{record['status']:>14}  {sc.label or record['run_id']}  {record['wall_time']:.2f} s  {record['message']}"
+            )
     finally:
         bar.close()
         executor.close()

@@ -21,8 +21,19 @@ from .backends import BACKEND_MODULES, available_backends, make_backend, unavail
 from .base import CHECK_EPS, EPS, QPBackend, QPProblem, QPSolution
 
 __all__ = [
-    "ACTIVE_TOL", "BACKEND_MODULES", "BoxQP", "CHECK_EPS", "EPS", "QPBackend", "QPError", "QPProblem",
-    "QPSolution", "available_backends", "make_backend", "servo_qp", "unavailable_backends",
+    "ACTIVE_TOL",
+    "BACKEND_MODULES",
+    "BoxQP",
+    "CHECK_EPS",
+    "EPS",
+    "QPBackend",
+    "QPError",
+    "QPProblem",
+    "QPSolution",
+    "available_backends",
+    "make_backend",
+    "servo_qp",
+    "unavailable_backends",
 ]
 
 #: Distance (N m) within which a QP solution counts as at its bound.

@@ -230,8 +230,9 @@ class QPBackend:
         sol = QPSolution(x, ok, message, problem)
         reason = sol.failure(self.eps)
         if reason is not None:
-            raise QPError(f"QP backend {self.name}: {reason}", reason=reason, backend=self.name,
-                          problem=problem, solution=sol)
+            raise QPError(
+                f"QP backend {self.name}: {reason}", reason=reason, backend=self.name, problem=problem, solution=sol
+            )
         return sol
 
     def solve(self, problem):  # pragma: no cover - abstract

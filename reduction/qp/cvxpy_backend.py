@@ -8,6 +8,7 @@ import numpy as np
 
 from .base import EPS, QPBackend
 
+
 class CvxpyBackend(QPBackend):
     """cvxpy: a parametrized problem built once per size and pattern of finite bounds, then re-solved.
 

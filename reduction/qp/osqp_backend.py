@@ -54,8 +54,16 @@ class OSQPBackend(QPBackend):
             pattern = sp.csc_matrix((np.ones(rows.size), (rows, cols)), shape=(k, k))
             self._prob = osqp.OSQP()
             self._prob.setup(
-                pattern, q, sp.eye(k, format="csc"), lb, ub, eps_abs=EPS, eps_rel=EPS,
-                polishing=True, verbose=False, max_iter=100_000,
+                pattern,
+                q,
+                sp.eye(k, format="csc"),
+                lb,
+                ub,
+                eps_abs=EPS,
+                eps_rel=EPS,
+                polishing=True,
+                verbose=False,
+                max_iter=100_000,
             )
             self._k = k
         self._prob.update(Px=P[self._rows, self._cols], q=q, l=lb, u=ub)

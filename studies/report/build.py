@@ -45,8 +45,18 @@ def assemble(root):
     best = best_cells(table, [SCORE] + [c.header for c in cols])
     figs, notes, how, tradeoff = build_figures(res, Path(root) / FIGURES)
     return Report(
-        res, table, cols, best, failed_runs(res), missing_notes(res), figs, how, notes, tradeoff,
-        whole_run_table(res), repetition_table(res),
+        res,
+        table,
+        cols,
+        best,
+        failed_runs(res),
+        missing_notes(res),
+        figs,
+        how,
+        notes,
+        tradeoff,
+        whole_run_table(res),
+        repetition_table(res),
     )
 
 

@@ -95,7 +95,7 @@ def metric_axis_figure(res, axis, path):
     drawn = []
     for ax, c in zip(axs.flat, metrics):
         _metric_panel(ax, res, axis, c, drawn)
-    for ax in list(axs.flat)[len(metrics):]:
+    for ax in list(axs.flat)[len(metrics) :]:
         ax.set_visible(False)
     others = [a.name for a in res.axes if a is not axis]
     sub = f" (mean over {', '.join(others)})" if others else ""

@@ -24,39 +24,41 @@ from .spec_toml import spec_toml
 from .tables import metric_columns, sorted_runs
 from .values import clean, fmt, text
 
-CSS = "\n".join([
-    "",
-    (
-        'body{font-family:system-ui,-apple-system,"Segoe UI",Roboto,Helvetica,Arial,sans-serif;'
-        "max-width:1180px;margin:1.5em auto;padding:0 1em;color:#222;line-height:1.45}"
-    ),
-    (
-        "h1{font-size:1.6em;border-bottom:2px solid #ccc;padding-bottom:.2em}"
-        "h2{margin-top:1.8em;border-bottom:1px solid #ddd}"
-    ),
-    (
-        "table{border-collapse:collapse;margin:.6em 0;font-size:.86em}"
-        "th,td{border:1px solid #ccc;padding:.25em .5em;text-align:right;vertical-align:top}"
-    ),
-    (
-        "th{background:#f3f3f3}td:first-child,th:first-child{text-align:left;white-space:nowrap}"
-        "table.text td,table.text th{text-align:left}"
-    ),
-    (
-        "td.best,td .best{font-weight:bold;background:#dff0d8}"
-        ".swatch{display:inline-block;width:.9em;height:.9em;border-radius:2px;margin-right:.35em;vertical-align:-.1em}"
-    ),
-    (
-        "figure{margin:1em 0}figure img{max-width:100%;height:auto;border:1px solid #eee}"
-        "figcaption{font-size:.88em;color:#444}"
-    ),
-    (
-        "pre{background:#f7f7f7;padding:.6em;overflow:auto;font-size:.8em}"
-        ".note{background:#fff8e1;border-left:4px solid #f0ad4e;padding:.3em .7em}"
-    ),
-    "nav a{margin-right:1em}details{margin:.6em 0}",
-    "",
-])
+CSS = "\n".join(
+    [
+        "",
+        (
+            'body{font-family:system-ui,-apple-system,"Segoe UI",Roboto,Helvetica,Arial,sans-serif;'
+            "max-width:1180px;margin:1.5em auto;padding:0 1em;color:#222;line-height:1.45}"
+        ),
+        (
+            "h1{font-size:1.6em;border-bottom:2px solid #ccc;padding-bottom:.2em}"
+            "h2{margin-top:1.8em;border-bottom:1px solid #ddd}"
+        ),
+        (
+            "table{border-collapse:collapse;margin:.6em 0;font-size:.86em}"
+            "th,td{border:1px solid #ccc;padding:.25em .5em;text-align:right;vertical-align:top}"
+        ),
+        (
+            "th{background:#f3f3f3}td:first-child,th:first-child{text-align:left;white-space:nowrap}"
+            "table.text td,table.text th{text-align:left}"
+        ),
+        (
+            "td.best,td .best{font-weight:bold;background:#dff0d8}"
+            ".swatch{display:inline-block;width:.9em;height:.9em;border-radius:2px;margin-right:.35em;vertical-align:-.1em}"
+        ),
+        (
+            "figure{margin:1em 0}figure img{max-width:100%;height:auto;border:1px solid #eee}"
+            "figcaption{font-size:.88em;color:#444}"
+        ),
+        (
+            "pre{background:#f7f7f7;padding:.6em;overflow:auto;font-size:.8em}"
+            ".note{background:#fff8e1;border-left:4px solid #f0ad4e;padding:.3em .7em}"
+        ),
+        "nav a{margin-right:1em}details{margin:.6em 0}",
+        "",
+    ]
+)
 
 NAV = (
     '<nav><a href="#study">Study</a><a href="#comparison">Comparison</a><a href="#metrics">Metrics</a>'

@@ -225,8 +225,8 @@ def saturation_intervals(t, mask):
 
 def _indexed(wide, prefix):
     """Columns ``prefix1, prefix2, ...`` of a wide frame in index order."""
-    cols = [c for c in wide.columns if c.startswith(prefix) and c[len(prefix):].isdigit()]
-    return sorted(cols, key=lambda c: int(c[len(prefix):]))
+    cols = [c for c in wide.columns if c.startswith(prefix) and c[len(prefix) :].isdigit()]
+    return sorted(cols, key=lambda c: int(c[len(prefix) :]))
 
 
 def time_histories(runs, timeseries, path, title=None, colours=None, titles=None, dpi=100, save=None):

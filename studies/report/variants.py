@@ -103,10 +103,7 @@ def recorded_defaults(manifest):
     docstring for how its variants are named).
     """
     recorded = (manifest or {}).get(STRATEGY_DEFAULTS) or {}
-    return {
-        name: None if d is None else {k: _from_manifest(x) for k, x in d.items()}
-        for name, d in recorded.items()
-    }
+    return {name: None if d is None else {k: _from_manifest(x) for k, x in d.items()} for name, d in recorded.items()}
 
 
 def param_columns(runs):
@@ -115,13 +112,13 @@ def param_columns(runs):
 
 
 def _params(row, pcols):
-    return {c[len(PARAM_PREFIX):]: row[c] for c in pcols}
+    return {c[len(PARAM_PREFIX) :]: row[c] for c in pcols}
 
 
 def _varying(runs, strategy, pcols):
     """Parameters whose stored value is not the same in every run of ``strategy``."""
     mine = runs[runs["strategy"] == strategy]
-    return [c[len(PARAM_PREFIX):] for c in pcols if mine[c].map(_key).nunique(dropna=False) > 1]
+    return [c[len(PARAM_PREFIX) :] for c in pcols if mine[c].map(_key).nunique(dropna=False) > 1]
 
 
 def _key(v):
@@ -178,7 +175,7 @@ def parameters_text(row, pcols, manifest):
 
     Parameters the manifest does not record defaults for show as stored.
     """
-    stored = {c[len(PARAM_PREFIX):]: clean(row[c]) for c in pcols}
+    stored = {c[len(PARAM_PREFIX) :]: clean(row[c]) for c in pcols}
     stored = {k: x for k, x in stored.items() if x is not None}
     defaults = recorded_defaults(manifest).get(row["strategy"]) or {}
     params = {**defaults, **stored}

@@ -112,7 +112,9 @@ def repetition_table(res, metric="norm_max_late", scale=1e3):
     seed = "measurement.seed"
     if seed not in runs or metric not in runs or runs[seed].nunique() < 2:
         return None
-    params = [c for c in runs.columns if c.startswith(("limits", "trajectory.", "gains.", "h", "measurement.", "plant."))]
+    params = [
+        c for c in runs.columns if c.startswith(("limits", "trajectory.", "gains.", "h", "measurement.", "plant."))
+    ]
     keys = ["variant", "label"] + [c for c in params if c != seed and c in runs]
     frame = runs.assign(_v=runs[metric].astype(float) * scale)
     frame[keys] = frame[keys].astype(str)
@@ -121,8 +123,17 @@ def repetition_table(res, metric="norm_max_late", scale=1e3):
         if len(g) < 2:
             continue
         v = g["_v"]
-        rows.append({"variant": key[0], "case": key[1], "n": len(g), "mean": v.mean(), "std": v.std(ddof=1),
-                     "min": v.min(), "max": v.max()})
+        rows.append(
+            {
+                "variant": key[0],
+                "case": key[1],
+                "n": len(g),
+                "mean": v.mean(),
+                "std": v.std(ddof=1),
+                "min": v.min(),
+                "max": v.max(),
+            }
+        )
     return pd.DataFrame(rows) if rows else None
 
 

@@ -107,7 +107,9 @@ def test_ctc_residual_jacobian(ctc, rng):
         lam = lam * 10.0  # make h d(Phi_q^T lam)/dq visible next to M/h
 
         def R(x):
-            return ctc.residual_jacobian(q0, y0, t, x[:N], x[N : N + M_CONSTRAINTS], x[N + M_CONSTRAINTS :], jacobian=False)[0]
+            return ctc.residual_jacobian(
+                q0, y0, t, x[:N], x[N : N + M_CONSTRAINTS], x[N + M_CONSTRAINTS :], jacobian=False
+            )[0]
 
         x = np.concatenate([y, lam, u])
         R_at, J = ctc.residual_jacobian(q0, y0, t, y, lam, u)
@@ -163,7 +165,9 @@ def test_path_derivatives(path):
         r_plus, r_d_plus, _ = path.evaluate(t + eps)
         r_minus, r_d_minus, _ = path.evaluate(t - eps)
         np.testing.assert_allclose(r_d, (r_plus - r_minus) / (2 * eps), rtol=0, atol=1e-8, err_msg=f"r_d' at t={t}")
-        np.testing.assert_allclose(r_dd, (r_d_plus - r_d_minus) / (2 * eps), rtol=0, atol=1e-8, err_msg=f"r_d'' at t={t}")
+        np.testing.assert_allclose(
+            r_dd, (r_d_plus - r_d_minus) / (2 * eps), rtol=0, atol=1e-8, err_msg=f"r_d'' at t={t}"
+        )
 
 
 def test_point_tracking_terms(rng):

@@ -36,7 +36,9 @@ def test_backward_difference_velocity():
 
 def test_backward_difference_is_the_default():
     states = trajectory()
-    for (_, y_default), (_, y_explicit) in zip(read_all(Measurement(), states), read_all(Measurement("backward_difference"), states)):
+    for (_, y_default), (_, y_explicit) in zip(
+        read_all(Measurement(), states), read_all(Measurement("backward_difference"), states)
+    ):
         np.testing.assert_array_equal(y_default, y_explicit)
 
 
@@ -82,7 +84,14 @@ def test_closed_loop_reads_the_plant_through_the_measurement(seed, kind):
     """In ``simulate`` the controller sees ``(q_{i-1} - q_{i-2}) / h`` (or the exact velocity)."""
     measurement = RecordingMeasurement(kind)
     result = reduction.simulate(
-        seed.model, seed.servo, seed.q0, seed.y0, h=seed.h, duration=0.05, P=seed.P, D=seed.D,
+        seed.model,
+        seed.servo,
+        seed.q0,
+        seed.y0,
+        h=seed.h,
+        duration=0.05,
+        P=seed.P,
+        D=seed.D,
         measurement=measurement,
     )
     assert result.status == "ok", result.message

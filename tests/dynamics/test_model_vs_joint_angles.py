@@ -115,7 +115,10 @@ def test_accelerations_match_joint_angle_lagrangian(params, g):
         qdd, _ = model.accelerations(q, y, torque)
         scale = np.max(np.abs(qdd_expected)) + 1e-12
         np.testing.assert_allclose(
-            qdd, qdd_expected, rtol=0, atol=RTOL * scale,
+            qdd,
+            qdd_expected,
+            rtol=0,
+            atol=RTOL * scale,
             err_msg=f"theta={theta}, theta_d={theta_d}, u={torque}, params={params}, g={g}",
         )
 

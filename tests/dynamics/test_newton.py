@@ -15,9 +15,7 @@ C_QUADRATIC = 1e-3
 @pytest.fixture(scope="module")
 def mid_run_step(seed):
     """A measured state at t = 0.5 s of a short seed run, the step that follows and its solution."""
-    result = reduction.simulate(
-        seed.model, seed.servo, seed.q0, seed.y0, h=seed.h, duration=0.6, P=seed.P, D=seed.D
-    )
+    result = reduction.simulate(seed.model, seed.servo, seed.q0, seed.y0, h=seed.h, duration=0.6, P=seed.P, D=seed.D)
     assert result.status == "ok", result.message
     k = 250
     q0 = result.q[k]
@@ -40,9 +38,9 @@ def test_quadratic_convergence_from_a_perturbed_guess(mid_run_step, scale):
     ctc, q0, y0, t, solution = mid_run_step
     rng = np.random.default_rng(int(10 * scale))
     guess = (
-        solution.y + scale * rng.normal(0.0, 1.0, 6),   # m/s, ~10^3 times the step's change
+        solution.y + scale * rng.normal(0.0, 1.0, 6),  # m/s, ~10^3 times the step's change
         solution.lam * (1.0 + scale),
-        solution.u + scale * rng.normal(0.0, 0.1, 2),   # N m
+        solution.u + scale * rng.normal(0.0, 0.1, 2),  # N m
     )
     step = ctc.solve(q0, y0, t, guess)
     assert step.converged, step.message
@@ -131,7 +129,13 @@ def test_bad_step_returns_not_converged_without_raising(seed, label):
 def test_closed_loop_records_a_failed_step(seed):
     """A run whose first step is singular ends early with status newton_failed, not an exception."""
     result = reduction.simulate(
-        seed.model, seed.servo, full_stretch(-np.pi / 2), h=seed.h, duration=0.1, P=seed.P, D=seed.D,
+        seed.model,
+        seed.servo,
+        full_stretch(-np.pi / 2),
+        h=seed.h,
+        duration=0.1,
+        P=seed.P,
+        D=seed.D,
         check_path=False,
     )
     assert result.status == "newton_failed"
@@ -142,8 +146,8 @@ def test_closed_loop_records_a_failed_step(seed):
 @pytest.mark.parametrize(
     "held, S",
     [
-        (None, np.eye(2)),                           # the documented identity, given explicitly
-        (np.zeros(2, dtype=bool), np.eye(2)),        # "nothing held", as a strategy returns it
+        (None, np.eye(2)),  # the documented identity, given explicitly
+        (np.zeros(2, dtype=bool), np.eye(2)),  # "nothing held", as a strategy returns it
         (np.zeros(2, dtype=bool), np.array([[0.0, 2.0], [1.0, 0.0]])),  # any invertible S, l_c = l
     ],
     ids=["S=I", "held=none,S=I", "held=none,S=permuted"],

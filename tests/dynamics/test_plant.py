@@ -43,9 +43,7 @@ def integrate(plant, q, y, u, dt, duration):
 def test_plant_global_error_is_fourth_order(free_motion):
     model, q0, y0, q_ref = free_motion
     plant = dynamics.Plant(model)
-    errors = np.array(
-        [np.max(np.abs(integrate(plant, q0, y0, TORQUE, dt, DURATION)[0] - q_ref)) for dt in STEPS]
-    )
+    errors = np.array([np.max(np.abs(integrate(plant, q0, y0, TORQUE, dt, DURATION)[0] - q_ref)) for dt in STEPS])
     orders = np.log2(errors[:-1] / errors[1:])
     assert np.all((orders > 3.5) & (orders < 4.5)), f"errors {errors}, observed orders {orders}"
     assert errors[0] < 1e-5  # and the constant is sane: under 10 um at dt = 20 ms
@@ -65,7 +63,9 @@ def test_constraint_drift_stays_at_round_off_over_the_seed_run(seed_run_a, seed)
     phi = np.array([model.constraints(q) for q in seed_run_a.q])
     velocity = np.array([model.constraint_jacobian(q) @ y for q, y in zip(seed_run_a.q, seed_run_a.y)])
     assert seed_run_a.t.size == 5001
-    assert np.max(np.abs(phi)) < 1e-12, f"max |phi| = {np.max(np.abs(phi)):.3g} at sample {np.argmax(np.max(np.abs(phi), axis=1))}"
+    assert np.max(np.abs(phi)) < 1e-12, (
+        f"max |phi| = {np.max(np.abs(phi)):.3g} at sample {np.argmax(np.max(np.abs(phi), axis=1))}"
+    )
     assert np.max(np.abs(velocity)) < 1e-12, f"max |Phi_q y| = {np.max(np.abs(velocity)):.3g}"
 
 

@@ -97,7 +97,12 @@ def test_passive_elbow_is_the_two_link_arm_without_T2(rng):
     for _ in range(10):
         q, y = random_state(rng, "two_link", arm)
         T1 = rng.normal(0, 0.2)
-        np.testing.assert_allclose(pe.accelerations(q, y, np.array([T1]))[0], arm.accelerations(q, y, np.array([T1, 0.0]))[0], rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(
+            pe.accelerations(q, y, np.array([T1]))[0],
+            arm.accelerations(q, y, np.array([T1, 0.0]))[0],
+            rtol=1e-12,
+            atol=1e-12,
+        )
 
 
 def fd(f, x, e=1e-6):
@@ -110,9 +115,13 @@ def test_jacobians_against_finite_differences(rng, name):
     q, y = random_state(rng, name, model)
     lam, u = rng.normal(0, 1, model.m), rng.normal(0, 0.1, model.l)
     np.testing.assert_allclose(model.constraint_jacobian(q), fd(model.constraints, q), atol=1e-8)
-    np.testing.assert_allclose(model.constraint_hessian_product(q, lam), fd(lambda x: model.constraint_jacobian(x).T @ lam, q), atol=1e-7)
+    np.testing.assert_allclose(
+        model.constraint_hessian_product(q, lam), fd(lambda x: model.constraint_jacobian(x).T @ lam, q), atol=1e-7
+    )
     np.testing.assert_allclose(model.input_matrix_jacobian(q, u), fd(lambda x: model.input_matrix(x) @ u, q), atol=1e-7)
-    np.testing.assert_allclose(model.accelerations(q, y, u)[0], ConstrainedModel.accelerations(model, q, y, u)[0], rtol=1e-11, atol=1e-11)
+    np.testing.assert_allclose(
+        model.accelerations(q, y, u)[0], ConstrainedModel.accelerations(model, q, y, u)[0], rtol=1e-11, atol=1e-11
+    )
     servo = SYSTEMS[name].servo(model, make_path("arctan"))
     ctc = CTCStep(model, servo, 25.0, 10.0, 0.002)
     x = np.concatenate([y, lam, u])
@@ -176,7 +185,11 @@ def test_passive_elbow_shows_internal_dynamics():
     [
         ("five_bar", dict(kind="arctan", width=0.2, y=0.65), "base joint"),
         ("three_link", dict(kind="arctan", width=0.4, y=-0.9), "(wrist)"),
-        ("passive_elbow", dict(kind="quintic", start=(0.0, -0.4), end=(0.5, -0.4), t_start=1.0, t_end=3.0), "bar 1 reaches"),
+        (
+            "passive_elbow",
+            dict(kind="quintic", start=(0.0, -0.4), end=(0.5, -0.4), t_start=1.0, t_end=3.0),
+            "bar 1 reaches",
+        ),
     ],
 )
 def test_unreachable_path_is_refused_with_time_and_point(name, path, where):

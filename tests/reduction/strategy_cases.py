@@ -9,6 +9,7 @@ from reduction.registry import get_strategy
 from bundled import simulate_kwargs
 from readme_examples import README_STRATEGY, readme_strategy_class
 
+
 def strategy_class(name):
     """A built-in strategy's class, or the README plugin's (not registered)."""
     return readme_strategy_class() if name == README_STRATEGY else get_strategy(name)
@@ -44,9 +45,21 @@ def make_task(state, limit):
     lim = np.broadcast_to(np.asarray(limit, float), (l,))
     h = kw["h"]
     task = ServoTask(
-        B=B, u_star=full.u, u_trial=full.u, lower=-lim, upper=lim, weights=np.ones(l),
-        priority=(0, 1), u_prev=full.u * 0.9, held=np.zeros(l, bool), held_values=full.u, t=t,
-        alpha_des=kw["servo"].jacobian(full.q, t) @ (full.y - y0) / h, h=h, P=kw["P"], D=kw["D"],
+        B=B,
+        u_star=full.u,
+        u_trial=full.u,
+        lower=-lim,
+        upper=lim,
+        weights=np.ones(l),
+        priority=(0, 1),
+        u_prev=full.u * 0.9,
+        held=np.zeros(l, bool),
+        held_values=full.u,
+        t=t,
+        alpha_des=kw["servo"].jacobian(full.q, t) @ (full.y - y0) / h,
+        h=h,
+        P=kw["P"],
+        D=kw["D"],
     )
     return ctc, (q0, y0, t), full, task
 
@@ -58,8 +71,16 @@ def hand_task(B, u_star, bound, **over):
     lim = np.broadcast_to(np.asarray(bound, float), (l,)).copy()
     u_star = np.asarray(u_star, float)
     fields = dict(
-        B=B, u_star=u_star, u_trial=u_star, lower=-lim, upper=lim, weights=np.ones(l),
-        priority=tuple(range(l)), u_prev=np.zeros(l), held=np.zeros(l, bool), held_values=u_star.copy(),
+        B=B,
+        u_star=u_star,
+        u_trial=u_star,
+        lower=-lim,
+        upper=lim,
+        weights=np.ones(l),
+        priority=tuple(range(l)),
+        u_prev=np.zeros(l),
+        held=np.zeros(l, bool),
+        held_values=u_star.copy(),
     )
     fields.update(over)
     return ServoTask(**fields)

@@ -20,9 +20,16 @@ def task(B, u_star, limit=1.0, priority=None):
     B, u_star = np.asarray(B, float), np.asarray(u_star, float)
     l = u_star.size
     return ServoTask(
-        B=B, u_star=u_star, u_trial=u_star, lower=-np.full(l, limit), upper=np.full(l, limit),
-        weights=np.ones(l), priority=tuple(range(l)) if priority is None else tuple(priority),
-        u_prev=np.zeros(l), held=np.zeros(l, bool), held_values=np.zeros(l),
+        B=B,
+        u_star=u_star,
+        u_trial=u_star,
+        lower=-np.full(l, limit),
+        upper=np.full(l, limit),
+        weights=np.ones(l),
+        priority=tuple(range(l)) if priority is None else tuple(priority),
+        u_prev=np.zeros(l),
+        held=np.zeros(l, bool),
+        held_values=np.zeros(l),
     )
 
 

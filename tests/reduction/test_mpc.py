@@ -43,8 +43,19 @@ def seed_run(limit=np.inf, speed=3.0, strategy=None, duration=10.0, **params):
     model, servo = seed_arm(speed)
     if isinstance(strategy, str):
         strategy = None if strategy == "none" else make_strategy(strategy, **params)
-    return simulate(model, servo, Q0, h=H, duration=duration, P=P_GAIN, D=D_GAIN, limits=limit,
-                    strategy=strategy, priority=[0, 1], measurement="backward_difference")
+    return simulate(
+        model,
+        servo,
+        Q0,
+        h=H,
+        duration=duration,
+        P=P_GAIN,
+        D=D_GAIN,
+        limits=limit,
+        strategy=strategy,
+        priority=[0, 1],
+        measurement="backward_difference",
+    )
 
 
 def tail(res, t_tail=2.0):
@@ -207,8 +218,9 @@ def active_step():
     """The task of the seed arm at t = 4.5 s, limit 0.04 N m (the gate open), with the mpc strategy."""
     model, servo = seed_arm()
     limit = 0.04
-    before = simulate(model, servo, Q0, h=H, duration=4.5, P=P_GAIN, D=D_GAIN, limits=limit,
-                      strategy=make_strategy("qp"))
+    before = simulate(
+        model, servo, Q0, h=H, duration=4.5, P=P_GAIN, D=D_GAIN, limits=limit, strategy=make_strategy("qp")
+    )
     k = before.t.size - 1
     q0, y0, t = before.q[k], (before.q[k] - before.q[k - 1]) / H, before.t[k] + H
     preview = nominal_preview(model, servo, Q0, h=H, P=P_GAIN, D=D_GAIN, n_steps=5000)
@@ -220,7 +232,9 @@ def active_step():
         reduce = strategy.reduce
         strategy.reduce = lambda task: (tasks.append(task), reduce(task))[1]
         lower, upper = dynamics.actuator_bounds(limit, 2)
-        ctrl = Controller(dynamics.CTCStep(model, servo, P_GAIN, D_GAIN, H), lower, upper, strategy, None, (0, 1), preview)
+        ctrl = Controller(
+            dynamics.CTCStep(model, servo, P_GAIN, D_GAIN, H), lower, upper, strategy, None, (0, 1), preview
+        )
         out = ctrl(q0, y0, t)
         return strategy, tasks[-1], out
 
@@ -276,9 +290,18 @@ def test_task_without_preview(active_step):
     """A task built by hand (no preview, no error state): the gate and the QP still answer."""
     *_, make = active_step
     _, task, _ = make()
-    bare = ServoTask(B=task.B, u_star=task.u_star, u_trial=task.u_star, lower=task.lower * 0.5,
-                     upper=task.upper * 0.5, weights=np.ones(2), priority=(0, 1), u_prev=task.u_star,
-                     held=np.zeros(2, bool), held_values=task.u_star)
+    bare = ServoTask(
+        B=task.B,
+        u_star=task.u_star,
+        u_trial=task.u_star,
+        lower=task.lower * 0.5,
+        upper=task.upper * 0.5,
+        weights=np.ones(2),
+        priority=(0, 1),
+        u_prev=task.u_star,
+        held=np.zeros(2, bool),
+        held_values=task.u_star,
+    )
     red = MPC()(bare)
     assert red.held.all() and np.all(np.abs(red.values) <= 0.02 + 1e-12)
     wide = ServoTask(**{**bare.__dict__, "lower": -np.ones(2), "upper": np.ones(2)})

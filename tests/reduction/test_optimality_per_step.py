@@ -56,7 +56,11 @@ def test_optimal_strategies_are_strictly_better_than_seed_somewhere(costs):
 
 @pytest.fixture(scope="module", params=[0.02, 0.03], ids=["0.02Nm", "0.03Nm"])
 def priority_row_costs(request):
-    strategies = {"seed": make_strategy("seed"), "lex": make_strategy("lex"), "lex-osqp": make_strategy("lex", backend="osqp")}
+    strategies = {
+        "seed": make_strategy("seed"),
+        "lex": make_strategy("lex"),
+        "lex-osqp": make_strategy("lex", backend="osqp"),
+    }
     run = seed_run("C", duration=6.2, limits=request.param)
     return servo_costs_on_reference(strategies, make_strategy("seed"), rows=[0], **run)
 

@@ -10,7 +10,13 @@ from hypothesis import strategies as st
 from reduction import ServoTask
 from reduction.qp import backends as qp_backends
 from reduction.qp import (
-    BoxQP, QPProblem, QPSolution, available_backends, make_backend, servo_qp, unavailable_backends,
+    BoxQP,
+    QPProblem,
+    QPSolution,
+    available_backends,
+    make_backend,
+    servo_qp,
+    unavailable_backends,
 )
 from reduction.errors import ParameterError, QPError, StrategyError
 from reduction.wls import WeightedLeastSquares
@@ -27,9 +33,17 @@ def random_task(seed, l):
     lower = -upper * rng.uniform(0.5, 1.5, l)
     u_star = rng.uniform(-3, 3, l) * upper
     return ServoTask(
-        B=B, u_star=u_star, u_trial=u_star, lower=lower, upper=upper,
-        weights=rng.uniform(0.1, 10.0, l), priority=tuple(range(l)), u_prev=rng.uniform(lower, upper),
-        held=np.zeros(l, bool), held_values=u_star, t=0.0,
+        B=B,
+        u_star=u_star,
+        u_trial=u_star,
+        lower=lower,
+        upper=upper,
+        weights=rng.uniform(0.1, 10.0, l),
+        priority=tuple(range(l)),
+        u_prev=rng.uniform(lower, upper),
+        held=np.zeros(l, bool),
+        held_values=u_star,
+        t=0.0,
     )
 
 
@@ -186,8 +200,13 @@ def test_backends_agree_on_random_box_qps(seed, k, p_scale, x_scale):
 def test_interior_point_backends_seldom_decline():
     """Over 384 seeded problems of every scale, each backend declines at most 5 %, daqp and osqp none."""
     declined = dict.fromkeys(BACKENDS, 0)
-    cases = [(seed, k, p, x) for seed in range(4) for k in range(1, 9) for p in (1.0, 1e2, 1e4, 1e6)
-             for x in (1e-2, 1.0, 10.0)]
+    cases = [
+        (seed, k, p, x)
+        for seed in range(4)
+        for k in range(1, 9)
+        for p in (1.0, 1e2, 1e4, 1e6)
+        for x in (1e-2, 1.0, 10.0)
+    ]
     for seed, k, p, x in cases:
         for name, sol in solve_or_decline(*random_box_qp(seed, k, p, x), k).items():
             declined[name] += isinstance(sol, QPError)
@@ -207,7 +226,9 @@ def test_backend_whose_library_does_not_import_is_unavailable_with_the_reason(mo
     monkeypatch.setattr(qp_backends, "_reasons", {})
     assert "nolib" not in available_backends()
     assert "ModuleNotFoundError" in unavailable_backends()["nolib"]
-    with pytest.raises(ParameterError, match=r"expected one of \['clarabel', 'cvxpy', 'daqp', 'osqp'\].*nolib unavailable"):
+    with pytest.raises(
+        ParameterError, match=r"expected one of \['clarabel', 'cvxpy', 'daqp', 'osqp'\].*nolib unavailable"
+    ):
         make_backend("nolib")
 
 
@@ -263,8 +284,11 @@ def test_box_qp_strategy_turns_a_wrong_solution_into_its_failure(monkeypatch):
     cls = type(make_backend("osqp"))
     monkeypatch.setattr(cls, "solve", lambda self, problem: (problem.ub + 1.0, 1))
     task = random_task(3, 2)
-    with pytest.raises(StrategyError, match=r"strategy 'qp' raised StrategyError: QP backend osqp failed: "
-                                            r"status solved, but x violates a bound"):
+    with pytest.raises(
+        StrategyError,
+        match=r"strategy 'qp' raised StrategyError: QP backend osqp failed: "
+        r"status solved, but x violates a bound",
+    ):
         BoxQP(backend="osqp")(task)
 
 

@@ -113,8 +113,9 @@ def random_redundant(rng):
 
 def lp_scale(J, xd, c, lb, ub):
     p = J.shape[1]
-    res = linprog(np.r_[np.zeros(p), -1.0], A_eq=np.hstack([J, -xd[:, None]]), b_eq=c,
-                  bounds=list(zip(lb, ub)) + [(0, 1)])
+    res = linprog(
+        np.r_[np.zeros(p), -1.0], A_eq=np.hstack([J, -xd[:, None]]), b_eq=c, bounds=list(zip(lb, ub)) + [(0, 1)]
+    )
     return -res.fun
 
 
@@ -216,7 +217,10 @@ def seed_arm_runs():
 
 
 def test_oblique_task_sns_and_row_dropping_differ(seed_arm_runs):
-    (sns, e_sns), (rd, e_rd) = seed_arm_runs["two_link_rotated", "sns", "best"], seed_arm_runs["two_link_rotated", "row-drop", "best"]
+    (sns, e_sns), (rd, e_rd) = (
+        seed_arm_runs["two_link_rotated", "sns", "best"],
+        seed_arm_runs["two_link_rotated", "row-drop", "best"],
+    )
     assert np.abs(e_sns - e_rd).max() > 5e-3  # m
     assert np.nanmax(np.abs(sns.u_cmd - rd.u_cmd)) > 5e-3  # N m
 

@@ -60,11 +60,11 @@ def test_validate_prints_run_matrix(capsys):
 
 
 BAD = [
-    ('gains = { P = -1.0, D = 10.0 }', "scenario.gains.P"),
+    ("gains = { P = -1.0, D = 10.0 }", "scenario.gains.P"),
     ('h = "fast"', "scenario.h"),
     ('measurement = { kind = "psychic" }', "scenario.measurement.kind"),
-    ('limits = -0.04', "scenario.limits"),
-    ('trajectory = { speed = 3.0 }', "scenario.trajectory"),
+    ("limits = -0.04", "scenario.limits"),
+    ("trajectory = { speed = 3.0 }", "scenario.trajectory"),
     ('colour = "red"', "scenario.colour"),
 ]
 

@@ -4,14 +4,14 @@ import pandas as pd
 
 from studies.cli import main
 
-PLUGIN = '''
+PLUGIN = """
 from reduction import ReductionStrategy
 
 class Broken(ReductionStrategy):
     name = "broken"
     def reduce(self, task):
         raise RuntimeError("plugin bug")
-'''
+"""
 
 
 SWEEP = """

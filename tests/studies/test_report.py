@@ -26,7 +26,7 @@ Q0 = "[0.0, 0.0, -0.33623458, -0.21667097, -0.18752428, -0.588]"
 
 # A strategy like `seed` that raises after 4.8 s whenever the limit is under 0.035 N m:
 # its runs at the tight limit fail midway (status strategy_failed, time series kept up to there).
-FRAGILE = '''
+FRAGILE = """
 from reduction import Reduction, ReductionStrategy
 
 
@@ -38,7 +38,7 @@ class Fragile(ReductionStrategy):
             raise RuntimeError("gave up at a tight limit")
         held, values = task.clamped()
         return Reduction.keep_rows(held, values, task.priority[: int((~held).sum())], task.l)
-'''
+"""
 
 SMALL = f"""
 name = "small"
@@ -84,7 +84,9 @@ VARIANTS_SPEC = (ROOT / "studies" / "strategies.toml").read_text()
 def variants_study(tmp_path_factory):
     """Every variant of the bundled strategies study at one grid point, for 0.3 s."""
     tmp = tmp_path_factory.mktemp("variants")
-    text = re.sub(r"\[axes\.product\].*?\n\n", "", VARIANTS_SPEC, flags=re.S).replace("duration = 10.0", "duration = 0.3")
+    text = re.sub(r"\[axes\.product\].*?\n\n", "", VARIANTS_SPEC, flags=re.S).replace(
+        "duration = 10.0", "duration = 0.3"
+    )
     (tmp / "strategies.toml").write_text(text)
     out = tmp / "out"
     assert main(["run", str(tmp / "strategies.toml"), "--out", str(out), "--quiet"]) == 0
@@ -105,7 +107,9 @@ def small(tmp_path_factory):
 def md_table(text, first_header, having=""):
     """The Markdown table whose first header cell is ``first_header`` (and whose header has ``having``)."""
     lines = text.splitlines()
-    start = next(i for i, x in enumerate(lines) if re.match(rf"^\|\s*{re.escape(first_header)}\s*\|", x) and having in x)
+    start = next(
+        i for i, x in enumerate(lines) if re.match(rf"^\|\s*{re.escape(first_header)}\s*\|", x) and having in x
+    )
     rows = []
     for line in lines[start:]:
         if not line.startswith("|"):
@@ -295,7 +299,9 @@ def chromium():
     """Path of a Chromium executable; skips the test (before building anything) where none is installed."""
     exe = next((shutil.which(n) for n in ("chromium", "chromium-browser", "google-chrome") if shutil.which(n)), None)
     if exe is None:
-        pytest.skip("no headless browser: install the Debian package 'chromium' (.ci/run does) to check that report.html renders")
+        pytest.skip(
+            "no headless browser: install the Debian package 'chromium' (.ci/run does) to check that report.html renders"
+        )
     return exe
 
 
@@ -331,9 +337,20 @@ def test_the_browser_check_detects_a_broken_image(chromium, seed_study, tmp_path
 
 
 def test_strategy_variant_names_only_non_default_parameters():
-    assert rp.strategy_variant("qp", {"backend": "osqp", "regularization": None}, {"backend": "osqp", "regularization": 1e-6}) == "qp"
-    assert rp.strategy_variant("qp", {"backend": "clarabel"}, {"backend": "osqp", "regularization": 1e-6}) == "qp[backend=clarabel]"
-    assert rp.strategy_variant("row-drop", {"mode": "best", "priority": "[1, 0]"}, {"mode": "best", "priority": []}) == "row-drop[priority=[1,0]]"
+    assert (
+        rp.strategy_variant(
+            "qp", {"backend": "osqp", "regularization": None}, {"backend": "osqp", "regularization": 1e-6}
+        )
+        == "qp"
+    )
+    assert (
+        rp.strategy_variant("qp", {"backend": "clarabel"}, {"backend": "osqp", "regularization": 1e-6})
+        == "qp[backend=clarabel]"
+    )
+    assert (
+        rp.strategy_variant("row-drop", {"mode": "best", "priority": "[1, 0]"}, {"mode": "best", "priority": []})
+        == "row-drop[priority=[1,0]]"
+    )
     assert rp.strategy_variant("mine", {"k": 2.0, "unset": float("nan")}, None) == "mine[k=2]"
 
 
@@ -350,7 +367,9 @@ def _strategies_copy(source, tmp_path, edit=None):
     return tmp_path
 
 
-def test_variants_are_named_from_the_stored_defaults_never_the_installed_strategies(variants_study, tmp_path, monkeypatch):
+def test_variants_are_named_from_the_stored_defaults_never_the_installed_strategies(
+    variants_study, tmp_path, monkeypatch
+):
     def forbidden(*a, **k):
         raise AssertionError("the report must not ask the installed strategies")
 
@@ -371,7 +390,9 @@ def test_variants_are_named_from_the_stored_defaults_never_the_installed_strateg
 
 
 def test_variants_of_a_manifest_without_defaults_name_what_varies_within_the_study(variants_study, tmp_path):
-    res = rp.load_results(_strategies_copy(variants_study, tmp_path, lambda m: {k: m[k] for k in m if k != "strategy_defaults"}))
+    res = rp.load_results(
+        _strategies_copy(variants_study, tmp_path, lambda m: {k: m[k] for k in m if k != "strategy_defaults"})
+    )
     assert res.variants == (
         "none", "seed", "row-drop[mode=best]", "row-drop[mode=priority]", "wls[form=active-set]",
         "wls[form=redistributed]", "qp[backend=clarabel]", "qp[backend=cvxpy]", "qp[backend=osqp]",
@@ -454,7 +475,9 @@ def test_a_report_built_without_the_time_series_keeps_the_committed_figure(seed_
     assert main(["report", str(tmp_path)]) == 0
     md = (tmp_path / "report.md").read_text()
     assert "figures/time_histories.png" in md and "not committed" in md
-    assert (tmp_path / "figures" / "time_histories.png").read_bytes() == (seed_study / "figures" / "time_histories.png").read_bytes()
+    assert (tmp_path / "figures" / "time_histories.png").read_bytes() == (
+        seed_study / "figures" / "time_histories.png"
+    ).read_bytes()
     assert rp.comparison_markdown(rp.load_results(tmp_path)) in md
 
 
@@ -464,4 +487,6 @@ def test_committed_reports_match_their_stored_results(study):
     folder = ROOT / "results" / study
     res = rp.load_results(folder)
     table = rp.comparison_markdown(res)
-    assert table in (folder / "report.md").read_text(), f"results/{study}/report.md is stale: run `servoreduce report results/{study}`"
+    assert table in (folder / "report.md").read_text(), (
+        f"results/{study}/report.md is stale: run `servoreduce report results/{study}`"
+    )

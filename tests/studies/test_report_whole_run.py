@@ -21,7 +21,8 @@ def bounded(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("bounded")
     spec = tmp / "bounded.toml"
     spec.write_text(
-        'name = "bounded"\n' + BASE.format(duration=5.6)
+        'name = "bounded"\n'
+        + BASE.format(duration=5.6)
         + '[axes.product]\nlimits = [0.03, 0.04]\n[[strategies]]\nname = "seed"\n[[strategies]]\nname = "qp"\n'
         "[bound]\nenabled = true\nmax_iter = 8\n"
     )
@@ -55,13 +56,17 @@ def test_whole_run_table_ranks_by_the_gap_to_the_bound(bounded):
 def test_repetitions_over_noise_seeds_show_mean_and_spread(tmp_path):
     spec = tmp_path / "rep.toml"
     spec.write_text(
-        'name = "rep"\nrepeat = 3\n' + BASE.format(duration=2.4)
+        'name = "rep"\nrepeat = 3\n'
+        + BASE.format(duration=2.4)
         + '[[cases]]\nlabel = "quiet"\n[[cases]]\nlabel = "noisy"\nmeasurement = { noise = 1e-5 }\n'
     )
     out = tmp_path / "out"
     assert main(["run", str(spec), "--out", str(out), "--quiet"]) == 0
     runs = pd.read_parquet(out / "runs.parquet")
-    assert sorted(runs.groupby("label").size().items()) == [("noisy", 3), ("quiet", 1)]  # the quiet run is deterministic
+    assert sorted(runs.groupby("label").size().items()) == [
+        ("noisy", 3),
+        ("quiet", 1),
+    ]  # the quiet run is deterministic
     res = rp.load_results(out)
     assert not any(a.name.startswith("measurement.seed") for a in res.axes)  # repetitions are not an axis
     table = rp.repetition_table(res)

@@ -44,19 +44,36 @@ def test_expansion_product_zip_and_strategy_grid():
     _, again = parse_spec(data)
     assert [run_id(r) for r in runs] == [run_id(r) for r in again]
     spelled = dict(data, strategies=[{"name": "qp", "params": {"backend": "osqp", "regularization": 1e-6}}])
-    _, one = parse_spec(dict(spelled, axes={"product": {"limits": [0.02]}, "zip": {"gains.P": [9.0], "gains.D": [6.0]}}))
-    assert run_id(one[0]) == run_id(next(r for r in runs if r.limits == 0.02 and r.gains.P == 9.0 and r.strategy == "qp" and r.strategy_params.get("backend") == "osqp"))
+    _, one = parse_spec(
+        dict(spelled, axes={"product": {"limits": [0.02]}, "zip": {"gains.P": [9.0], "gains.D": [6.0]}})
+    )
+    assert run_id(one[0]) == run_id(
+        next(
+            r
+            for r in runs
+            if r.limits == 0.02
+            and r.gains.P == 9.0
+            and r.strategy == "qp"
+            and r.strategy_params.get("backend") == "osqp"
+        )
+    )
 
 
 def test_zip_of_unequal_lengths_is_refused():
-    data = {"name": "x", "scenario": {"initial_state": {"q": [0.0] * 6}}, "axes": {"zip": {"h": [0.001], "gains.P": [1.0, 2.0]}}}
+    data = {
+        "name": "x",
+        "scenario": {"initial_state": {"q": [0.0] * 6}},
+        "axes": {"zip": {"h": [0.001], "gains.P": [1.0, 2.0]}},
+    }
     with pytest.raises(SpecError, match="axes.zip"):
         parse_spec(data)
 
 
 def test_bad_strategy_parameter_is_refused_at_validation(tmp_path, capsys):
     spec = sweep_spec(tmp_path, extra="")
-    spec.write_text(spec.read_text().replace('form = ["active-set", "redistributed"]', 'form = ["active-set", "magic"]'))
+    spec.write_text(
+        spec.read_text().replace('form = ["active-set", "redistributed"]', 'form = ["active-set", "magic"]')
+    )
     assert main(["validate", str(spec)]) == 2
     assert "strategy_params.form" in capsys.readouterr().err
 
@@ -90,8 +107,14 @@ def test_dask_local_cluster_gives_the_serial_results(tmp_path, serial_runs):
 def test_executors_import_without_dask():
     """One module holds every executor; Dask is imported only when a Dask executor is made."""
     code = "import sys, studies.executors as e, studies.cli; print(e.DaskExecutor.name, 'dask' in sys.modules)"
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
-                         cwd=Path(__file__).resolve().parents[2], env={**os.environ, "PYTHONPATH": "."})
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        check=True,
+        cwd=Path(__file__).resolve().parents[2],
+        env={**os.environ, "PYTHONPATH": "."},
+    )
     assert out.stdout.split() == ["dask", "False"]
 
 
@@ -100,7 +123,17 @@ def test_dask_existing_scheduler_on_loopback(tmp_path, serial_runs):
 
     with LocalCluster(n_workers=2, threads_per_worker=1, host="127.0.0.1", dashboard_address=None) as cluster:
         out = tmp_path / "out"
-        args = ["run", str(sweep_spec(tmp_path)), "--out", str(out), "--executor", "dask", "--scheduler", cluster.scheduler_address, "--quiet"]
+        args = [
+            "run",
+            str(sweep_spec(tmp_path)),
+            "--out",
+            str(out),
+            "--executor",
+            "dask",
+            "--scheduler",
+            cluster.scheduler_address,
+            "--quiet",
+        ]
         assert main(args) == 0
     runs = pd.read_parquet(out / "runs.parquet").set_index("run_id").sort_index()
     pd.testing.assert_frame_equal(runs[METRICS], serial_runs[METRICS])
@@ -131,9 +164,7 @@ def test_interrupted_sweep_keeps_finished_runs_and_resume_completes(tmp_path, se
         assert len(pd.read_parquet(p.with_name(p.name.replace(".run.", ".ts.")))) > 0
     kept_ids = {p.name.split(".")[0] for p in kept}
     # resume: only the missing runs are computed, the result equals an uninterrupted sweep
-    log = subprocess.run(
-        [*cmd[:-1], "--resume", "--verbose"], capture_output=True, text=True, check=True
-    ).stdout
+    log = subprocess.run([*cmd[:-1], "--resume", "--verbose"], capture_output=True, text=True, check=True).stdout
     assert log.count("skip") == len(kept_ids)
     runs = pd.read_parquet(out / "runs.parquet").set_index("run_id").sort_index()
     pd.testing.assert_frame_equal(runs[METRICS], serial_runs[METRICS])
@@ -153,6 +184,10 @@ def test_rerun_of_a_changed_spec_drops_the_runs_it_no_longer_has(tmp_path):
 
 def test_bad_row_drop_priority_is_refused_at_validation(tmp_path, capsys):
     spec = sweep_spec(tmp_path)
-    spec.write_text(spec.read_text().replace('name = "seed"\n', 'name = "row-drop"\nparams = { mode = "priority", priority = [[0, 0]] }\n', 1))
+    spec.write_text(
+        spec.read_text().replace(
+            'name = "seed"\n', 'name = "row-drop"\nparams = { mode = "priority", priority = [[0, 0]] }\n', 1
+        )
+    )
     assert main(["validate", str(spec)]) == 2
     assert "strategy_params.priority" in capsys.readouterr().err
