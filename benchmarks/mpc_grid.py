@@ -116,8 +116,9 @@ def table(results, mpc_params, limits=LIMITS, speeds=SPEEDS):
                 ratios.append((rmax, rrms))
             mark = "" if judged else " (not judged)"
             rows.append(
-                f"| {lim} | {sp:g} | {best}{mark} | {1e3 * b[0]:.2f} / {1e3 * b[1]:.2f} | {1e3 * m[0]:.2f} / {1e3 * m[1]:.2f} "
-                f"| {rmax:.2f} / {rrms:.2f} | {1e3 * pr[2]:.3f} / {1e3 * pr[3]:.2f} | {1e3 * sd[2]:.3f} / {1e3 * sd[3]:.2f} "
+                f"| {lim} | {sp:g} | {best}{mark} | {1e3 * b[0]:.2f} / {1e3 * b[1]:.2f} "
+                f"| {1e3 * m[0]:.2f} / {1e3 * m[1]:.2f} | {rmax:.2f} / {rrms:.2f} "
+                f"| {1e3 * pr[2]:.3f} / {1e3 * pr[3]:.2f} | {1e3 * sd[2]:.3f} / {1e3 * sd[3]:.2f} "
                 f"| {pr[3] / sd[3]:.2f} |"
             )
             if judged:

@@ -19,8 +19,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import numpy as np  # noqa: E402
-
 from mpc_grid import Q0, seed_arm  # noqa: E402
+
 import reduction.simulate as simulate_module  # noqa: E402
 from reduction import simulate  # noqa: E402
 from reduction.preview import nominal_preview  # noqa: E402
@@ -103,7 +103,8 @@ def main(argv=None):
     for label, mask in (("gated", ~active), ("active", active)):
         if mask.any():
             print(
-                f"  {label:6s} reduce(): median {np.median(us[mask]):7.0f} us, p90 {np.percentile(us[mask], 90):7.0f} us, "
+                f"  {label:6s} reduce(): median {np.median(us[mask]):7.0f} us, "
+                f"p90 {np.percentile(us[mask], 90):7.0f} us, "
                 f"max {us[mask].max():7.0f} us"
             )
     if active.any():

@@ -82,8 +82,7 @@ def bench_kernels(repeat):
 def bench_strategies(repeat):
     """Cost of each strategy variant on a saturated seed step, and per seed run."""
     from dynamics import actuator_bounds
-    from reduction import Controller
-    from reduction import ServoTask
+    from reduction import Controller, ServoTask
     from reduction.registry import make_strategy, variants
 
     _, scenarios = load_spec(SEED)

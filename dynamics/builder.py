@@ -24,7 +24,6 @@ from __future__ import annotations
 import numpy as np
 
 from .errors import ParameterError
-
 from .model import NaturalCoordinateModel, bar_mass, bar_torque_tensor, fixed_coordinate_constraint, length_constraint
 
 

@@ -23,10 +23,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import ParameterError
-
 from . import _kernels
 from ._linalg import solve
+from .errors import ParameterError
 
 
 class ConstrainedModel:

@@ -12,10 +12,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import ParameterError
-
 from . import _kernels
 from ._linalg import solve
+from .errors import ParameterError
 
 #: Gauss-Newton iterations of the position projection.
 PROJECTION_ITER = 3

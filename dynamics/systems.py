@@ -13,9 +13,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .errors import ParameterError, UnknownNameError
-
 from .builder import PlanarSystem, all_of, annulus_reach
+from .errors import ParameterError, UnknownNameError
 from .servo import LinearServo, PointTracking, bar_orientation_row, point_rows
 
 

@@ -11,6 +11,7 @@ a :class:`Reduction`: the inputs to hold with their values and the matrix
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+
 import numpy as np
 
 from dynamics.errors import ParameterError, StrategyError

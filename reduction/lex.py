@@ -4,13 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from dynamics.errors import ParameterError
+from dynamics.errors import ParameterError, StrategyError
 
 from .base import Reduction, ReductionStrategy, ServoTask
-from dynamics.errors import StrategyError
 from .lsq import box_lsq
-from .qp import ACTIVE_TOL
-from .qp import make_backend
+from .qp import ACTIVE_TOL, make_backend
 
 #: Weight ratio between consecutive levels when a level cannot be fixed by equality.
 WEIGHT_RATIO = 1e3
@@ -209,7 +207,7 @@ class Lexicographic(ReductionStrategy):
         lam = np.zeros(A.shape[0])
         PA = P + rho * (A.T @ A)
         scale = 1.0 + np.abs(d).max()
-        for it in range(1, MAX_AL_ITER + 1):
+        for it in range(1, MAX_AL_ITER + 1):  # noqa: B007 - the count is read after the loop
             u = self._qp(PA, q + A.T @ (lam - rho * d), lb, ub, info)
             gap = A @ u - d
             if np.abs(gap).max() <= EQ_TOL * scale:

@@ -26,7 +26,6 @@ from .mpc_model import (
     restrict,
     unconstrained_torques,
 )
-
 from .qp import BACKEND_MODULES as _KNOWN_BACKENDS
 from .qp import make_backend
 

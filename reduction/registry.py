@@ -19,8 +19,9 @@ import sys
 from importlib import metadata
 from pathlib import Path
 
-from .base import ReductionStrategy
 from dynamics.errors import UnknownNameError
+
+from .base import ReductionStrategy
 from .lex import Lexicographic
 from .mpc import MPC
 from .qp import BoxQP

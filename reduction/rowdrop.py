@@ -6,8 +6,9 @@ from itertools import combinations
 
 import numpy as np
 
-from .base import Reduction, ReductionStrategy, ServoTask
 from dynamics.errors import ParameterError
+
+from .base import Reduction, ReductionStrategy, ServoTask
 
 
 class RowDrop(ReductionStrategy):

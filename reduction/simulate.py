@@ -8,7 +8,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
-from dynamics import CTCStep, ConstrainedModel, LinearServo, Measurement, Plant, actuator_bounds, project
+from dynamics import ConstrainedModel, CTCStep, LinearServo, Measurement, Plant, actuator_bounds, project
 
 from .base import ReductionStrategy, RunContext
 from .controller import Controller

@@ -11,10 +11,10 @@ import numpy as np
 import pandas as pd
 
 from dynamics import Measurement, make_path
+from dynamics.errors import ServoreduceError, SpecError
+from dynamics.systems import assemble, get_system
 from reduction import simulate
 from reduction.preview import nominal_preview
-from dynamics.systems import assemble, get_system
-from dynamics.errors import ServoreduceError, SpecError
 from reduction.registry import get_strategy, load_plugin, strategy_identity
 
 from .metrics import path_metrics, run_metrics

@@ -8,10 +8,9 @@ import platform
 import subprocess
 import sys
 import time
+from functools import partial
 from importlib import metadata
 from pathlib import Path
-
-from functools import partial
 
 from tqdm import tqdm
 
@@ -109,7 +108,7 @@ def run_study(spec_path, out=None, resume=False, log=print, plugins=(), executor
     out = Path(out) if out else Path("results") / spec.name
     origin = provenance()  # before this run writes into the work tree
     store = ResultStore(out)
-    started = _dt.datetime.now(_dt.timezone.utc).isoformat()
+    started = _dt.datetime.now(_dt.UTC).isoformat()
     done = store.finished_ids() if resume else set()
     ids = [run_id(sc) for sc in scenarios]
     todo, seen = [], set(done)
@@ -131,9 +130,8 @@ def run_study(spec_path, out=None, resume=False, log=print, plugins=(), executor
             failed += record["status"] != "ok"
             bar.update()
             bar.set_postfix(failed=failed, skipped=len(scenarios) - len(todo))
-            log(
-                f"{record['status']:>14}  {sc.label or record['run_id']}  {record['wall_time']:.2f} s  {record['message']}"
-            )
+            name = sc.label or record["run_id"]
+            log(f"{record['status']:>14}  {name}  {record['wall_time']:.2f} s  {record['message']}")
     finally:
         bar.close()
         executor.close()
@@ -152,7 +150,7 @@ def run_study(spec_path, out=None, resume=False, log=print, plugins=(), executor
             "spec_path": str(spec_path),
             "command": sys.argv,
             "started": started,
-            "finished": _dt.datetime.now(_dt.timezone.utc).isoformat(),
+            "finished": _dt.datetime.now(_dt.UTC).isoformat(),
             "timings": timings,
             **origin,
         }

@@ -4,9 +4,8 @@ import numpy as np
 import pytest
 
 from dynamics import ArctanPath, PointTracking, QuinticPath, SinusoidPath, two_link_arm
-from reduction import simulate
-from reduction import ReductionStrategy, WorkspaceError
 from dynamics.errors import ParameterError
+from reduction import ReductionStrategy, WorkspaceError, simulate
 
 Q0 = np.array([0, 0, -0.33623458, -0.21667097, -0.18752428, -0.588])
 RUN = dict(h=0.002, P=25.0, D=10.0)

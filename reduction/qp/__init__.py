@@ -14,8 +14,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..base import Reduction, ReductionStrategy, ServoTask
 from dynamics.errors import QPError, StrategyError
+
+from ..base import Reduction, ReductionStrategy, ServoTask
 from ..wls import wls_reduction
 from .backends import BACKEND_MODULES, available_backends, make_backend, unavailable_backends
 from .base import CHECK_EPS, EPS, QPBackend, QPProblem, QPSolution

@@ -38,7 +38,6 @@ grid point
     One combination of values of the swept axes.
 """
 
-from .whole_run import BOUND_ROW, repetition_table, whole_run_table
 from .build import REPORT_HTML, REPORT_MD, Report, assemble, build_report
 from .drawing import DPI, save_png
 from .figures import FIGURE_PREFIXES, FIGURES, Figure, build_figures, heatmap_figure, metric_axis_figure
@@ -62,6 +61,7 @@ from .time_histories import MAX_TIME_HISTORIES, select_time_histories, time_hist
 from .tradeoff import pareto_figure, pareto_front, tradeoff_points
 from .values import fmt
 from .variants import recorded_defaults, strategy_variant, variant_names
+from .whole_run import BOUND_ROW, repetition_table, whole_run_table
 
 __all__ = [
     "BOUND_ROW",

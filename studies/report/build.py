@@ -12,8 +12,8 @@ from .figures import FIGURES, build_figures
 from .html import render_html
 from .load import StudyResults, load_results
 from .markdown import render_markdown
-from .whole_run import repetition_table, whole_run_table
 from .tables import SCORE, best_cells, comparison_table, failed_runs, missing_notes, table_columns
+from .whole_run import repetition_table, whole_run_table
 
 REPORT_HTML = "report.html"
 REPORT_MD = "report.md"

@@ -8,7 +8,6 @@ from pathlib import Path
 
 import pandas as pd
 
-from .whole_run import REPETITION_TEXT, WHOLE_RUN_TEXT, display
 from .content import (
     NO_AXIS,
     RANKING_TEXT,
@@ -23,6 +22,7 @@ from .figures import FIGURES
 from .spec_toml import spec_toml
 from .tables import metric_columns, sorted_runs
 from .values import clean, fmt, text
+from .whole_run import REPETITION_TEXT, WHOLE_RUN_TEXT, display
 
 CSS = "\n".join(
     [

@@ -11,7 +11,7 @@ import pandas as pd
 
 from ..bound import gap_table, read_bound
 from ..spec import Scenario
-from ..storage import TIMESERIES, MANIFEST, RUNS, ResultStore
+from ..storage import MANIFEST, RUNS, TIMESERIES, ResultStore
 from .values import clean, text
 from .variants import variant_names, variant_order
 

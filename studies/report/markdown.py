@@ -14,9 +14,9 @@ from .content import (
     variant_rows,
 )
 from .figures import FIGURES
-from .whole_run import REPETITION_TEXT, WHOLE_RUN_TEXT, display
 from .spec_toml import spec_toml
 from .tables import SCORE, best_cells, comparison_table, table_columns
+from .whole_run import REPETITION_TEXT, WHOLE_RUN_TEXT, display
 
 
 def _bold(s):

@@ -3,7 +3,6 @@
 import numpy as np
 import pytest
 
-import dynamics
 import reduction
 from dynamics import Measurement
 from dynamics.errors import ParameterError

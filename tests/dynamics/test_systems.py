@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 from dynamics import CTCStep, make_path, passive_elbow, project, two_link_arm
-from reduction import simulate
 from dynamics.model import ConstrainedModel
 from dynamics.systems import SYSTEMS, assemble
+from reduction import simulate
 
 NAMES = sorted(SYSTEMS)
 GAUSS = (np.array([-np.sqrt(3 / 5), 0.0, np.sqrt(3 / 5)]) + 1) / 2, np.array([5, 8, 5]) / 18

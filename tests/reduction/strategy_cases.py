@@ -2,12 +2,12 @@
 
 import numpy as np
 import pytest
+from bundled import simulate_kwargs
+from readme_examples import README_STRATEGY, readme_strategy_class
 
 from dynamics import CTCStep
 from reduction import ServoTask, simulate
 from reduction.registry import get_strategy
-from bundled import simulate_kwargs
-from readme_examples import README_STRATEGY, readme_strategy_class
 
 
 def strategy_class(name):

@@ -2,12 +2,11 @@
 
 import numpy as np
 import pytest
+from bundled import simulate_kwargs
+from strategy_cases import README_STRATEGY, make, make_task, seed_run, strategy_class
 
 from reduction import simulate
 from reduction.registry import variants
-
-from bundled import simulate_kwargs
-from strategy_cases import README_STRATEGY, make, make_task, seed_run, strategy_class
 
 LIMIT = 0.03  # N m: T1 saturates from about 4.5 s on in the seed scenario
 

@@ -1,10 +1,10 @@
 """The strategy contract beyond one step: what a task carries, every_step, reset, info, the preview."""
 
 import numpy as np
+from strategy_cases import seed_run
 
 from reduction import Reduction, ReductionStrategy, simulate
 from reduction.preview import nominal_preview
-from strategy_cases import seed_run
 
 
 class Recorder(ReductionStrategy):

@@ -2,11 +2,10 @@
 
 import numpy as np
 import pytest
+from strategy_cases import seed_run
 
 from reduction import Reduction, ReductionStrategy, simulate
-from reduction.qp import BoxQP
-from reduction.qp import QPSolution
-from strategy_cases import seed_run
+from reduction.qp import BoxQP, QPSolution
 
 
 class WrongShape(ReductionStrategy):

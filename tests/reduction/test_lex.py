@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from strategy_cases import hand_task, linear_step
 
 import dynamics
 from reduction import simulate
@@ -9,7 +10,6 @@ from reduction.lex import Lexicographic, level_groups
 from reduction.lsq import box_lsq
 from reduction.registry import make_strategy
 from reduction.seed import SeedClampPriority
-from strategy_cases import hand_task, linear_step
 from studies.runner import build
 from studies.spec import load_spec
 
@@ -145,7 +145,10 @@ def test_levels_are_optimal_against_an_independent_solver(l):
             u, _ = s.solve(task, groups, task.held, task.held_values)
             assert np.all(u <= task.upper) and np.all(u >= task.lower)
             for rows in groups:
-                f = lambda v: float(np.sum(task.weights[rows] * (task.B[rows] @ (v - task.u_star)) ** 2))
+
+                def f(v, rows=rows):
+                    return float(np.sum(task.weights[rows] * (task.B[rows] @ (v - task.u_star)) ** 2))
+
                 scale = float(np.sum(task.weights[rows] * (task.B[rows] @ task.u_star) ** 2))
                 assert f(u) <= f(ref) + tol[name] * scale, (name, rows)
 

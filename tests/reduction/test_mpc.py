@@ -281,7 +281,6 @@ def test_priority_keeps_level_one_and_reduce_reproduces_u0(active_step):
     if red.held.all():
         np.testing.assert_array_equal(red.values, u0)
     else:  # the linearized reduced step S B (u - u*) = 0 with the held inputs fixed gives u0
-        free = ~red.held
         assert red.info["cond_SB"] < 1e8
         np.testing.assert_allclose(red.S @ task.B @ (u0 - task.u_star), 0.0, atol=1e-12)
 

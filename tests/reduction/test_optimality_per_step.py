@@ -10,10 +10,10 @@ the optimal strategies beat like any other.
 
 import numpy as np
 import pytest
+from strategy_cases import seed_run
 
 from reduction.audit import servo_costs_on_reference
 from reduction.registry import make_strategy
-from strategy_cases import seed_run
 
 OPTIMAL = {
     "qp-osqp": ("qp", {"backend": "osqp"}),

@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from reduction import ServoTask
-from reduction.qp import backends as qp_backends
+from reduction.errors import ParameterError, QPError, StrategyError
 from reduction.qp import (
     BoxQP,
     QPProblem,
@@ -18,7 +18,7 @@ from reduction.qp import (
     servo_qp,
     unavailable_backends,
 )
-from reduction.errors import ParameterError, QPError, StrategyError
+from reduction.qp import backends as qp_backends
 from reduction.wls import WeightedLeastSquares
 
 BACKENDS = available_backends()

@@ -7,6 +7,7 @@ servo error next to ``qp``, the per-step optimum.
 import numpy as np
 import pytest
 from scipy.optimize import linprog
+from strategy_cases import hand_task, linear_step, seed_run
 
 import dynamics
 from dynamics import CTCStep, Measurement
@@ -17,7 +18,6 @@ from reduction.qp import BoxQP
 from reduction.registry import make_strategy
 from reduction.rowdrop import RowDrop
 from reduction.sns import TaskScaling, orthogonal_rows, task_scaling
-from strategy_cases import hand_task, linear_step, seed_run
 from studies.runner import build
 from studies.spec import load_spec
 

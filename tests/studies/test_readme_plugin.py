@@ -1,9 +1,9 @@
 """The README's plugin example: listed by the CLI, usable from a spec and --plugin."""
 
 import pandas as pd
+from readme_examples import readme_plugin_source
 
 from reduction.registry import get_strategy
-from readme_examples import readme_plugin_source
 from studies.cli import main
 
 

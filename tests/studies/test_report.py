@@ -300,7 +300,8 @@ def chromium():
     exe = next((shutil.which(n) for n in ("chromium", "chromium-browser", "google-chrome") if shutil.which(n)), None)
     if exe is None:
         pytest.skip(
-            "no headless browser: install the Debian package 'chromium' (.ci/run does) to check that report.html renders"
+            "no headless browser: install the Debian package 'chromium' (.ci/run does) "
+            "to check that report.html renders"
         )
     return exe
 

@@ -23,7 +23,8 @@ def sweep_spec(tmp_path, name="sweep", duration=5.2, extra=""):
         f'name = "{name}"\n[scenario]\nduration = {duration}\nlimits = 0.04\n'
         f'trajectory = {{ kind = "arctan", speed = 3.0 }}\ninitial_state = {{ q = {Q0} }}\n'
         '[axes.product]\nlimits = [0.03, 0.05]\n"trajectory.speed" = [2.0, 3.0]\n'
-        '[[strategies]]\nname = "seed"\n[[strategies]]\nname = "wls"\nparams = { form = ["active-set", "redistributed"] }\n'
+        '[[strategies]]\nname = "seed"\n'
+        '[[strategies]]\nname = "wls"\nparams = { form = ["active-set", "redistributed"] }\n'
         '[storage]\nsignals = ["s", "u"]\nevery = 10\n' + extra
     )
     return path
