@@ -4,7 +4,12 @@
 * seconds per seed case A, B, C (5,000 steps each), on one core;
 * per strategy variant: cost of ``reduce()``, of the whole saturated step
   (strategy + reduced Newton solves + servo cost) and what it adds over the
-  unconstrained CTC step, and seconds for the seed case C run.
+  unconstrained CTC step, and seconds for the seed case C run;
+* ``mpc`` on seed case C: the whole controller step when the gate returns
+  ``u*`` and when the QP runs, the share of active steps, and the run's
+  seconds (preview included), as in ``mpc_timing.py``;
+* the offline optimum of one grid point (seed case C, started from the
+  ``qp`` run) on one core, as in ``bound.py``.
 Timings are the best of several repeats (the minimum is the least noisy).
 """
 
@@ -28,6 +33,7 @@ from studies.runner import build  # noqa: E402
 from studies.spec import load_spec  # noqa: E402
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "scripts"))
+sys.path.insert(0, os.path.dirname(__file__))
 from readme_figures import write_block  # noqa: E402
 
 #: (figure, value) rows for the README's table, filled by the benchmarks as they run.
@@ -171,6 +177,47 @@ def bench_seed_cases(repeat):
     )
 
 
+def bench_mpc(repeat):
+    """``mpc`` (defaults) on seed case C: controller step gated / active, share active, run seconds."""
+    from mpc_timing import timed_run
+
+    timed_run(0.04, 3.0, {})  # compile and warm up
+    runs = [timed_run(0.04, 3.0, {}) for _ in range(repeat)]
+    res, calls, steps, t_preview, t_sim = min(runs, key=lambda r: r[3] + r[4])
+    active = calls[:, 1] > 0
+    gated_us, active_us = (1e6 * np.median(steps[m]) for m in (~active, active))
+    print(
+        f"mpc on seed case C: {active.sum()} of {active.size} steps active ({100 * active.mean():.1f} %); "
+        f"controller step gated {gated_us:.0f} us, active {active_us:.0f} us (median, p90 "
+        f"{1e6 * np.percentile(steps[active], 90):.0f} us); run {t_preview:.2f} s preview + {t_sim:.2f} s"
+    )
+    share = f"{active.sum()} of {active.size} ({100 * active.mean():.1f} %)"
+    steps_us = f"{gated_us:.0f} / {active_us:.0f} µs"
+    FIGURES.append(("`mpc` controller step, gated / active (median), seed case C", steps_us))
+    FIGURES.append(("`mpc` steps active in seed case C", share))
+    FIGURES.append(("seed case C with `mpc`, preview + run", f"{t_preview:.2f} + {t_sim:.2f} s"))
+
+
+def bench_bound():
+    """The offline optimum of seed case C (limit 0.04 N m, speed 3 1/s) from the ``qp`` run, one core."""
+    from reduction.offline import offline_optimum
+    from reduction.registry import make_strategy
+
+    _, scenarios = load_spec(SEED)
+    kw = build(scenarios[2])
+    run = simulate(**{**kw, "strategy": make_strategy("qp")})
+    args = (kw["model"], kw["servo"], kw["q0"], kw.get("y0"))
+    offline_optimum(*args, run.u[:50], h=kw["h"], limits=kw["limits"], max_iter=1)  # compile / load kernels
+    t0 = time.perf_counter()
+    opt = offline_optimum(*args, run.u[:-1], h=kw["h"], limits=kw["limits"])
+    wall = time.perf_counter() - t0
+    print(
+        f"offline optimum of seed case C from qp: ISE {opt.ise_start:.3e} -> {opt.ise:.3e} m^2 s "
+        f"({opt.ise / opt.ise_start:.3f}), {opt.iterations} QPs, {wall:.1f} s, {opt.status}"
+    )
+    FIGURES.append(("offline optimum, one grid point (seed case C, 5,000 steps), one core", f"{wall:.0f} s"))
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--repeat", type=int, default=3)
@@ -179,6 +226,8 @@ def main(argv=None):
     bench_kernels(args.repeat)
     bench_seed_cases(args.repeat)
     bench_strategies(args.repeat)
+    bench_mpc(args.repeat)
+    bench_bound()
     if args.readme:
         table = [f"Measured by `benchmarks/run.py --readme` on {datetime.date.today()} ({os.cpu_count()} cores):", ""]
         table += ["| figure | value |", "|---|---|"] + [f"| {a} | {b} |" for a, b in FIGURES]

@@ -91,7 +91,16 @@ class CTCStep:
 
     # -- residual and Jacobian ----------------------------------------------
 
-    def residual_jacobian(self, q0, y0, t, y, lam, u, jacobian=True):
+    def residual_jacobian(
+        self,
+        q0: np.ndarray,
+        y0: np.ndarray,
+        t: float,
+        y: np.ndarray,
+        lam: np.ndarray,
+        u: np.ndarray,
+        jacobian: bool = True,
+    ):
         """Residuals and Jacobian of the full step (all inputs free, S = I).
 
         The generic form through the model and servo interfaces; natural-
@@ -254,7 +263,7 @@ class CTCStep:
         """Column mask of ``[y, lam, u_free]`` in the full Jacobian."""
         return np.concatenate([np.ones(self.n + self.m, dtype=bool), free])
 
-    def servo_residual(self, q0, y0, t, step):
+    def servo_residual(self, q0: np.ndarray, y0: np.ndarray, t: float, step: StepResult) -> np.ndarray:
         """The l servo rows ``R7`` (m/s^2) of eq. 7 at a step's solution."""
         R, _ = self._residual(q0, y0, t, step.y, step.lam, step.u, jacobian=False)
         return R[self.n + self.m :]

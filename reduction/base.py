@@ -10,9 +10,11 @@ a :class:`Reduction`: the inputs to hold with their values and the matrix
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from dynamics.errors import ParameterError, StrategyError
 
@@ -132,7 +134,7 @@ class ServoTask:
         """Whether a free input of ``u_trial`` leaves its bounds."""
         return bool(self.violating().any())
 
-    def clamped(self, u=None):
+    def clamped(self, u: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Hold, besides the held inputs, every free input violating its bounds.
 
         Returns ``(held, values)``: the new held mask (l,) and the held
@@ -143,7 +145,7 @@ class ServoTask:
         values = np.where(self.held, self.held_values, np.clip(u, self.lower, self.upper))
         return held, values
 
-    def predicted(self, held, values):
+    def predicted(self, held: np.ndarray, values: np.ndarray) -> np.ndarray:
         """Least-squares torque of the linearized task with ``held`` fixed.
 
         Minimises ``||W^(1/2) B (u - u_star)||^2`` over the free inputs with
@@ -157,12 +159,12 @@ class ServoTask:
             u[free] += np.linalg.lstsq(w * self.B[:, free], rhs, rcond=None)[0]
         return u
 
-    def cost(self, u):
+    def cost(self, u: np.ndarray) -> float:
         """Weighted linearized servo error ``||W^(1/2) B (u - u_star)||^2`` ((m/s^2)^2)."""
         r = self.B @ (u - self.u_star)
         return float(np.sum(self.weights * r * r))
 
-    def violating(self, u=None, held=None):
+    def violating(self, u: np.ndarray | None = None, held: np.ndarray | None = None) -> np.ndarray:
         """Mask (l,) of inputs not ``held`` (the task's by default) whose torque ``u`` is outside its bounds."""
         u = self.u_trial if u is None else u
         held = self.held if held is None else held
@@ -191,24 +193,26 @@ class Reduction:
     info: dict = field(default_factory=dict)
 
     @classmethod
-    def keep_all(cls, l):
+    def keep_all(cls, l: int) -> Reduction:
         """No input held, ``S = I``: the classical CTC step."""
         return cls(np.zeros(l, dtype=bool), np.zeros(l), np.eye(l))
 
     @classmethod
-    def keep_rows(cls, held, values, rows, l):
+    def keep_rows(cls, held: ArrayLike, values: ArrayLike, rows: Sequence[int], l: int) -> Reduction:
         """Hold ``held`` at ``values`` and keep the servo rows ``rows``."""
         return cls(np.asarray(held, dtype=bool), np.asarray(values, dtype=float), np.eye(l)[list(rows)])
 
     @property
-    def is_identity(self):
+    def is_identity(self) -> bool:
+        """No input held and ``S = I``."""
         return (
             not self.held.any()
             and self.S.shape[0] == self.S.shape[1]
             and np.array_equal(self.S, np.eye(self.S.shape[0]))
         )
 
-    def same_as(self, other):
+    def same_as(self, other: Reduction | None) -> bool:
+        """Same held inputs, held values and ``S``."""
         return (
             other is not None
             and np.array_equal(self.held, other.held)

@@ -167,36 +167,69 @@ def offline_optimum(
         found so far, never an exception.
     """
     wall0 = time.perf_counter()
-    plant = plant_model or model
-    l = model.l
     U0 = np.array(u_start, dtype=float, copy=True)
-    if U0.ndim != 2 or U0.shape[1] != l:
-        raise ParameterError("u_start", f"expected torques of shape (N, {l}), got {U0.shape}")
-    if backend not in offline_qp.BACKENDS:
-        raise ParameterError("backend", f"expected one of {list(offline_qp.BACKENDS)}, got {backend!r}")
-    if not (int(max_iter) >= 0 and tol >= 0):
-        raise ParameterError("max_iter", f"expected max_iter >= 0 and tol >= 0, got {max_iter!r}, {tol!r}")
-    lower, upper = actuator_bounds(limits, l)
-    w = np.ones(servo.l if hasattr(servo, "l") else l) if weights is None else np.asarray(weights, dtype=float)
-    N = U0.shape[0]
-    t = np.arange(N + 1) * h
-    fmap = plant_map(plant, plant_substeps, h)
-    x0 = project(plant, np.asarray(q0, float), np.zeros(plant.n) if y0 is None else np.asarray(y0, float))
+    _check(model.l, U0, backend, max_iter, tol)
+    run = _Run.of(model, plant_model or model, plant_substeps, servo, q0, y0, U0.shape[0], h, limits, weights, wall0)
+    if not np.all(np.isfinite(U0)):
+        return run.failed_start(U0, None, np.nan, "start torques are not finite")
+    U = np.clip(U0, run.lower, run.upper)
+    qs, ys, s, ise = run.evaluate(U)
+    if s is None:
+        return run.failed_start(U, (qs, ys), ise, "the plant driven by the start torques left the finite numbers")
+    if run.N == 0 or ise == 0.0:
+        return run.result((U, qs, ys, s, ise), "converged", "nothing to improve", [], ise)
+    state, status, message, history = _iterate(run, (U, qs, ys, s, ise), max_iter, tol, backend, radius)
+    return run.result(state, status, message, history, ise)
 
-    def evaluate(U):
+
+@dataclass(eq=False)
+class _Run:
+    """What the iteration needs of one run: the plant map, start, grid, weights, box."""
+
+    fmap: object
+    servo: object
+    x0: tuple
+    t: np.ndarray
+    h: float
+    w: np.ndarray
+    n: int
+    lower: np.ndarray
+    upper: np.ndarray
+    wall0: float
+
+    @classmethod
+    def of(cls, model, plant, substeps, servo, q0, y0, N, h, limits, weights, wall0):
+        """Set up from :func:`offline_optimum`'s arguments."""
+        lower, upper = actuator_bounds(limits, model.l)
+        n_rows = servo.l if hasattr(servo, "l") else model.l
+        w = np.ones(n_rows) if weights is None else np.asarray(weights, dtype=float)
+        y0 = np.zeros(plant.n) if y0 is None else np.asarray(y0, float)
+        x0 = project(plant, np.asarray(q0, float), y0)
+        t = np.arange(N + 1) * h
+        return cls(plant_map(plant, substeps, h), servo, x0, t, h, w, plant.n, lower, upper, wall0)
+
+    @property
+    def N(self):
+        """Steps of the run."""
+        return self.t.size - 1
+
+    def evaluate(self, U):
+        """Open-loop rollout: ``(q, y, s, ise)``; ``s`` None and ``ise`` inf if it left the finite numbers."""
         try:
-            qs, ys = fmap.rollout(x0[0], x0[1], U)
+            qs, ys = self.fmap.rollout(self.x0[0], self.x0[1], U)
         except Exception:  # e.g. a singular constraint matrix on the way to infinity
-            qs = ys = np.full((N + 1, plant.n), np.nan)
+            qs = ys = np.full((self.N + 1, self.n), np.nan)
         if not (np.all(np.isfinite(qs)) and np.all(np.isfinite(ys))):
             return qs, ys, None, np.inf
-        s = servo.errors(qs, t)
-        return qs, ys, s, integrated_squared_error(s, h, w)
+        s = self.servo.errors(qs, self.t)
+        return qs, ys, s, integrated_squared_error(s, self.h, self.w)
 
-    def finish(U, qs, ys, s, ise, status, message, history, ise_start):
+    def result(self, state, status, message, history, ise_start):
+        """The :class:`OfflineResult` of ``state = (U, q, y, s, ise)``."""
+        U, qs, ys, s, ise = state
         return OfflineResult(
             u=U,
-            t=t,
+            t=self.t,
             q=qs,
             y=ys,
             servo_error=s,
@@ -206,68 +239,60 @@ def offline_optimum(
             history=tuple(history),
             status=status,
             message=message,
-            wall_time=time.perf_counter() - wall0,
-            lower=lower,
-            upper=upper,
+            wall_time=time.perf_counter() - self.wall0,
+            lower=self.lower,
+            upper=self.upper,
         )
 
-    if not np.all(np.isfinite(U0)):
-        nan = np.full((N + 1, plant.n), np.nan)
-        return finish(
-            U0,
-            nan,
-            nan,
-            np.full((N + 1, w.size), np.nan),
-            np.nan,
-            "start_failed",
-            "start torques are not finite",
-            [],
-            np.nan,
-        )
-    U = np.clip(U0, lower, upper)
-    qs, ys, s, ise = evaluate(U)
-    ise_start = ise
-    if s is None:
-        return finish(
-            U,
-            qs,
-            ys,
-            np.full((N + 1, w.size), np.nan),
-            ise,
-            "start_failed",
-            "the plant driven by the start torques left the finite numbers",
-            [],
-            ise,
-        )
-    if N == 0 or ise == 0.0:
-        return finish(U, qs, ys, s, ise, "converged", "nothing to improve", [], ise)
-    u_scale = _torque_scale(U, lower, upper)
+    def failed_start(self, U, states, ise, message):
+        """A ``start_failed`` result (``states`` = ``(q, y)`` or None for NaN)."""
+        nan = np.full((self.N + 1, self.n), np.nan)
+        qs, ys = states if states is not None else (nan, nan)
+        s = np.full((self.N + 1, self.w.size), np.nan)
+        return self.result((U, qs, ys, s, ise), "start_failed", message, [], ise)
+
+
+def _check(l, U0, backend, max_iter, tol):
+    """Raise :class:`ParameterError` naming the first bad argument of :func:`offline_optimum`."""
+    if U0.ndim != 2 or U0.shape[1] != l:
+        raise ParameterError("u_start", f"expected torques of shape (N, {l}), got {U0.shape}")
+    if backend not in offline_qp.BACKENDS:
+        raise ParameterError("backend", f"expected one of {list(offline_qp.BACKENDS)}, got {backend!r}")
+    if not (int(max_iter) >= 0 and tol >= 0):
+        raise ParameterError("max_iter", f"expected max_iter >= 0 and tol >= 0, got {max_iter!r}, {tol!r}")
+
+
+def _iterate(run, state, max_iter, tol, backend, radius):
+    """The trust-region loop of steps 2-5 of the module text.
+
+    Returns
+    -------
+    state : tuple
+        ``(U, q, y, s, ise)`` of the best torques found.
+    status, message : str
+    history : list of dict
+    """
+    u_scale = _torque_scale(state[0], run.lower, run.upper)
     history, status, message = [], "iteration_limit", f"stopped after {max_iter} QPs"
     qp_failures = 0
     try:
         while len(history) < max_iter:
-            c0 = time.perf_counter()
-            C, Az, Bz = fmap.linearize(qs, ys, U, servo, t)
-            c1 = time.perf_counter()
-            qp = offline_qp.assemble(Az, Bz, C, s[1:], w, h, u_scale, ise)
-            lo = (np.maximum(lower - U, -radius * u_scale) / u_scale).ravel()
-            hi = (np.minimum(upper - U, radius * u_scale) / u_scale).ravel()
-            x, qp_status = offline_qp.solve(qp, lo, hi, backend)
-            c2 = time.perf_counter()
-            entry = dict(radius=radius, qp_status=qp_status, linearize_time=c1 - c0, qp_time=c2 - c1)
+            entry, x, qp = _solve_step(run, state, u_scale, radius, backend)
+            ise = state[4]
             if x is None:
                 qp_failures += 1
                 history.append(dict(entry, ise=ise, trial=np.nan, predicted=np.nan, accepted=False))
                 if qp_failures >= 3:
-                    status, message = "qp_failed", f"{backend}: {qp_status} in 3 QPs in a row"
+                    status, message = "qp_failed", f"{backend}: {entry['qp_status']} in 3 QPs in a row"
                     break
                 radius *= 0.25
                 continue
             qp_failures = 0
             predicted = ise * (1.0 + qp.model_change(x))
             V = qp.v(x)
-            U_new = _snap(np.clip(U + V * u_scale, lower, upper), lower, upper, u_scale)
-            q_new, y_new, s_new, ise_new = evaluate(U_new)
+            U_new = _snap(np.clip(state[0] + V * u_scale, run.lower, run.upper), run.lower, run.upper, u_scale)
+            trial = (U_new, *run.evaluate(U_new))
+            ise_new = trial[4]
             pred_drop = ise - predicted
             pred_rel = pred_drop / ise
             ratio = (ise - ise_new) / pred_drop if pred_drop > 0 else -np.inf
@@ -276,25 +301,54 @@ def offline_optimum(
             at_edge = np.max(np.abs(V)) >= radius * (1 - 1e-3)
             if accepted:
                 gain = (ise - ise_new) / ise
-                U, qs, ys, s, ise = U_new, q_new, y_new, s_new, ise_new
+                state = trial
                 if gain < tol and pred_rel < 10 * tol:
                     status, message = "converged", f"relative ISE improvement {gain:.2g} < tol {tol:g}"
                     break
             if pred_rel < 1e-3 * tol and not at_edge:
                 status, message = "converged", f"the linear model predicts a relative improvement of {pred_rel:.2g}"
                 break
-            if not accepted:
-                radius *= 0.5 if ratio > -1.0 else 0.25
-            elif ratio < 0.25:
-                radius *= 0.5
-            elif ratio > 0.75 and at_edge:
-                radius = min(2.0 * radius, RADIUS_MAX)
+            radius = _new_radius(radius, accepted, ratio, at_edge)
             if radius < RADIUS_MIN:
                 status, message = "stalled", f"trust region below {RADIUS_MIN:g} without an improving step"
                 break
     except Exception as exc:  # numerical failure: keep the best torques found
         status, message = "failed", f"{type(exc).__name__}: {exc}"
-    return finish(U, qs, ys, s, ise, status, message, history, ise_start)
+    return state, status, message, history
+
+
+def _solve_step(run, state, u_scale, radius, backend):
+    """Linearize along ``state`` and solve the trust-region QP.
+
+    Returns
+    -------
+    entry : dict
+        ``radius``, ``qp_status``, ``linearize_time``, ``qp_time`` (s).
+    x : ndarray or None
+        The QP's solution; None if it failed.
+    qp : offline_qp problem
+    """
+    U, qs, ys, s, ise = state
+    c0 = time.perf_counter()
+    C, Az, Bz = run.fmap.linearize(qs, ys, U, run.servo, run.t)
+    c1 = time.perf_counter()
+    qp = offline_qp.assemble(Az, Bz, C, s[1:], run.w, run.h, u_scale, ise)
+    lo = (np.maximum(run.lower - U, -radius * u_scale) / u_scale).ravel()
+    hi = (np.minimum(run.upper - U, radius * u_scale) / u_scale).ravel()
+    x, qp_status = offline_qp.solve(qp, lo, hi, backend)
+    entry = dict(radius=radius, qp_status=qp_status, linearize_time=c1 - c0, qp_time=time.perf_counter() - c1)
+    return entry, x, qp
+
+
+def _new_radius(radius, accepted, ratio, at_edge):
+    """Step 4 of the module text: the trust region after a trial step."""
+    if not accepted:
+        return radius * (0.5 if ratio > -1.0 else 0.25)
+    if ratio < 0.25:
+        return radius * 0.5
+    if ratio > 0.75 and at_edge:
+        return min(2.0 * radius, RADIUS_MAX)
+    return radius
 
 
 def _snap(U, lower, upper, u_scale, rel=SNAP):

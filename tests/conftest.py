@@ -1,8 +1,10 @@
+"""Fixtures of every test.  ``studies`` is imported only inside the fixtures of the end-to-end tests,
+so the tests of ``dynamics`` and ``reduction`` run without it."""
+
+import os
+
 import numpy as np
 import pytest
-
-from studies.runner import build
-from studies.spec import load_spec
 
 SEED_SPEC = "studies/seed_cases.toml"
 
@@ -10,6 +12,8 @@ SEED_SPEC = "studies/seed_cases.toml"
 @pytest.fixture(scope="session")
 def seed_scenarios():
     """The resolved cases A, B, C of the bundled seed study, by label."""
+    from studies.spec import load_spec
+
     _, scenarios = load_spec(SEED_SPEC)
     return {s.label: s for s in scenarios}
 
@@ -18,6 +22,7 @@ def seed_scenarios():
 def seed_results(seed_scenarios):
     """Closed-loop results of the seed cases A, B, C (about 1 s each)."""
     from reduction import simulate
+    from studies.runner import build
 
     return {label: simulate(**build(sc)) for label, sc in seed_scenarios.items()}
 
@@ -47,3 +52,13 @@ def readme_plugin(tmp_path):
     from readme_examples import install_readme_plugin
 
     return install_readme_plugin(tmp_path)
+
+
+def pytest_collection_modifyitems(config, items):
+    """Tests marked ``slow`` run only with ``SERVOREDUCE_SLOW=1`` (a benchmark covers each)."""
+    if os.environ.get("SERVOREDUCE_SLOW"):
+        return
+    skip = pytest.mark.skip(reason="slow: set SERVOREDUCE_SLOW=1 to run")
+    for item in items:
+        if "slow" in item.keywords:
+            item.add_marker(skip)

@@ -74,3 +74,24 @@ def test_no_circular_imports_between_modules():
 
     cycles = [c for n in graph if (c := cycle_from(n))]
     assert not cycles, f"import cycles: {cycles[:3]}"
+
+
+@pytest.mark.parametrize(
+    "path",
+    sorted(p for d in ("dynamics", "reduction") for p in (ROOT / "tests" / d).rglob("*.py"))
+    + [ROOT / "tests" / "conftest.py", ROOT / "tests" / "bundled.py"],
+    ids=lambda p: str(p.relative_to(ROOT / "tests")),
+)
+def test_tests_of_the_lower_layers_import_nothing_from_studies(path):
+    """The tests of ``dynamics`` and ``reduction`` (and what they load) stand without ``studies``.
+
+    The root conftest may name ``studies`` inside a fixture body (end-to-end tests use those); only a
+    module-level import would load it for every test.
+    """
+    tree = ast.parse(path.read_text())
+    top = [n for n in tree.body if isinstance(n, ast.Import | ast.ImportFrom)]
+    names = [a.name for n in top if isinstance(n, ast.Import) for a in n.names]
+    names += [n.module or "" for n in top if isinstance(n, ast.ImportFrom)]
+    if path.parent.name in ("dynamics", "reduction"):  # their test files: nowhere, not even inside functions
+        names = imports(path)
+    assert not [m for m in names if m.split(".")[0] == "studies"], f"{path.relative_to(ROOT)} imports studies"

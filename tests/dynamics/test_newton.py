@@ -6,8 +6,10 @@ import pytest
 import dynamics
 import reduction
 
-#: Residuals at or below this are round-off (R6 rows carry 1/h^2 = 2.5e5).
-ROUND_OFF = 1e-11
+#: Residuals at or below this are round-off: R6 rows carry 1/h^2 = 2.5e5 times coordinates of order
+#: 0.3, so one unit in the last place of a row is 2.2e-16 * 2.5e5 * 0.3 = 1.7e-11 (plateaus seen:
+#: 1.4e-11 here, lower elsewhere, depending on the order of BLAS sums).
+ROUND_OFF = 5e-11
 #: Bound of the quadratic-convergence constant (observed ~1e-5 on the seed arm).
 C_QUADRATIC = 1e-3
 

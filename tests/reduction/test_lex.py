@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from bundled import simulate_kwargs
 from strategy_cases import hand_task, linear_step
 
 import dynamics
@@ -10,8 +11,6 @@ from reduction.lex import Lexicographic, level_groups
 from reduction.lsq import box_lsq
 from reduction.registry import make_strategy
 from reduction.seed import SeedClampPriority
-from studies.runner import build
-from studies.spec import load_spec
 
 BACKENDS = ["active-set", "osqp"]
 
@@ -185,8 +184,7 @@ def test_seed_case_c_run_is_the_seeds_run(backend):
 
 def test_three_link_run_differs_from_the_seed():
     """s1 kept as the seed keeps it; s2 and s3 share the rest instead of s2 first."""
-    _, runs = load_spec("studies/three_link.toml")
-    kw = {**build(runs[0]), "limits": 0.04}
+    kw = simulate_kwargs("three_link", limits=0.04)
     seed = simulate(**{**kw, "strategy": make_strategy("seed")})
     lex = simulate(**{**kw, "strategy": make_strategy("lex")})
     assert seed.status == lex.status == "ok"

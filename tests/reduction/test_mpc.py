@@ -5,8 +5,6 @@ here, not from the bundled study).  The full grid of the claims is the slow
 test at the end and ``benchmarks/mpc_grid.py``.
 """
 
-import os
-
 import numpy as np
 import pytest
 
@@ -357,7 +355,6 @@ def test_priority_mode_dominates_the_seed_rule_on_the_seed_case():
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(not os.environ.get("SERVOREDUCE_SLOW"), reason="slow: set SERVOREDUCE_SLOW=1")
 def test_claims_over_the_grid():
     """Limits {0.02, 0.03, 0.04, 0.06} N m x speeds {1, 3, 5} 1/s (about 5 min; also benchmarks/mpc_grid.py)."""
     ratios = []

@@ -6,6 +6,7 @@ servo error next to ``qp``, the per-step optimum.
 
 import numpy as np
 import pytest
+from bundled import simulate_kwargs
 from scipy.optimize import linprog
 from strategy_cases import hand_task, linear_step, seed_run
 
@@ -18,8 +19,6 @@ from reduction.qp import BoxQP
 from reduction.registry import make_strategy
 from reduction.rowdrop import RowDrop
 from reduction.sns import TaskScaling, orthogonal_rows, task_scaling
-from studies.runner import build
-from studies.spec import load_spec
 
 KAPPA_RUN = dict(h=0.1, P=10.0, D=5.0)  # kappa = 1 + 0.5 + 0.1 = 1.6
 
@@ -153,8 +152,7 @@ class Recording(TaskScaling):
 def system_run(system, limits):
     """The seed's case C, or the first run of the five-bar study, at ``limits``, 7 s."""
     if system == "five_bar":
-        _, runs = load_spec("studies/five_bar.toml")
-        return {**build(runs[0]), "limits": limits, "duration": 7.0}
+        return simulate_kwargs("five_bar", limits=limits, duration=7.0)
     kw = seed_run("C", limits=limits, duration=7.0)
     kw["model"] = SYSTEMS[system].build()
     kw["servo"] = SYSTEMS[system].servo(kw["model"], kw["servo"].path)
