@@ -101,6 +101,9 @@ def _row_weights(res, weights):
 
 #: Window (s) behind and ahead of ``t`` searched for the nearest path point.
 LAG_WINDOW = (2.0, 1.0)
+#: Path points within this distance (m) of the nearest count as equally near; the lag is taken to the
+#: one closest in time (a reference at rest, e.g. the flat ends of an arctan, has no single nearest point).
+LAG_TIE = 1e-6
 
 
 def path_metrics(res, reference, transient=TRANSIENT, window=LAG_WINDOW):
@@ -110,7 +113,9 @@ def path_metrics(res, reference, transient=TRANSIENT, window=LAG_WINDOW):
     error is the distance to the nearest point of the path ``r(tau)`` with
     ``tau`` within ``[t - window[0], t + window[1]]`` (projected onto the
     path's polyline on the step grid), and its lag ``t - tau`` (s): positive
-    when the point is behind the reference.
+    when the point is behind the reference.  Of path points within
+    :data:`LAG_TIE` of the nearest, the one with ``tau`` closest to ``t``
+    gives the lag, so a point resting on a resting reference has none.
 
     Parameters
     ----------
@@ -130,6 +135,8 @@ def path_metrics(res, reference, transient=TRANSIENT, window=LAG_WINDOW):
     h = t[1] - t[0]
     back, ahead = int(round(window[0] / h)), int(round(window[1] / h))
     late = np.nonzero(t >= transient)[0]
+    if not late.size:
+        return {k: np.nan for k in ("contour_max_late", "contour_rms_late", "lag_max_late", "lag_mean_late")}
     contour, lag = np.full(late.size, np.nan), np.full(late.size, np.nan)
     for c0 in range(0, late.size, 200):
         ks = late[c0 : c0 + 200]
@@ -138,13 +145,13 @@ def path_metrics(res, reference, transient=TRANSIENT, window=LAG_WINDOW):
         d = b - a
         lam = np.clip(np.sum((p[ks, None] - a) * d, axis=2) / np.maximum(np.sum(d * d, axis=2), 1e-300), 0, 1)
         dist = np.linalg.norm(a + lam[..., None] * d - p[ks, None], axis=2)
-        j = np.argmin(dist, axis=1)
+        tau = t[idx[:, :-1]] + lam * (t[idx[:, 1:]] - t[idx[:, :-1]])  # path time of each segment's point
+        dmin = dist.min(axis=1)
+        near = dist <= dmin[:, None] + LAG_TIE
+        j = np.argmin(np.where(near, np.abs(t[ks, None] - tau), np.inf), axis=1)
         rows = np.arange(ks.size)
-        contour[c0 : c0 + ks.size] = dist[rows, j]
-        tau = t[idx[rows, j]] + lam[rows, j] * (t[idx[rows, j + 1]] - t[idx[rows, j]])
-        lag[c0 : c0 + ks.size] = t[ks] - tau
-    if not late.size:
-        return {k: np.nan for k in ("contour_max_late", "contour_rms_late", "lag_max_late", "lag_mean_late")}
+        contour[c0 : c0 + ks.size] = dmin
+        lag[c0 : c0 + ks.size] = t[ks] - tau[rows, j]
     return {
         "contour_max_late": float(contour.max()),
         "contour_rms_late": float(np.sqrt(np.mean(contour**2))),

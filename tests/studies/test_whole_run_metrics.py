@@ -51,3 +51,13 @@ def test_norms_ise_total_variation_and_time_at_limit():
     assert m["u1_tv"] == pytest.approx(2.0) and m["u2_tv"] == 0.0 and m["u_tv"] == pytest.approx(2.0)
     assert m["u1_time_at_limit"] == pytest.approx((T.size - 1) * H)
     assert m["u2_time_at_limit"] == 0.0
+
+
+def test_a_point_resting_on_a_resting_reference_has_no_lag():
+    """Every point of a reference at rest is equally near: the lag is taken to the one at ``t``."""
+
+    def still(t):
+        return line(np.minimum(np.atleast_1d(t), 1.0))  # moves until 1 s, then rests
+
+    m = path_metrics(result(np.zeros((T.size, 2))), still)
+    assert m["lag_max_late"] == 0.0 and m["lag_mean_late"] == 0.0 and m["contour_max_late"] == 0.0
