@@ -7,7 +7,11 @@ from a fresh simulation and fails when the README disagrees.
 
 Usage::
 
-    python scripts/readme_figures.py          # re-simulate the seed cases, rewrite the block
+    python scripts/readme_figures.py          # re-simulate the seed cases, rewrite the blocks
+
+The ``predictive`` block summarises the committed predictive, robustness,
+five-bar and three-link results (``results/``); ``tests/test_readme_figures.py``
+recomputes it from the stored Parquet files.
 """
 
 from __future__ import annotations
@@ -87,7 +91,74 @@ def seed_results():
     return {s.label: simulate(**build(s)) for s in scenarios}
 
 
+#: Per-step variants of the predictive study and the causal ones the mpc must dominate.
+JUDGED = 1e-3  # m: a grid point is judged where the best per-step tail max ||s|| exceeds this
+
+
+def _ratios(res):
+    """Per grid point of results/predictive: (judged, mpc/best max, mpc/best RMS, prio s1 - seed s1, prio/seed s2)."""
+    ok = res.ok.set_index(["limits", "trajectory.speed", "variant"])
+    per_step = sorted(set(res.ok.loc[res.ok["strategy"] != "mpc", "variant"]))
+    out = []
+    for point in ok.index.droplevel("variant").unique():
+        at = ok.loc[point]
+        best = min(per_step, key=lambda v: at.loc[v, "norm_max_late"])
+        m, b, p, sd = at.loc["mpc"], at.loc[best], at.loc["mpc[mode=priority]"], at.loc["seed"]
+        out.append(
+            (
+                b["norm_max_late"] > JUDGED,
+                m["norm_max_late"] / b["norm_max_late"],
+                m["norm_rms_late"] / b["norm_rms_late"],
+                p["s1_max_late"] - sd["s1_max_late"],
+                p["s2_max_late"] / sd["s2_max_late"],
+            )
+        )
+    return np.array(out, dtype=float)
+
+
+def predictive_block(results=ROOT / "results"):
+    """The Markdown table of what the committed predictive studies show."""
+    from studies import report as rp
+
+    res = rp.load_results(results / "predictive")
+    r = _ratios(res)
+    j = r[:, 0] > 0
+    gaps = res.ok.groupby("variant")["gap"].mean().sort_values()
+    per_step = res.ok.loc[res.ok["strategy"] != "mpc"].groupby("variant")["gap"].mean()
+    rows = [
+        ("grid points where saturation matters (best per-step tail max ‖s‖ > 1 mm)", f"{int(j.sum())} of {j.size}"),
+        (
+            "`mpc` tail max / RMS ‖s‖ over the best per-step strategy's there: worst, median",
+            f"{r[j, 1].max():.2f} / {r[j, 2].max():.2f}, {np.median(r[j, 1]):.2f} / {np.median(r[j, 2]):.2f}",
+        ),
+        ("the same where it does not matter", f"{r[~j, 1].min():.3f}–{r[~j, 1].max():.3f}"),
+        (
+            "`mpc[mode=priority]`: tail max s1 minus `seed`'s (all points); max s2 over `seed`'s (judged)",
+            f"{1e6 * r[:, 3].min():+.0f} to {1e6 * r[:, 3].max():+.1f} µm; {r[j, 4].min():.2f}–{r[j, 4].max():.2f}",
+        ),
+        (
+            "mean gap to the bound (ISE ratio): `mpc`, best per-step (`" + per_step.idxmin() + "`), `seed`",
+            f"{gaps['mpc']:.2f}, {per_step.min():.2f}, {gaps['seed']:.2f}",
+        ),
+        ("smallest gap of any run (the bound is never worse)", f"{res.ok['gap'].min():.3f}"),
+    ]
+    for study in ("five_bar", "three_link"):
+        other = rp.load_results(results / study).ok
+        tail = other.groupby("variant")["norm_max_late"].max() * 1e3
+        best = tail[[v for v in tail.index if not v.startswith("mpc")]]
+        rows.append(
+            (
+                f"`{study}`: worst tail max ‖s‖ of `mpc`, of the best per-step strategy (`{best.idxmin()}`)",
+                f"{tail['mpc']:.2f} mm, {best.min():.2f} mm",
+            )
+        )
+    lines = ["| what (from `results/`, written by `scripts/readme_figures.py`) | value |", "|---|---|"]
+    lines += [f"| {a} | {b} |" for a, b in rows]
+    return "\n".join(lines)
+
+
 if __name__ == "__main__":
     sys.path.insert(0, str(ROOT))
     write_block("seed-cases", seed_case_block(seed_results()))
-    print("README.md: seed-cases block written")
+    write_block("predictive", predictive_block())
+    print("README.md: seed-cases and predictive blocks written")

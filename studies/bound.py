@@ -184,7 +184,8 @@ def grid_points(runs, scenarios):
 def compute_bound(root, *, max_iter=None, tol=None, executor=None, log=print):
     """Write ``bound.parquet`` of a results folder (see the module text) and return it.
 
-    ``max_iter`` and ``tol`` default to the spec's ``[bound]`` table.
+    ``max_iter`` and ``tol`` default to the spec's ``[bound]`` table; the grid
+    points are solved on ``executor`` (serial if None), which the caller closes.
     """
     root = Path(root)
     spec, scenarios = study_scenarios(root)
@@ -198,15 +199,12 @@ def compute_bound(root, *, max_iter=None, tol=None, executor=None, log=print):
     )
     executor = executor or SerialExecutor()
     rows = []
-    try:
-        for _, row in executor.map_unordered(fn, points):
-            rows.append(row)
-            log(
-                f"{row['status']:>15}  {row['grid_key']}  ise {row['ise_start']:.4g} -> {row['ise_bound']:.4g} m^2 s"
-                f"  from {row['start_strategy'] or '-'}  {row['iterations']} QPs  {row['wall_time']:.1f} s"
-            )
-    finally:
-        executor.close()
+    for _, row in executor.map_unordered(fn, points):
+        rows.append(row)
+        log(
+            f"{row['status']:>15}  {row['grid_key']}  ise {row['ise_start']:.4g} -> {row['ise_bound']:.4g} m^2 s"
+            f"  from {row['start_strategy'] or '-'}  {row['iterations']} QPs  {row['wall_time']:.1f} s"
+        )
     order = {key: k for k, (key, _) in enumerate(points)}
     table = pd.DataFrame(rows)
     if len(table):

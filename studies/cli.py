@@ -58,13 +58,17 @@ def _cmd_bound(args):
         raise SpecError(f"-j: expected a number of workers >= 1, got {args.jobs}")
     if (args.max_iter is not None and args.max_iter < 0) or (args.tol is not None and not args.tol >= 0):
         raise SpecError(f"--max-iter, --tol: expected numbers >= 0, got {args.max_iter}, {args.tol}")
-    table = compute_bound(
-        args.dir,
-        max_iter=args.max_iter,
-        tol=args.tol,
-        executor=make_executor("local", args.jobs),
-        log=(lambda *a: None) if args.quiet else print,
-    )
+    executor = make_executor("local", args.jobs)
+    try:
+        table = compute_bound(
+            args.dir,
+            max_iter=args.max_iter,
+            tol=args.tol,
+            executor=executor,
+            log=(lambda *a: None) if args.quiet else print,
+        )
+    finally:
+        executor.close()
     missing = int(table["ise_bound"].isna().sum()) if len(table) else 0
     print(f"{len(table)} grid points, {missing} without a bound -> {args.dir}/bound.parquet")
     return 1 if missing else 0

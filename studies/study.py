@@ -121,21 +121,34 @@ def run_study(spec_path, out=None, resume=False, log=print, plugins=(), executor
     timings = {"expand": time.perf_counter() - clock}
     clock = time.perf_counter()
     executor = executor or SerialExecutor()
+    try:
+        _execute_all(executor, todo, store, spec, plugins, progress, log, skipped=len(scenarios) - len(todo))
+        timings["runs"] = time.perf_counter() - clock
+        _finish(out, store, spec, spec_path, scenarios, ids, origin, started, timings, log, executor)
+    finally:
+        executor.close()
+    return out, store.runs()
+
+
+def _execute_all(executor, todo, store, spec, plugins, progress, log, skipped):
+    """Run ``todo`` on ``executor``, storing each run as it finishes, with a progress bar."""
     bar = tqdm(total=len(todo), disable=not progress, unit="run", dynamic_ncols=True)
     failed = 0
-    bar.set_postfix(failed=failed, skipped=len(scenarios) - len(todo))
+    bar.set_postfix(failed=failed, skipped=skipped)
     try:
         for sc, (record, ts) in executor.map_unordered(partial(execute, storage=spec.storage, plugins=plugins), todo):
             store.save_run(record, ts)
             failed += record["status"] != "ok"
             bar.update()
-            bar.set_postfix(failed=failed, skipped=len(scenarios) - len(todo))
+            bar.set_postfix(failed=failed, skipped=skipped)
             name = sc.label or record["run_id"]
             log(f"{record['status']:>14}  {name}  {record['wall_time']:.2f} s  {record['message']}")
     finally:
         bar.close()
-        executor.close()
-    timings["runs"] = time.perf_counter() - clock
+
+
+def _finish(out, store, spec, spec_path, scenarios, ids, origin, started, timings, log, executor):
+    """Merge the parts, write the manifest, the bound (on ``executor``) and the report."""
     clock = time.perf_counter()
     store.consolidate(keep=set(ids))
     timings["consolidate"] = time.perf_counter() - clock
@@ -155,10 +168,8 @@ def run_study(spec_path, out=None, resume=False, log=print, plugins=(), executor
             **origin,
         }
     )
-    runs = store.runs()
     if spec.bound.enabled:
         from .bound import compute_bound
 
-        compute_bound(out, log=log)
+        compute_bound(out, log=log, executor=executor)
     build_report(out)
-    return out, runs

@@ -13,7 +13,7 @@ from .html import render_html
 from .load import StudyResults, load_results
 from .markdown import render_markdown
 from .tables import SCORE, best_cells, comparison_table, failed_runs, missing_notes, table_columns
-from .whole_run import repetition_table, whole_run_table
+from .whole_run import gap_grid_table, repetition_table, whole_run_table
 
 REPORT_HTML = "report.html"
 REPORT_MD = "report.md"
@@ -35,6 +35,7 @@ class Report:
     tradeoff: pd.DataFrame | None = None
     whole_run: pd.DataFrame | None = None
     repetitions: pd.DataFrame | None = None
+    gaps: pd.DataFrame | None = None
 
 
 def assemble(root):
@@ -57,6 +58,7 @@ def assemble(root):
         tradeoff,
         whole_run_table(res),
         repetition_table(res),
+        gap_grid_table(res),
     )
 
 

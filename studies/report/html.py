@@ -22,7 +22,7 @@ from .figures import FIGURES
 from .spec_toml import spec_toml
 from .tables import metric_columns, sorted_runs
 from .values import clean, fmt, text
-from .whole_run import REPETITION_TEXT, WHOLE_RUN_TEXT, display
+from .whole_run import GAP_GRID_TEXT, REPETITION_TEXT, WHOLE_RUN_TEXT, display, gap_display
 
 CSS = "\n".join(
     [
@@ -168,6 +168,11 @@ def _comparison(rep):
     if rep.whole_run is not None:
         body.append(f'<h2 id="whole">Whole runs</h2><p>{_h(WHOLE_RUN_TEXT)}</p>')
         body.append(_html_table(display(rep.whole_run), "comparison"))
+    if rep.gaps is not None:
+        frame, best = gap_display(rep.gaps, bold=False)
+        marked = set(best)
+        body.append(f'<h3 id="gaps">Gap to the bound per grid point</h3><p>{_h(GAP_GRID_TEXT.split(" Bold")[0])}</p>')
+        body.append(_html_table(frame, "comparison", cell_class=lambda i, c: "best" if (i, c) in marked else None))
     if rep.repetitions is not None:
         body.append(f'<h2 id="repetitions">Repetitions</h2><p>{_h(REPETITION_TEXT)}</p>')
         body.append(_html_table(display(rep.repetitions), "comparison"))

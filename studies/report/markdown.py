@@ -16,7 +16,7 @@ from .content import (
 from .figures import FIGURES
 from .spec_toml import spec_toml
 from .tables import SCORE, best_cells, comparison_table, table_columns
-from .whole_run import REPETITION_TEXT, WHOLE_RUN_TEXT, display
+from .whole_run import GAP_GRID_TEXT, REPETITION_TEXT, WHOLE_RUN_TEXT, display, gap_display
 
 
 def _bold(s):
@@ -81,6 +81,8 @@ def _whole_run(rep):
     lines = []
     if rep.whole_run is not None:
         lines += ["## Whole runs", "", WHOLE_RUN_TEXT, "", md_table(display(rep.whole_run)), ""]
+    if rep.gaps is not None:
+        lines += ["### Gap to the bound per grid point", "", GAP_GRID_TEXT, "", md_table(gap_display(rep.gaps)[0]), ""]
     if rep.repetitions is not None:
         lines += ["## Repetitions", "", REPETITION_TEXT, "", md_table(display(rep.repetitions)), ""]
     return lines

@@ -98,6 +98,68 @@ def _bound_row(res, columns):
     return pd.Series(row)
 
 
+GAP_GRID_TEXT = (
+    "The gap of each variant at each grid point (a run's ISE over the offline optimum's there; mean over "
+    "repetitions), the offline optimum's ISE (mm^2 s) and the best causal variant of the point. Bold in the "
+    "Markdown: the smallest gap of the row. The ISE covers the whole run, the initial transient included: where "
+    "no torque saturates, the gap is what the CTC law's own decay from the initial error costs against torques "
+    "that use the whole box from the first step."
+)
+
+
+def gap_grid_table(res):
+    """Gap ``ise / bound_ise`` per grid point (rows) and variant (columns); ``None`` without a bound.
+
+    Returns
+    -------
+    pandas.DataFrame or None
+        Index: a label of the grid point (its case label and axis values,
+        e.g. ``limits=0.02, trajectory.speed=3``); columns ``bound ISE
+        (mm^2 s)``, ``best`` (the variant of smallest gap) and one per variant.
+    """
+    ok = res.ok
+    if "gap" not in ok or not ok["gap"].notna().any() or "grid_key" not in ok:
+        return None
+    columns = [c for ax in res.axes for c in ax.columns if c != "measurement.seed"]
+    rows = []
+    order = [c for c in ["label", *columns] if c in ok]
+    for key, g in ok.dropna(subset=["gap"]).sort_values(order).groupby("grid_key", sort=False):
+        first = g.iloc[0]
+        parts = [str(first["label"])] if "label" in g and isinstance(first["label"], str) and first["label"] else []
+        parts += [f"{c}={fmt(first[c])}" for c in columns if c in g]
+        gaps = g.groupby("variant")["gap"].mean()
+        row = {"grid point": ", ".join(parts) or key, "bound ISE (mm^2 s)": float(first["bound_ise"]) * 1e6}
+        row["best"] = gaps.idxmin()
+        row.update({v: gaps.get(v, np.nan) for v in res.variants})
+        rows.append(row)
+    return pd.DataFrame(rows).set_index("grid point")
+
+
+def gap_display(table, bold=True):
+    """:func:`gap_grid_table` as text, the row's smallest gap in ``**bold**`` (Markdown) if ``bold``.
+
+    Returns
+    -------
+    frame : pandas.DataFrame
+        Text cells, the grid point as the first column.
+    best : list of (int, str)
+        ``(row position, column)`` of each row's smallest gap.
+    """
+    variants = [c for c in table.columns if c not in ("bound ISE (mm^2 s)", "best")]
+    out = table.copy().astype(object)
+    best = []
+    for i, (idx, row) in enumerate(table.iterrows()):
+        for c in ["bound ISE (mm^2 s)", *variants]:
+            out.loc[idx, c] = fmt(row[c])
+        smallest = min((fmt(row[v]) for v in variants if np.isfinite(row[v])), key=float, default=None)
+        for v in variants:
+            if smallest is not None and out.loc[idx, v] == smallest:
+                best.append((i, v))
+                if bold:
+                    out.loc[idx, v] = f"**{smallest}**"
+    return out.reset_index(), best
+
+
 def repetition_table(res, metric="norm_max_late", scale=1e3):
     """Mean, standard deviation and range of ``metric`` over repetitions (measurement-noise seeds).
 

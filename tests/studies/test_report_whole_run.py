@@ -53,6 +53,23 @@ def test_whole_run_table_ranks_by_the_gap_to_the_bound(bounded):
     assert "## Whole runs" in md and rp.BOUND_ROW in md
 
 
+def test_gap_per_grid_point_traces_to_the_runs_and_marks_the_smallest(bounded):
+    res = rp.load_results(bounded)
+    table = rp.gap_grid_table(res)
+    runs = res.ok.set_index(["limits", "variant"])
+    assert list(table.index) == ["limits=0.03", "limits=0.04"]
+    for point, limit in zip(table.index, (0.03, 0.04)):
+        for v in ("seed", "qp"):
+            assert table.loc[point, v] == pytest.approx(runs.loc[(limit, v), "gap"], rel=1e-12)
+        assert table.loc[point, "best"] == min(("seed", "qp"), key=lambda v: table.loc[point, v])
+        assert table.loc[point, "bound ISE (mm^2 s)"] == pytest.approx(1e6 * runs.loc[(limit, "qp"), "bound_ise"])
+    frame, best = rp.gap_display(table)
+    for i, column in best:
+        assert frame.loc[i, column].startswith("**")
+    assert len(best) >= 2  # one per row at least
+    assert "### Gap to the bound per grid point" in (bounded / "report.md").read_text()
+
+
 def test_repetitions_over_noise_seeds_show_mean_and_spread(tmp_path):
     spec = tmp_path / "rep.toml"
     spec.write_text(
