@@ -16,6 +16,32 @@ single_thread_env()  # before numpy loads: one BLAS thread per process
 from reduction.errors import ServoreduceError, SpecError  # noqa: E402
 
 
+def _overrides(args):
+    """The ``--set`` items, ``--repeat N`` last as ``repeat=N``."""
+    if args.repeat is not None and args.repeat < 1:
+        raise SpecError(f"--repeat: expected a number of repetitions >= 1, got {args.repeat}")
+    return [*args.set, *([f"repeat={args.repeat}"] if args.repeat is not None else [])]
+
+
+def _spec_options(p):
+    """``--set``, ``--filter`` and ``--repeat``, shared by ``run`` and ``validate``."""
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="PATH=VALUE",
+        help="override a spec field by its dotted path, e.g. scenario.limits=0.03 or 'axes.product.limits=[0.02,0.04]'",
+    )
+    p.add_argument(
+        "--filter",
+        action="append",
+        default=[],
+        metavar="KEY=V1,V2",
+        help="keep the runs whose parameter KEY (strategy, label, limits, ...) takes one of the values",
+    )
+    p.add_argument("--repeat", type=int, default=None, metavar="N", help="repeat noisy runs over N noise seeds")
+
+
 def _cmd_run(args):
     from .executors import make_executor
     from .study import run_study
@@ -30,6 +56,8 @@ def _cmd_run(args):
         plugins=args.plugin,
         executor=make_executor(args.executor, args.jobs, args.scheduler),
         progress=not args.quiet,
+        overrides=_overrides(args),
+        filters=args.filter,
     )
     failed = runs[runs["status"] != "ok"]
     print(f"{len(runs)} runs, {len(failed)} failed -> {out}")
@@ -77,10 +105,12 @@ def _cmd_bound(args):
 def _cmd_validate(args):
     import pandas as pd
 
+    from .overrides import select
     from .runner import flat_parameters, run_id
     from .spec import check_strategies, load_spec
 
-    spec, scenarios = load_spec(args.spec)
+    spec, scenarios = load_spec(args.spec, _overrides(args))
+    scenarios = select(scenarios, args.filter)
     check_strategies(scenarios, [*spec.plugins, *args.plugin])
     rows = [{"run_id": run_id(s), **flat_parameters(s)} for s in scenarios]
     frame = pd.DataFrame(rows)
@@ -118,6 +148,7 @@ def parser():
     p = argparse.ArgumentParser(
         prog="servoreduce", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
+    p.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = p.add_subparsers(dest="command", required=True)
     r = sub.add_parser("run", help="run a study spec and write its results")
     r.add_argument("spec", help="study spec (TOML)")
@@ -130,6 +161,7 @@ def parser():
     r.add_argument("--executor", choices=["local", "dask"], default="local", help="local process pool or Dask")
     r.add_argument("--scheduler", default=None, metavar="ADDR", help="address of a running Dask scheduler")
     r.add_argument("--plugin", action="append", default=[], metavar="PATH", help="load strategies from a .py file")
+    _spec_options(r)
     r.set_defaults(func=_cmd_run)
     rp = sub.add_parser(
         "report",
@@ -155,6 +187,7 @@ def parser():
     v.add_argument("spec")
     v.add_argument("--rows", type=int, default=10, help="rows of the run matrix to print")
     v.add_argument("--plugin", action="append", default=[], metavar="PATH", help="load strategies from a .py file")
+    _spec_options(v)
     v.set_defaults(func=_cmd_validate)
     s = sub.add_parser("strategies", help="list reduction strategies")
     s.add_argument("--plugin", action="append", default=[], metavar="PATH", help="load strategies from a .py file")
@@ -162,6 +195,15 @@ def parser():
     y = sub.add_parser("systems", help="list systems")
     y.set_defaults(func=_cmd_systems)
     return p
+
+
+def _version():
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("servoreduce")
+    except PackageNotFoundError:  # run from a source tree that is not installed
+        return "unknown (not installed)"
 
 
 def main(argv=None):

@@ -170,8 +170,15 @@ def resolve_scenario(data, where="scenario"):
         raise SpecError(_format_errors(exc, where)) from None
 
 
-def load_spec(path):
+def load_spec(path, overrides=()):
     """Read and validate a study spec.
+
+    Parameters
+    ----------
+    path : path-like
+    overrides : sequence of str
+        ``PATH=VALUE`` items written into the spec before it is validated
+        (:func:`studies.overrides.apply_overrides`).
 
     Returns
     -------
@@ -186,6 +193,10 @@ def load_spec(path):
         raise SpecError(f"{path}: no such spec file") from None
     except tomllib.TOMLDecodeError as exc:
         raise SpecError(f"{path}: not valid TOML: {exc}") from None
+    if overrides:
+        from .overrides import apply_overrides
+
+        data = apply_overrides(data, overrides)
     if isinstance(data.get("plugins"), list):  # relative to the spec's folder
         data["plugins"] = [str((path.parent / p).resolve()) for p in data["plugins"]]
     return parse_spec(data)

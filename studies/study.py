@@ -15,6 +15,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from .executors import SerialExecutor
+from .overrides import select
 from .report import build_report
 from .runner import execute, run_id, strategy_defaults
 from .spec import check_strategies, load_spec
@@ -75,7 +76,17 @@ def jsonable(value):
     return value
 
 
-def run_study(spec_path, out=None, resume=False, log=print, plugins=(), executor=None, progress=False):
+def run_study(
+    spec_path,
+    out=None,
+    resume=False,
+    log=print,
+    plugins=(),
+    executor=None,
+    progress=False,
+    overrides=(),
+    filters=(),
+):
     """Run every run of a spec and write the results folder, report included.
 
     Parameters
@@ -93,6 +104,9 @@ def run_study(spec_path, out=None, resume=False, log=print, plugins=(), executor
         From :func:`studies.executors.make_executor`; serial if None.
     progress : bool
         Show a progress bar (done / failed / skipped, time left).
+    overrides, filters : sequence of str
+        ``--set PATH=VALUE`` and ``--filter KEY=V1,V2`` items
+        (:mod:`studies.overrides`); both are recorded in the manifest.
 
     Returns
     -------
@@ -102,11 +116,12 @@ def run_study(spec_path, out=None, resume=False, log=print, plugins=(), executor
         ``runs.parquet`` after the study.
     """
     clock = time.perf_counter()
-    spec, scenarios = load_spec(spec_path)
+    spec, scenarios = load_spec(spec_path, overrides)
+    scenarios = select(scenarios, filters)
     plugins = [*spec.plugins, *plugins]
     check_strategies(scenarios, plugins)
     out = Path(out) if out else Path("results") / spec.name
-    origin = provenance()  # before this run writes into the work tree
+    origin = {**provenance(), "overrides": list(overrides), "filters": list(filters)}  # before writing
     store = ResultStore(out)
     started = _dt.datetime.now(_dt.UTC).isoformat()
     done = store.finished_ids() if resume else set()

@@ -6,7 +6,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-RANK = {"dynamics": 0, "reduction": 1, "studies": 2}
+RANK = {"dynamics": 0, "reduction": 1, "studies": 2, "servoreduce": 3}
 #: Modules of ``reduction`` that form the closed loop and may import ``dynamics``.
 CLOSED_LOOP = {"controller", "simulate", "result", "preview", "audit", "offline", "_offline_kernels", "__init__"}
 

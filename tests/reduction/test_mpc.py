@@ -308,13 +308,17 @@ def test_task_without_preview(active_step):
 # -- closed loop --------------------------------------------------------------
 
 
-def test_gate_leaves_case_a_unchanged_bit_for_bit():
+@pytest.mark.parametrize(
+    "limit, params",
+    [(np.inf, {}), (0.5, {}), (0.5, {"mode": "priority"}), (0.5, {"output": "reduce"})],
+    ids=["no-limit", "weighted", "priority", "reduce"],
+)
+def test_gate_leaves_case_a_unchanged_bit_for_bit(limit, params):
     ref = seed_run(strategy=None)
-    for limit in (np.inf, 0.5):
-        res = seed_run(limit, strategy="mpc")
-        np.testing.assert_array_equal(res.u_cmd, ref.u_cmd)
-        np.testing.assert_array_equal(res.servo_error, ref.servo_error)
-        assert res.strategy_info.get("active", {"sum": 0})["sum"] == 0
+    res = seed_run(limit, strategy="mpc", **params)
+    np.testing.assert_array_equal(res.u_cmd, ref.u_cmd)
+    np.testing.assert_array_equal(res.servo_error, ref.servo_error)
+    assert res.strategy_info.get("active", {"sum": 0})["sum"] == 0
 
 
 @pytest.mark.parametrize("params", [{}, {"output": "reduce"}, {"mode": "priority"}], ids=["hold", "reduce", "priority"])

@@ -1,0 +1,83 @@
+"""Varying a study from the command line: --set, --filter, --repeat, --version, python -m servoreduce."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from dynamics.errors import SpecError
+from studies.cli import main
+from studies.overrides import apply_overrides, parse_value, select
+from studies.spec import load_spec
+
+ROOT = Path(__file__).resolve().parents[2]
+LIMITS = ROOT / "studies" / "limits.toml"
+
+
+def test_values_are_toml_and_bare_words_strings():
+    assert parse_value("0.03") == 0.03 and parse_value("[0.02, 0.04]") == [0.02, 0.04]
+    assert parse_value("true") is True and parse_value("five_bar") == "five_bar" and parse_value('"x y"') == "x y"
+    assert parse_value("{ kind = 'exact' }") == {"kind": "exact"}
+
+
+def test_overrides_reach_nested_fields_and_swept_field_paths():
+    data = {"scenario": {"measurement": {"kind": "exact"}}, "axes": {"product": {"limits": [0.1]}}}
+    out = apply_overrides(
+        data, ["scenario.measurement.noise=1e-5", "axes.product.trajectory.speed=[1.0, 3.0]", "repeat=3"]
+    )
+    assert out["scenario"]["measurement"] == {"kind": "exact", "noise": 1e-5}
+    assert out["axes"]["product"] == {"limits": [0.1], "trajectory.speed": [1.0, 3.0]}
+    assert out["repeat"] == 3
+    with pytest.raises(SpecError, match="expected PATH=VALUE"):
+        apply_overrides({}, ["scenario.limits"])
+    with pytest.raises(SpecError, match="scenario.h is a float, not a table"):
+        apply_overrides({"scenario": {"h": 0.002}}, ["scenario.h.x=1"])
+
+
+def test_an_override_is_validated_like_the_spec():
+    spec, runs = load_spec(LIMITS, ["scenario.h=0.005", "axes.product.limits=[0.02, 0.04]"])
+    assert {r.h for r in runs} == {0.005} and sorted({float(r.limits) for r in runs}) == [0.02, 0.04]
+    with pytest.raises(SpecError, match=r"h"):
+        load_spec(LIMITS, ['scenario.h="fast"'])
+    with pytest.raises(SpecError, match="repeat"):
+        load_spec(LIMITS, ["repeat=0"])
+
+
+def test_filters_keep_matching_runs_and_name_what_is_wrong():
+    _, runs = load_spec(LIMITS)
+    kept = select(runs, ["strategy=qp,seed", "limits=0.04"])
+    assert kept and {r.strategy for r in kept} == {"qp", "seed"} and {float(r.limits) for r in kept} == {0.04}
+    assert len(kept) == len([r for r in runs if r.strategy in ("qp", "seed") and float(r.limits) == 0.04])
+    with pytest.raises(SpecError, match="no such run parameter; expected one of"):
+        select(runs, ["strategyy=qp"])
+    with pytest.raises(SpecError, match="matches none"):
+        select(runs, ["strategy=nope"])
+    with pytest.raises(SpecError, match="expected KEY=VALUE"):
+        select(runs, ["strategy"])
+
+
+def test_run_with_set_filter_and_repeat_records_them(tmp_path, capsys):
+    out = tmp_path / "out"
+    argv = ["run", str(LIMITS), "--out", str(out), "--quiet", "-j", "1"]
+    argv += ["--set", "scenario.measurement.noise=1e-5", "--set", "scenario.duration=2.4"]
+    argv += ["--set", "axes.product.limits=[0.03]", "--set", "axes.product.trajectory.speed=[3.0]"]
+    argv += ["--filter", "strategy=qp,seed", "--repeat", "2"]
+    assert main(argv) == 0
+    runs = pd.read_parquet(out / "runs.parquet")
+    assert sorted(runs["strategy"]) == ["qp", "qp", "seed", "seed"]
+    assert set(runs["measurement.noise"]) == {1e-5} and sorted(set(runs["measurement.seed"])) == [0, 1]
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["overrides"][-1] == "repeat=2" and manifest["filters"] == ["strategy=qp,seed"]
+    assert manifest["spec"]["repeat"] == 2 and manifest["spec"]["scenario"]["measurement"]["noise"] == 1e-5
+    assert main(["validate", str(LIMITS), "--set", 'scenario.h="x"']) == 2
+    assert "scenario.h" in capsys.readouterr().err
+
+
+def test_version_and_python_dash_m():
+    done = subprocess.run(
+        [sys.executable, "-m", "servoreduce", "--version"], capture_output=True, text=True, cwd=ROOT, check=True
+    )
+    assert done.stdout.startswith("servoreduce ") and len(done.stdout.split()) >= 2
