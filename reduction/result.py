@@ -88,3 +88,46 @@ class SimulationResult:
         cols["newton_iterations"] = self.newton_iterations
         cols["servo_cost"] = self.servo_cost
         return pd.DataFrame(cols, index=pd.Index(self.t, name="t"))
+
+    def plot(self, axes=None, transient=0.0):
+        """Servo errors and applied torques against time, in the manner of the paper's figure 2.
+
+        Left: ``s_j`` (mm); right: ``u_j`` (N m) with the limits drawn and the
+        intervals where ``|u_j|`` is at its limit shaded.  Imports matplotlib
+        here and leaves its backend alone.
+
+        Parameters
+        ----------
+        axes : pair of matplotlib Axes or None
+            Where to draw; a new figure (10 x 3.5 in) if None.
+        transient : float
+            Start of the plotted interval (s).
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
+        import matplotlib.pyplot as plt
+
+        if axes is None:
+            fig, axes = plt.subplots(1, 2, figsize=(10, 3.5), layout="constrained")
+        ax_s, ax_u = axes
+        shown = self.t >= transient
+        t = self.t[shown]
+        for j, name in enumerate(self.servo_names):
+            ax_s.plot(t, 1e3 * self.servo_error[shown, j], label=name, linestyle="-" if j == 0 else "--")
+        for j in range(self.u.shape[1]):
+            (line,) = ax_u.plot(t, self.u[shown, j], label=f"u{j + 1}", linestyle="-" if j == 0 else "--")
+            U = self.upper[j]
+            if np.isfinite(U):
+                ax_u.axhline(U, color="k", linewidth=0.8)
+                ax_u.axhline(self.lower[j], color="k", linewidth=0.8)
+                at = np.abs(self.u[shown, j]) >= U * (1 - 1e-9)
+                band = dict(color=line.get_color(), alpha=0.15, transform=ax_u.get_xaxis_transform())
+                ax_u.fill_between(t, 0, 1, where=at, **band)
+        ax_s.set(xlabel="t (s)", ylabel="servo error (mm)")
+        ax_u.set(xlabel="t (s)", ylabel="torque (N m)")
+        for ax in axes:
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize="small")
+        return ax_s.figure

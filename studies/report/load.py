@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -23,6 +24,44 @@ _PALETTE = [
     "#bcbd22", "#7f7f7f", "#393b79", "#ad494a", "#637939", "#8c6d31", "#7b4173", "#3182bd",
 ]  # fmt: skip
 _MARKERS = ["o", "s", "^", "D", "v", "P", "X", "<", ">", "*", "h", "p"]
+#: One colour per built-in strategy, the same in every report; other names get a palette entry by a
+#: stable hash of the name.  Variants of one strategy share its hue, darker and lighter in turn.
+STRATEGY_COLOURS = {
+    "none": "#7f7f7f",
+    "seed": "#d62728",
+    "row-drop": "#ff7f0e",
+    "wls": "#2ca02c",
+    "qp": "#1f77b4",
+    "lex": "#8c564b",
+    "sns": "#e377c2",
+    "mpc": "#9467bd",
+}
+_SHADES = (0.0, -0.35, 0.35, -0.6, 0.6)  # mixed towards black (< 0) or white (> 0)
+
+
+def strategy_colour(name):
+    """The fixed colour (``#rrggbb``) of a strategy name."""
+    if name in STRATEGY_COLOURS:
+        return STRATEGY_COLOURS[name]
+    return _PALETTE[zlib.crc32(name.encode()) % len(_PALETTE)]
+
+
+def _shade(colour, amount):
+    rgb = [int(colour[i : i + 2], 16) for i in (1, 3, 5)]
+    target = 255 if amount > 0 else 0
+    return "#" + "".join(f"{round(c + abs(amount) * (target - c)):02x}" for c in rgb)
+
+
+def variant_colours(runs, variants):
+    """``{variant: colour}``: the strategy's colour, shaded for its second, third ... variant."""
+    strategy = runs.drop_duplicates("variant").set_index("variant")["strategy"]
+    seen, out = {}, {}
+    for v in variants:
+        name = str(strategy.get(v, v))
+        k = seen.get(name, 0)
+        seen[name] = k + 1
+        out[v] = _shade(strategy_colour(name), _SHADES[k % len(_SHADES)])
+    return out
 
 
 @dataclass(frozen=True)
@@ -77,6 +116,26 @@ class StudyResults:
     def timeseries(self, run_ids):
         """Tidy time-series rows of ``run_ids`` (empty if none are stored)."""
         return ResultStore(self.root).timeseries(run_ids)
+
+    def signals(self, run_ids=None):
+        """Wide time series: one row per (run, sample), one column per stored signal, with the variant.
+
+        Parameters
+        ----------
+        run_ids : sequence of str or None
+            All runs if None.
+
+        Returns
+        -------
+        pandas.DataFrame
+            Index ``(run_id, t)`` (t in s); columns ``variant``, ``label`` and
+            the signals (``s1`` m, ``u1`` N m, ``held1`` 0/1, ...).
+        """
+        ts = ResultStore(self.root).timeseries(run_ids)
+        wide = ts.pivot_table(index=["run_id", "t"], columns="signal", values="value", aggfunc="first")
+        wide.columns.name = None
+        names = self.runs.set_index("run_id")[["variant", "label"]]
+        return names.join(wide.reset_index("t"), how="inner").set_index("t", append=True)
 
     @property
     def has_timeseries(self):
@@ -194,7 +253,7 @@ def load_results(root):
     axes, case_params = find_axes(runs.drop(columns=["measurement.seed"]) if repeated else runs, "variant", order)
     for ax in axes:
         runs[ax.key] = runs[ax.columns[0]].map(clean).astype(object)
-    colours = {v: _PALETTE[i % len(_PALETTE)] for i, v in enumerate(variants)}
+    colours = variant_colours(runs, variants)
     markers = {v: _MARKERS[i % len(_MARKERS)] for i, v in enumerate(variants)}
     return StudyResults(
         root, runs, manifest, variants, tuple(axes), colours, markers, tuple(case_params), tuple(_notes(root, manifest))

@@ -5,6 +5,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -81,3 +82,32 @@ def test_version_and_python_dash_m():
         [sys.executable, "-m", "servoreduce", "--version"], capture_output=True, text=True, cwd=ROOT, check=True
     )
     assert done.stdout.startswith("servoreduce ") and len(done.stdout.split()) >= 2
+
+
+def test_python_access_to_a_results_folder_and_a_run_plot(tmp_path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import studies
+    from reduction import simulate
+    from reduction.registry import make_strategy
+    from studies.runner import build
+
+    out = tmp_path / "out"
+    argv = ["run", str(LIMITS), "--out", str(out), "--quiet", "-j", "1", "--set", "scenario.duration=2.2"]
+    argv += ["--filter", "strategy=seed,qp", "--filter", "limits=0.02", "--filter", "trajectory.speed=5"]
+    assert main(argv) == 0
+    res = studies.load(out)
+    assert sorted(res.runs["variant"]) == ["qp", "seed"]
+    wide = res.signals()
+    assert set(wide.index.get_level_values("run_id")) == set(res.runs["run_id"])
+    assert {"variant", "s1", "u1", "held1"} <= set(wide.columns)
+    one = wide.xs(res.runs["run_id"].iloc[0], level="run_id")
+    assert np.all(np.diff(one.index) > 0) and one.index[-1] == pytest.approx(2.2, abs=0.011)
+    _, scenarios = load_spec(LIMITS, ["scenario.duration=2.2"])
+    kw = build(scenarios[0])
+    run = simulate(**{**kw, "limits": 0.02, "strategy": make_strategy("seed")})
+    fig = run.plot()
+    ax_s, ax_u = fig.axes
+    assert len(ax_s.lines) == 2 and ax_u.get_ylabel() == "torque (N m)"
+    assert len(ax_u.collections) >= 1  # the at-limit shading

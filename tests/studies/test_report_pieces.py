@@ -126,3 +126,21 @@ def test_spec_written_back_as_toml_expands_to_the_same_runs(spec):
     again, rescenarios = parse_spec(tomllib.loads(text))
     assert [run_id(s) for s in rescenarios] == [run_id(s) for s in scenarios]
     assert again.report == parsed.report and again.storage == parsed.storage
+
+
+def test_a_strategy_has_one_colour_in_every_report_and_its_variants_share_the_hue():
+    from studies.report.load import STRATEGY_COLOURS, strategy_colour, variant_colours
+
+    one = pd.DataFrame({"variant": ["none", "seed", "qp"], "strategy": ["none", "seed", "qp"]})
+    two = pd.DataFrame(
+        {"variant": ["qp", "qp[backend=clarabel]", "mine", "seed"], "strategy": ["qp", "qp", "mine", "seed"]}
+    )
+    a = variant_colours(one, ["none", "seed", "qp"])
+    b = variant_colours(two, ["qp", "qp[backend=clarabel]", "mine", "seed"])
+    assert a["seed"] == b["seed"] == STRATEGY_COLOURS["seed"] and a["qp"] == b["qp"] == STRATEGY_COLOURS["qp"]
+    shade = b["qp[backend=clarabel]"]
+    assert shade != b["qp"] and len(set(b.values())) == 4
+    rgb = [int(shade[i : i + 2], 16) for i in (1, 3, 5)]
+    base = [int(STRATEGY_COLOURS["qp"][i : i + 2], 16) for i in (1, 3, 5)]
+    assert all(c <= d for c, d in zip(rgb, base))  # the same hue, darker
+    assert strategy_colour("mine") == strategy_colour("mine") == b["mine"]  # a plugin: by a stable hash
