@@ -13,6 +13,7 @@ from .html import render_html
 from .load import StudyResults, load_results
 from .markdown import render_markdown
 from .tables import SCORE, best_cells, comparison_table, failed_runs, missing_notes, table_columns
+from .verdict import verdict
 from .whole_run import gap_grid_table, repetition_table, whole_run_table
 
 REPORT_HTML = "report.html"
@@ -36,6 +37,7 @@ class Report:
     whole_run: pd.DataFrame | None = None
     repetitions: pd.DataFrame | None = None
     gaps: pd.DataFrame | None = None
+    verdict: list = field(default_factory=list)
 
 
 def assemble(root):
@@ -59,6 +61,7 @@ def assemble(root):
         whole_run_table(res),
         repetition_table(res),
         gap_grid_table(res),
+        verdict(res),
     )
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import base64
 import html
+import re
 from pathlib import Path
 
 import pandas as pd
@@ -22,6 +23,7 @@ from .figures import FIGURES
 from .spec_toml import spec_toml
 from .tables import metric_columns, sorted_runs
 from .values import clean, fmt, text
+from .verdict import VERDICT_TEXT
 from .whole_run import GAP_GRID_TEXT, REPETITION_TEXT, WHOLE_RUN_TEXT, display, gap_display
 
 CSS = "\n".join(
@@ -94,6 +96,18 @@ def _html_table(frame, classes="", cell_class=None, raw_cols=()):
     return "".join(out)
 
 
+def _verdict(rep):
+    """The verdict list: Markdown's `code` and **bold** as HTML."""
+    if not rep.verdict:
+        return []
+    items = []
+    for line in rep.verdict:
+        text = _h(line.removeprefix("- "))
+        text = re.sub(r"\*\*(.+?)\*\*", r"<strong>\1</strong>", text)
+        items.append("<li>" + re.sub(r"`(.+?)`", r"<code>\1</code>", text) + "</li>")
+    return [f'<h2 id="verdict">Verdict</h2><p>{_h(VERDICT_TEXT)}</p><ul>{"".join(items)}</ul>']
+
+
 def _img(path, alt):
     data = base64.b64encode(Path(path).read_bytes()).decode("ascii")
     return f'<img src="data:image/png;base64,{data}" alt="{_h(alt)}">'
@@ -115,6 +129,7 @@ def render_html(rep):
     if res.manifest.get("description"):
         body.append(f"<p>{_h(res.manifest['description'])}</p>")
     body.append(NAV)
+    body += _verdict(rep)
     body += _study(res)
     body += _comparison(rep)
     body += _figures(rep)

@@ -16,6 +16,7 @@ from .content import (
 from .figures import FIGURES
 from .spec_toml import spec_toml
 from .tables import SCORE, best_cells, comparison_table, table_columns
+from .verdict import VERDICT_TEXT
 from .whole_run import GAP_GRID_TEXT, REPETITION_TEXT, WHOLE_RUN_TEXT, display, gap_display
 
 
@@ -54,6 +55,8 @@ def render_markdown(rep):
         "`manifest.json` of this folder; `report.html` holds the same content in one file.",
         "",
     ]
+    if rep.verdict:
+        lines += ["## Verdict", "", VERDICT_TEXT, "", *rep.verdict, ""]
     lines += _study(res)
     lines += ["## Comparison of strategies", "", RANKING_TEXT + " Best values are in **bold**.", ""]
     lines += [md_table(table_display(rep.table, rep.columns, rep.best, _bold)), ""]

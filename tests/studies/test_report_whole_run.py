@@ -95,3 +95,38 @@ def test_repetitions_over_noise_seeds_show_mean_and_spread(tmp_path):
     assert row["std"] > 0  # the seeds do differ
     assert "## Repetitions" in (out / "report.md").read_text()
     assert json.loads((out / "manifest.json").read_text())["spec"]["repeat"] == 3
+
+
+def test_the_verdict_is_computed_from_the_runs(bounded):
+    from studies.report.verdict import verdict
+
+    res = rp.load_results(bounded)
+    lines = verdict(res)
+    gaps = res.ok.groupby("variant")["gap"].mean().sort_values()
+    first = next(x for x in lines if x.startswith("- **gap"))
+    assert f"`{gaps.index[0]}` (mean {rp.fmt(gaps.iloc[0])})" in first
+    assert f"{rp.fmt(gaps.iloc[1] / gaps.iloc[0])}x better than `{gaps.index[1]}`" in first
+    rms = res.ok.groupby("variant")["norm_rms_late"].mean().sort_values() * 1e3
+    assert any(x.startswith("- **tracking") and f"`{rms.index[0]}` (mean {rp.fmt(rms.iloc[0])} mm)" in x for x in lines)
+    winners = next(x for x in lines if x.startswith("- **winner per grid point**"))
+    per_point = res.ok.loc[res.ok.groupby("limits")["gap"].idxmin(), "variant"]
+    assert f"at {(per_point == per_point.mode()[0]).sum()} of 2 points" in winners
+    md = (bounded / "report.md").read_text()
+    assert md.index("## Verdict") < md.index("## Study") and first in md
+
+
+def test_identical_variants_are_named_as_such():
+    from types import SimpleNamespace
+
+    from studies.report.verdict import identical_groups
+
+    ok = pd.DataFrame(
+        {
+            "variant": ["a", "b", "c"] * 2,
+            "axis:limits": [0.02] * 3 + [0.04] * 3,
+            "ise": [1.0, 1.0, 1.0, 2.0, 2.0, 2.0 + 1e-9],
+            "norm_max_late": [3.0, 3.0, 3.0, 4.0, 4.0, 4.0],
+        }
+    )
+    axes = (SimpleNamespace(key="axis:limits"),)
+    assert identical_groups(SimpleNamespace(ok=ok, variants=("a", "b", "c"), axes=axes)) == [("a", "b")]

@@ -1,0 +1,122 @@
+"""The verdict at the top of a report: which variant is best on each metric family, by how much, and where.
+
+Every sentence is computed from ``runs.parquet`` (the ok runs): for each metric
+family the variant with the best aggregate and its margin over the runner-up
+(a ratio), the winner at each grid point and where it changes, and the groups
+of variants whose runs are identical (to 1e-12), which no ranking separates.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .values import fmt
+
+#: (runs.parquet column, what it measures, aggregate over runs: "mean" or "worst", scale, unit).
+FAMILIES = (
+    ("gap", "gap to the offline optimum (ISE ratio)", "mean", 1.0, ""),
+    ("norm_rms_late", "tracking (RMS of ||s|| after the transient)", "mean", 1e3, " mm"),
+    ("norm_max_late", "worst case (largest ||s|| after the transient, worst run)", "worst", 1e3, " mm"),
+    ("u_tv", "torque chattering (total variation of u)", "mean", 1.0, " N m"),
+)
+#: Relative difference within which the best variants of a grid point tie.
+TIE = 1e-3
+VERDICT_TEXT = (
+    "Computed from the ok runs of this folder: for each metric family the best variant (lower is better) "
+    "and its margin over the runner-up, the winner at each grid point, and the variants no ranking can separate."
+)
+#: Relative difference below which two variants' runs count as identical.
+SAME = 1e-12
+
+
+def _aggregate(ok, column, how):
+    by = ok.groupby("variant")[column]
+    return (by.mean() if how == "mean" else by.max()).dropna()
+
+
+def _point_keys(res):
+    return [c for c in ["label", *(ax.key for ax in res.axes)] if c in res.ok]
+
+
+def identical_groups(res, columns=("ise", "norm_max_late", "norm_rms_late", "u_tv", "s1_rms")):
+    """Groups (tuples, two or more) of variants whose runs agree to :data:`SAME` at every grid point."""
+    ok = res.ok
+    cols = [c for c in columns if c in ok]
+    keys = _point_keys(res)
+    if not cols:
+        return []
+    table = ok.set_index([*keys, "variant"])[cols].astype(float).sort_index() if keys else None
+    signature = {}
+    for v in res.variants:
+        rows = table.xs(v, level="variant") if keys else ok[ok["variant"] == v][cols].astype(float)
+        if len(rows):
+            signature[v] = rows
+    groups, used = [], set()
+    for v in signature:
+        if v in used:
+            continue
+        same = [v] + [
+            w
+            for w in signature
+            if w != v
+            and w not in used
+            and signature[w].shape == signature[v].shape
+            and signature[w].index.equals(signature[v].index)
+            and np.allclose(signature[w].to_numpy(), signature[v].to_numpy(), rtol=SAME, atol=0.0, equal_nan=True)
+        ]
+        if len(same) > 1:
+            groups.append(tuple(same))
+            used.update(same)
+    return groups
+
+
+def _winners(res, column):
+    """``{grid point text: best variant}`` by ``column`` (lower is better)."""
+    keys = _point_keys(res)
+    if not keys:
+        return {}
+    out = {}
+    for point, g in res.ok.dropna(subset=[column]).groupby(keys, sort=True):
+        point = point if isinstance(point, tuple) else (point,)
+        shown = [(k.removeprefix("axis:"), v if isinstance(v, str) else fmt(v)) for k, v in zip(keys, point)]
+        text = ", ".join(v if k == "label" else f"{k}={v}" for k, v in shown if v != "")
+        means = g.groupby("variant")[column].mean().sort_values()
+        tied = means.index[means <= means.iloc[0] * (1 + TIE)]
+        out[text or "all"] = means.index[0] if len(tied) == 1 else f"a tie of {len(tied)}"
+    return out
+
+
+def verdict(res):
+    """Plain sentences (Markdown) of what the study shows; empty when no run is ok.
+
+    Returns
+    -------
+    list of str
+    """
+    ok = res.ok
+    lines = []
+    for column, what, how, scale, unit in FAMILIES:
+        if column not in ok or not ok[column].notna().any():
+            continue
+        agg = _aggregate(ok, column, how).sort_values() * scale
+        best = agg.index[0]
+        if len(agg) > 1:
+            margin = f", {fmt(agg.iloc[1] / agg.iloc[0])}x better than `{agg.index[1]}` ({fmt(agg.iloc[1])}{unit})"
+        else:
+            margin = ""
+        lines.append(f"- **{what}**: `{best}` ({how} {fmt(agg.iloc[0])}{unit}){margin}.")
+    judge = "gap" if "gap" in ok and ok["gap"].notna().any() else "norm_rms_late"
+    if judge in ok and ok[judge].notna().any():
+        winners = _winners(res, judge)
+        if winners:
+            counts = {v: list(winners.values()).count(v) for v in dict.fromkeys(winners.values())}
+            top = max(counts, key=counts.get)
+            others = [(v if v.startswith("a tie") else f"`{v}`") + f" at {p}" for p, v in winners.items() if v != top]
+            where = f"; elsewhere {'; '.join(others[:6])}" + (" ..." if len(others) > 6 else "") if others else ""
+            lines.append(
+                f"- **winner per grid point** (by {judge}): `{top}` at {counts[top]} of {len(winners)} points{where}."
+            )
+    for group in identical_groups(res):
+        names = ", ".join(f"`{v}`" for v in group)
+        lines.append(f"- {names} give identical runs (to 1e-12): no ranking separates them.")
+    return lines
