@@ -16,7 +16,7 @@ import time
 import numpy as np
 
 from .base import BOUND_TOL, Reduction, ReductionStrategy, RunContext, ServoTask
-from .errors import ParameterError, StrategyError
+from .errors import ParameterError, QPError, StrategyError
 from .mpc_model import (
     BlockModel,
     box_qp,
@@ -88,7 +88,9 @@ class MPC(ReductionStrategy):
     every input is held.  A further round of a step (a free torque left the
     box in the nonlinear step) holds every input, at the bound it crossed.
 
-    ``info``: ``active`` (1 when the QP ran), ``qp_solves``, ``backend_calls``
+    ``info``: ``active`` (1 when the QP ran), ``qp_solves``, ``cold_starts``
+    (QPs the warm start left to a cold active set), ``qp_inexact`` (backend
+    answers used although they missed the optimality check), ``backend_calls``
     (QPs the warm-started active set left to the backend), ``qp_time_us``,
     ``cond_SB``.
 
@@ -168,6 +170,7 @@ class MPC(ReductionStrategy):
             self._plan = None
             return Reduction.keep_all(l)
         self._solves, self._backend_calls, self._qp_time = 0, 0, 0.0
+        self._cold_starts = self._inexact = 0
         start = np.clip(U_unc, task.lower, task.upper)
         warm = {key: self._shifted(task, model, start, key) for key in ("U", "U1")}
         plan = {}
@@ -181,6 +184,8 @@ class MPC(ReductionStrategy):
             "active": 1,
             "qp_solves": self._solves,
             "backend_calls": self._backend_calls,
+            "cold_starts": self._cold_starts,
+            "qp_inexact": self._inexact,
             "qp_time_us": 1e6 * self._qp_time,
         }
         return self._output(task, U[0], info)
@@ -237,7 +242,16 @@ class MPC(ReductionStrategy):
         return float(p["q_v"]), float(p["q_T"]), float(p["r"])
 
     def _solve(self, P, q, lb, ub, warm=None):
-        """Solve the box QP: the warm-started active set, else the backend."""
+        """Solve the box QP: the warm-started active set, a cold one, else the backend.
+
+        The active set stops only at the exact optimum; a longer cold start
+        (from the box's projection of 0, ``4 k`` iterations) catches the steps
+        where the shifted plan is a poor guess (noisy measurements).  A
+        backend answer that fails its optimality check but is finite is
+        clipped to the box and used (``info["qp_inexact"]`` counts them): a
+        plan near the optimum is still a feasible torque, whereas ending the
+        run would not be.
+        """
         t0 = time.perf_counter()
         self._solves += 1
         try:
@@ -245,16 +259,28 @@ class MPC(ReductionStrategy):
                 x = box_qp_active_set(P, q, lb, ub, np.clip(warm, lb, ub))
                 if x is not None:
                     return x
+                x = box_qp_active_set(P, q, lb, ub, np.clip(np.zeros_like(q), lb, ub), max_iter=4 * q.size)
+                if x is not None:
+                    self._cold_starts += 1
+                    return x
             self._backend_calls += 1
-            try:
-                sol = self._backend(P, q, lb, ub)
-            except Exception as exc:  # a backend may raise on failure
-                raise StrategyError(f"QP backend {self.params['backend']} failed: {exc}") from exc
-            if not getattr(sol, "found", True) or not np.all(np.isfinite(sol.x)):
-                raise StrategyError(f"QP backend {self.params['backend']} failed: status {sol.status}")
-            return np.clip(sol.x, lb, ub)
+            return self._backend_solution(P, q, lb, ub)
         finally:
             self._qp_time += time.perf_counter() - t0
+
+    def _backend_solution(self, P, q, lb, ub):
+        """The backend's solution clipped to the box; an unchecked but finite one counted as inexact."""
+        name = self.params["backend"]
+        try:
+            x = self._backend(P, q, lb, ub).x
+        except QPError as exc:
+            x = getattr(exc.solution, "x", None)
+            if x is None or not np.all(np.isfinite(x)):
+                raise StrategyError(f"QP backend {name} failed: {exc}") from exc
+            self._inexact += 1
+        except Exception as exc:  # a backend may raise on failure
+            raise StrategyError(f"QP backend {name} failed: {exc}") from exc
+        return np.clip(x, lb, ub)
 
     def _priority(self, task, model, warm, plan):
         """Lexicographic: the first priority row over the horizon, then the others."""

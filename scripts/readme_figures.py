@@ -157,8 +157,40 @@ def predictive_block(results=ROOT / "results"):
     return "\n".join(lines)
 
 
+def _spread(runs, variant, column, scale):
+    """``mean ± std`` of ``column`` over the runs of ``variant`` (the mean alone for one run)."""
+    v = runs.loc[runs["variant"] == variant, column].astype(float) * scale
+    return f"{v.mean():.2f} ± {v.std(ddof=1):.2f}" if len(v) > 1 else f"{v.mean():.2f}"
+
+
+def robustness_block(results=ROOT / "results"):
+    """The Markdown table of results/robustness: per case, mpc against the best per-step strategy."""
+    from studies import report as rp
+
+    res = rp.load_results(results / "robustness")
+    ok = res.ok
+    lines = [
+        "| case (from `results/robustness`) | best per-step: tail max ‖s‖ (mm) | `mpc` | ratio "
+        "| `mpc[mode=priority]` s1 / s2 max (mm) | `seed` s1 / s2 max (mm) | `mpc` gap to the bound |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for case, g in ok.groupby("label", sort=False):
+        tail = g.groupby("variant")["norm_max_late"].mean()
+        best = min((v for v in tail.index if not v.startswith("mpc")), key=tail.get)
+        p = g[g["variant"] == "mpc[mode=priority]"][["s1_max_late", "s2_max_late"]].mean() * 1e3
+        sd = g[g["variant"] == "seed"][["s1_max_late", "s2_max_late"]].mean() * 1e3
+        lines.append(
+            f"| {case} | `{best}` {_spread(g, best, 'norm_max_late', 1e3)} | {_spread(g, 'mpc', 'norm_max_late', 1e3)} "
+            f"| {tail['mpc'] / tail[best]:.2f} | {p.iloc[0]:.2f} / {p.iloc[1]:.2f} "
+            f"| {sd.iloc[0]:.2f} / {sd.iloc[1]:.2f} "
+            f"| {_spread(g, 'mpc', 'gap', 1.0)} |"
+        )
+    return "\n".join(lines)
+
+
 if __name__ == "__main__":
     sys.path.insert(0, str(ROOT))
     write_block("seed-cases", seed_case_block(seed_results()))
     write_block("predictive", predictive_block())
-    print("README.md: seed-cases and predictive blocks written")
+    write_block("robustness", robustness_block())
+    print("README.md: seed-cases, predictive and robustness blocks written")

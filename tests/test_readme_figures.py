@@ -26,6 +26,12 @@ def test_predictive_table_is_what_the_committed_results_give():
     assert written == rf.predictive_block(), "README predictive table is stale: run `python scripts/readme_figures.py`"
 
 
+def test_robustness_table_is_what_the_committed_results_give():
+    rf = readme_figures()
+    written = rf.block((ROOT / "README.md").read_text(), "robustness")
+    assert written == rf.robustness_block(), "README robustness table is stale: run `python scripts/readme_figures.py`"
+
+
 def test_blocks_are_replaced_between_their_markers():
     rf = readme_figures()
     text = "a\n<!-- x:start -->\nold\n<!-- x:end -->\nb"

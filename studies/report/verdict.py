@@ -47,7 +47,8 @@ def identical_groups(res, columns=("ise", "norm_max_late", "norm_rms_late", "u_t
         return []
     table = ok.set_index([*keys, "variant"])[cols].astype(float).sort_index() if keys else None
     signature = {}
-    for v in res.variants:
+    present = set(ok["variant"])
+    for v in (v for v in res.variants if v in present):  # a variant without an ok run has no signature
         rows = table.xs(v, level="variant") if keys else ok[ok["variant"] == v][cols].astype(float)
         if len(rows):
             signature[v] = rows

@@ -374,3 +374,30 @@ def test_claims_over_the_grid():
             assert prio[3] <= 0.9 * per["seed"][3], (limit, speed)
     assert len(ratios) == 8
     assert np.median(np.array(ratios), axis=0).max() <= 0.6
+
+
+def test_an_inexact_backend_answer_is_clipped_and_counted_a_missing_one_fails():
+    """Noisy measurements can leave the warm start far off; a finite backend answer that misses the
+    optimality check is still a feasible plan once clipped, an answer without numbers is a failure."""
+    from types import SimpleNamespace
+
+    from dynamics.errors import QPError, StrategyError
+
+    strategy = make_strategy("mpc")
+    strategy._inexact = 0
+    lb, ub = -np.ones(3), np.ones(3)
+    P, q = np.eye(3), np.zeros(3)
+
+    def inexact(*args):
+        raise QPError("almost solved", solution=SimpleNamespace(x=np.array([0.5, 2.0, -3.0])))
+
+    strategy._backend = inexact
+    np.testing.assert_array_equal(strategy._backend_solution(P, q, lb, ub), [0.5, 1.0, -1.0])
+    assert strategy._inexact == 1
+
+    def empty(*args):
+        raise QPError("no point", solution=SimpleNamespace(x=np.full(3, np.nan)))
+
+    strategy._backend = empty
+    with pytest.raises(StrategyError, match="QP backend clarabel failed"):
+        strategy._backend_solution(P, q, lb, ub)

@@ -32,7 +32,7 @@ def predictive():
 
 
 def _points(res):
-    table = res.ok.set_index([*POINT, "variant"])
+    table = res.ok.set_index([*POINT, "variant"]).sort_index()
     per_step = sorted(set(res.ok.loc[res.ok["strategy"] != "mpc", "variant"]))
     assert len(per_step) == 7
     for point in table.index.droplevel("variant").unique():
@@ -86,7 +86,7 @@ def test_predictive_strategies_on_the_other_arms(study):
     """``mpc`` lowers the worst tail error of the best per-step strategy on the five-bar and three-link arms."""
     res = rp.load_results(RESULTS / study)
     assert (res.runs["status"] == "ok").all()
-    ok = res.ok.set_index(["limits", "variant"])
+    ok = res.ok.set_index(["limits", "variant"]).sort_index()
     per_step = sorted(set(res.ok.loc[res.ok["strategy"] != "mpc", "variant"]))
     for limit in sorted(set(res.ok["limits"])):
         at = ok.loc[limit]

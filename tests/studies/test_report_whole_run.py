@@ -130,3 +130,5 @@ def test_identical_variants_are_named_as_such():
     )
     axes = (SimpleNamespace(key="axis:limits"),)
     assert identical_groups(SimpleNamespace(ok=ok, variants=("a", "b", "c"), axes=axes)) == [("a", "b")]
+    # a variant whose runs all failed has no ok rows: it is left out, not an error
+    assert identical_groups(SimpleNamespace(ok=ok, variants=("a", "b", "c", "failed"), axes=axes)) == [("a", "b")]
