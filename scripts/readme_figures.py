@@ -97,7 +97,7 @@ JUDGED = 1e-3  # m: a grid point is judged where the best per-step tail max ||s|
 
 def _ratios(res):
     """Per grid point of results/predictive: (judged, mpc/best max, mpc/best RMS, prio s1 - seed s1, prio/seed s2)."""
-    ok = res.ok.set_index(["limits", "trajectory.speed", "variant"])
+    ok = res.ok.set_index(["limits", "trajectory.speed", "variant"]).sort_index()
     per_step = sorted(set(res.ok.loc[res.ok["strategy"] != "mpc", "variant"]))
     out = []
     for point in ok.index.droplevel("variant").unique():
@@ -133,8 +133,9 @@ def predictive_block(results=ROOT / "results"):
         ),
         ("the same where it does not matter", f"{r[~j, 1].min():.3f}–{r[~j, 1].max():.3f}"),
         (
-            "`mpc[mode=priority]`: tail max s1 minus `seed`'s (all points); max s2 over `seed`'s (judged)",
-            f"{1e6 * r[:, 3].min():+.0f} to {1e6 * r[:, 3].max():+.1f} µm; {r[j, 4].min():.2f}–{r[j, 4].max():.2f}",
+            "`mpc[mode=priority]`: tail max s1 against `seed`'s (all points); max s2 over `seed`'s (judged)",
+            f"at most {1e6 * r[:, 3].max():+.1f} µm above (down to {-1e3 * r[:, 3].min():.1f} mm below); "
+            f"{r[j, 4].min():.2f}–{r[j, 4].max():.2f}",
         ),
         (
             "mean gap to the bound (ISE ratio): `mpc`, best per-step (`" + per_step.idxmin() + "`), `seed`",
@@ -174,7 +175,10 @@ def robustness_block(results=ROOT / "results"):
         "| `mpc[mode=priority]` s1 / s2 max (mm) | `seed` s1 / s2 max (mm) | `mpc` gap to the bound |",
         "|---|---|---|---|---|---|---|",
     ]
-    for case, g in ok.groupby("label", sort=False):
+    ok = ok.assign(variant=[v.removeprefix(f"{lab}: ") for v, lab in zip(ok["variant"], ok["label"])])
+    cases = [c["label"] for c in res.manifest["spec"]["cases"]]  # the spec's order
+    for case in cases:
+        g = ok[ok["label"] == case]
         tail = g.groupby("variant")["norm_max_late"].mean()
         best = min((v for v in tail.index if not v.startswith("mpc")), key=tail.get)
         p = g[g["variant"] == "mpc[mode=priority]"][["s1_max_late", "s2_max_late"]].mean() * 1e3

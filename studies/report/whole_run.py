@@ -121,16 +121,26 @@ def gap_grid_table(res):
     if "gap" not in ok or not ok["gap"].notna().any() or "grid_key" not in ok:
         return None
     columns = [c for ax in res.axes for c in ax.columns if c != "measurement.seed"]
-    rows = []
     order = [c for c in ["label", *columns] if c in ok]
-    for key, g in ok.dropna(subset=["gap"]).sort_values(order).groupby("grid_key", sort=False):
-        first = g.iloc[0]
-        parts = [str(first["label"])] if "label" in g and isinstance(first["label"], str) and first["label"] else []
-        parts += [f"{c}={fmt(first[c])}" for c in columns if c in g]
-        gaps = g.groupby("variant")["gap"].mean()
-        row = {"grid point": ", ".join(parts) or key, "bound ISE (mm^2 s)": float(first["bound_ise"]) * 1e6}
+    frame = ok.dropna(subset=["gap"]).sort_values(order)
+    label = frame["label"].astype(str) if "label" in frame else pd.Series("", index=frame.index)
+    point = (
+        label.where(label == "", label + ", ")
+        + frame[columns].apply(lambda r: ", ".join(f"{c}={fmt(v)}" for c, v in r.items()), axis=1)
+        if columns
+        else label
+    )
+    point = point.str.rstrip(", ").replace("", "all")
+    # in a study of labelled cases the variant carries the label; the column is the strategy part
+    name = [v.removeprefix(f"{lab}: ") if lab else v for v, lab in zip(frame["variant"], label)]
+    frame = frame.assign(_point=point.to_numpy(), _name=name)
+    names = list(dict.fromkeys(n for v in res.variants for n in frame.loc[frame["variant"] == v, "_name"]))
+    rows = []
+    for text, g in frame.groupby("_point", sort=False):  # repetitions of a point: their mean
+        gaps = g.groupby("_name")["gap"].mean()
+        row = {"grid point": text, "bound ISE (mm^2 s)": float(g["bound_ise"].mean()) * 1e6}
         row["best"] = gaps.idxmin()
-        row.update({v: gaps.get(v, np.nan) for v in res.variants})
+        row.update({n: gaps.get(n, np.nan) for n in names})
         rows.append(row)
     return pd.DataFrame(rows).set_index("grid point")
 
