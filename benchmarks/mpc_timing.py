@@ -8,6 +8,7 @@ run: the preview, the controller and the plant.  Best of ``--repeat`` runs.
 from __future__ import annotations
 
 import argparse
+import importlib
 import os
 import sys
 import time
@@ -21,8 +22,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 import numpy as np  # noqa: E402
 from mpc_grid import Q0, seed_arm  # noqa: E402
 
-import reduction.simulate as simulate_module  # noqa: E402
 from reduction import simulate  # noqa: E402
+
+simulate_module = importlib.import_module("reduction.simulate")  # the module, not the function it exports
 from reduction.preview import nominal_preview  # noqa: E402
 from reduction.registry import make_strategy  # noqa: E402
 
