@@ -105,7 +105,7 @@ def _cmd_bound(args):
 def _cmd_validate(args):
     import pandas as pd
 
-    from .overrides import select
+    from .filters import select
     from .runner import flat_parameters, run_id
     from .spec import check_strategies, load_spec
 

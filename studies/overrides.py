@@ -1,4 +1,4 @@
-"""Varying a study without editing it: ``--set PATH=VALUE`` overrides and ``--filter KEY=V1,V2`` subsets.
+"""Varying a study without editing it: ``--set PATH=VALUE`` overrides (``--filter``: :mod:`studies.filters`).
 
 An override writes one value into the spec's data before it is validated, so it
 is checked like the spec itself: ``scenario.limits=0.03``,
@@ -8,15 +8,10 @@ is checked like the spec itself: ``scenario.limits=0.03``,
 ``repeat=3``, ``'strategies=[{name = "qp"}]'``.  The value is read as a TOML
 value; a bare word that is not one (``five_bar``) is taken as a string.
 
-A filter keeps the runs whose run-matrix column ``KEY`` (as ``servoreduce
-validate`` prints it: ``strategy``, ``label``, ``limits``,
-``trajectory.speed``, ``strategy_params.mode``, ...) takes one of the listed
-values; several filters must all hold.
 """
 
 from __future__ import annotations
 
-import math
 import tomllib
 
 from dynamics.errors import SpecError
@@ -63,53 +58,3 @@ def apply_overrides(data, overrides):
                 raise SpecError(f"--set {item!r}: {where} is a {type(node).__name__}, not a table")
         node[keys[-1]] = parse_value(text)
     return data
-
-
-def _matches(value, wanted):
-    """Whether a run-matrix cell equals one of the wanted texts (numbers compared as numbers)."""
-    for w in wanted:
-        if str(value) == w:
-            return True
-        try:
-            if isinstance(value, (int, float)) and math.isclose(float(value), float(w), rel_tol=1e-12, abs_tol=0.0):
-                return True
-        except ValueError:
-            continue
-    return False
-
-
-def parse_filters(filters):
-    """``["strategy=qp,seed", "limits=0.03"]`` -> ``{"strategy": ["qp", "seed"], "limits": ["0.03"]}``."""
-    out = {}
-    for item in filters:
-        key, sep, values = item.partition("=")
-        wanted = [v.strip() for v in values.split(",") if v.strip()]
-        if not sep or not key.strip() or not wanted:
-            raise SpecError(f"--filter {item!r}: expected KEY=VALUE[,VALUE...], e.g. strategy=qp,seed")
-        out.setdefault(key.strip(), []).extend(wanted)
-    return out
-
-
-def select(scenarios, filters):
-    """The scenarios whose run-matrix columns match every filter (see the module text).
-
-    Raises
-    ------
-    SpecError
-        A key no run has (the known keys listed), or no run left.
-    """
-    from .runner import flat_parameters
-
-    wanted = parse_filters(filters)
-    if not wanted:
-        return list(scenarios)
-    flats = [flat_parameters(s) for s in scenarios]
-    known = sorted({k for f in flats for k in f})
-    for key in wanted:
-        if key not in known:
-            raise SpecError(f"--filter {key}: no such run parameter; expected one of {known}")
-    kept = [s for s, f in zip(scenarios, flats) if all(_matches(f.get(k), v) for k, v in wanted.items())]
-    if not kept:
-        shown = "; ".join(f"{k}={','.join(v)}" for k, v in wanted.items())
-        raise SpecError(f"--filter {shown}: matches none of the {len(scenarios)} runs")
-    return kept

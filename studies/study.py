@@ -15,7 +15,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from .executors import SerialExecutor
-from .overrides import select
+from .filters import select
 from .report import build_report
 from .runner import execute, run_id, strategy_defaults
 from .spec import check_strategies, load_spec

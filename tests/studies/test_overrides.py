@@ -11,7 +11,8 @@ import pytest
 
 from dynamics.errors import SpecError
 from studies.cli import main
-from studies.overrides import apply_overrides, parse_value, select
+from studies.filters import select
+from studies.overrides import apply_overrides, parse_value
 from studies.spec import load_spec
 
 ROOT = Path(__file__).resolve().parents[2]
