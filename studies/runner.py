@@ -43,6 +43,15 @@ def strategy_defaults(name):
     return None if getattr(cls, "source_digest", None) else dict(cls.parameters)
 
 
+def run_name(scenario, rid=None):
+    """What a message calls a run: ``C: qp[backend=osqp] limits=0.03 (1a2b3c4d)``."""
+    params = ",".join(f"{k}={v}" for k, v in sorted(scenario.strategy_params.items()))
+    name = f"{scenario.strategy}[{params}]" if params else scenario.strategy
+    head = f"{scenario.label}: {name}" if scenario.label else name
+    limits = scenario.limits if not isinstance(scenario.limits, list) else "/".join(map(str, scenario.limits))
+    return f"{head} limits={limits}" + (f" ({rid[:8]})" if rid else "")
+
+
 def run_id(scenario):
     """Deterministic id: hash of the resolved parameters and the strategy's identity."""
     payload = scenario_params(scenario)

@@ -17,7 +17,7 @@ from tqdm import tqdm
 from .executors import SerialExecutor
 from .filters import select
 from .report import build_report
-from .runner import execute, run_id, strategy_defaults
+from .runner import execute, run_id, run_name, strategy_defaults
 from .spec import check_strategies, load_spec
 from .storage import STRATEGY_DEFAULTS, ResultStore
 
@@ -129,7 +129,7 @@ def run_study(
     todo, seen = [], set(done)
     for sc, rid in zip(scenarios, ids):
         if rid in seen:
-            log(f"skip {sc.label or rid} (stored)")
+            log(f"skip {run_name(sc, rid)} (stored)")
             continue
         seen.add(rid)
         todo.append(sc)
@@ -156,7 +156,7 @@ def _execute_all(executor, todo, store, spec, plugins, progress, log, skipped):
             failed += record["status"] != "ok"
             bar.update()
             bar.set_postfix(failed=failed, skipped=skipped)
-            name = sc.label or record["run_id"]
+            name = run_name(sc, record["run_id"])
             log(f"{record['status']:>14}  {name}  {record['wall_time']:.2f} s  {record['message']}")
     finally:
         bar.close()

@@ -258,9 +258,11 @@ def time_histories(runs, timeseries, path, title=None, colours=None, titles=None
     -----
     Row / actuator ``j`` is drawn solid (1), dashed (2), dotted (3); the
     limits ``+-U_j`` are black lines of the same style; intervals where
-    actuator ``j`` is at its limit (``|u_j| = U_j`` or held by the
-    strategy) are shaded on both panels, grey for actuator 1, hatched for
-    actuator 2.
+    actuator ``j`` is at its limit (``|u_j| = U_j``, what the tables count)
+    are shaded on both panels, grey for actuator 1, hatched for actuator 2;
+    intervals where the strategy held input ``j`` (at the limit or inside the
+    box) are a black strip along the top of the torque panel (the second
+    input's just below the first's).
     """
     k = len(runs)
     colours = colours or {}
@@ -295,10 +297,13 @@ def _draw_run(row, run, wide, colour, name):
     u_cols = _indexed(wide, "u")
     for j, sig in enumerate(u_cols):
         U = limit_of(run["limits"], j)
-        held = wide[f"held{j + 1}"] if f"held{j + 1}" in wide else None
-        for a, b in saturation_intervals(t, saturation_mask(wide[sig], U, held)):
+        for a, b in saturation_intervals(t, saturation_mask(wide[sig], U)):  # |u| at the limit, as the table counts
             for ax in row:
                 ax.axvspan(a, b, **SHADES[j % len(SHADES)], zorder=0)
+        if f"held{j + 1}" in wide:  # held by the strategy (possibly inside the box): a strip along the top
+            held = np.nan_to_num(wide[f"held{j + 1}"].to_numpy(dtype=float)) > 0.5
+            for a, b in saturation_intervals(t, held):
+                ax_u.axvspan(a, b, ymin=0.96 - 0.05 * j, ymax=1.0 - 0.05 * j, color="k", alpha=0.55, lw=0, zorder=3)
     for j, sig in enumerate(_indexed(wide, "s")):
         ax_s.plot(t, 1e3 * wide[sig], color=colour, ls=LINESTYLES[j % 4], lw=1.1)
     ax_s.set_ylabel("servo error (mm)")

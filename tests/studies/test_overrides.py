@@ -112,3 +112,11 @@ def test_python_access_to_a_results_folder_and_a_run_plot(tmp_path):
     ax_s, ax_u = fig.axes
     assert len(ax_s.lines) == 2 and ax_u.get_ylabel() == "torque (N m)"
     assert len(ax_u.collections) >= 1  # the at-limit shading
+
+
+def test_messages_name_runs_by_variant_and_parameters():
+    from studies.runner import run_name
+
+    _, runs = load_spec(LIMITS, ['strategies=[{ name = "wls", params = { form = "redistributed" } }]'])
+    name = run_name(runs[0], "0123456789abcdef")
+    assert name == f"wls[form=redistributed] limits={runs[0].limits} (01234567)"

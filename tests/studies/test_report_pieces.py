@@ -144,3 +144,30 @@ def test_a_strategy_has_one_colour_in_every_report_and_its_variants_share_the_hu
     base = [int(STRATEGY_COLOURS["qp"][i : i + 2], 16) for i in (1, 3, 5)]
     assert all(c <= d for c, d in zip(rgb, base))  # the same hue, darker
     assert strategy_colour("mine") == strategy_colour("mine") == b["mine"]  # a plugin: by a stable hash
+
+
+def test_time_history_shades_real_saturation_and_draws_held_inputs_apart():
+    """A strategy holding an input inside the box (as mpc does) is not drawn as saturated."""
+    from matplotlib.figure import Figure
+
+    from studies.report.time_histories import _draw_run
+
+    t = np.round(np.arange(0, 1.0, 0.01), 6)
+    u1 = np.where((t >= 0.2) & (t < 0.4), 0.04, 0.01)  # at the limit 0.2-0.4 s
+    held1 = ((t >= 0.6) & (t < 0.8)).astype(float)  # held inside the box 0.6-0.8 s
+    wide = pd.DataFrame({"s1": 0.0 * t, "u1": u1, "held1": held1}, index=pd.Index(t, name="t"))
+    row = Figure().subplots(1, 2)
+    _draw_run(row, pd.Series({"limits": 0.04, "label": "x"}), wide, "C0", "x")
+    ax_s, ax_u = row
+
+    def spans(ax, full):
+        out = []
+        for p in ax.patches:
+            x0, x1 = p.get_x(), p.get_x() + p.get_width()
+            y0, y1 = p.get_y(), p.get_y() + p.get_height()
+            if (y1 - y0 > 0.5) == full:
+                out.append((round(x0, 6), round(x1, 6)))
+        return out
+
+    assert spans(ax_s, True) == [(0.2, 0.4)] and spans(ax_u, True) == [(0.2, 0.4)]
+    assert spans(ax_u, False) == [(0.6, 0.8)]  # the held strip, not a shading
