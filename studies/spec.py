@@ -117,6 +117,10 @@ class StorageSpec(_Frozen):
 
 class ReportSpec(_Frozen):
     show: list[str] = Field(default_factory=list, description="labels or run ids of runs to plot")
+    reference: list[str] = Field(
+        default_factory=list, description="case labels or variants shown for reference, never ranked"
+    )
+    baseline: str | None = Field(None, description="the variant margins are stated against (default: none)")
 
 
 class BoundSpec(_Frozen):

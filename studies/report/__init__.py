@@ -61,6 +61,7 @@ from .time_histories import MAX_TIME_HISTORIES, select_time_histories, time_hist
 from .tradeoff import pareto_figure, pareto_front, tradeoff_points
 from .values import fmt
 from .variants import recorded_defaults, strategy_variant, variant_names
+from .verdict import verdict
 from .whole_run import BOUND_ROW, gap_display, gap_grid_table, repetition_table, whole_run_table
 
 __all__ = [
@@ -68,6 +69,7 @@ __all__ = [
     "gap_display",
     "gap_grid_table",
     "repetition_table",
+    "verdict",
     "whole_run_table",
     "DPI", "FIGURE_PREFIXES", "FIGURES", "MAX_TIME_HISTORIES", "METRICS", "PARAMETER_FIELDS", "REPORT_HTML",
     "REPORT_MD", "SCORE", "Axis", "Figure", "Metric", "Report", "StudyResults", "TableColumn", "assemble",

@@ -20,7 +20,8 @@ RANKING_TEXT = (
     "whose runs all succeeded). "
     "Score: the variant's tracking error, the mean over servo rows of its s_j RMS columns; rank orders by score, "
     "lowest first (equal scores as shown share a rank), a variant with failed runs after every variant whose runs "
-    "all succeeded."
+    "all succeeded; reference runs ([report] reference, e.g. the unconstrained case) are shown last and never "
+    "ranked or marked."
 )
 NO_AXIS = "No swept axis: every variant is one run or a set of runs with the same parameters."
 
@@ -107,7 +108,7 @@ def table_display(t, columns, best_of, marker):
     """The comparison table ``t`` as text cells, best values wrapped by ``marker(text)``."""
     value_cols = [c.header for c in columns]
     out = pd.DataFrame(index=t.index)
-    out["rank"] = t["rank"].map(str)
+    out["rank"] = ["reference" if pd.isna(r) else str(int(r)) for r in t["rank"]]
     out["runs (ok/failed)"] = [f"{o}/{f}" for o, f in zip(t["ok"], t["failed"])]
     for c in [SCORE] + value_cols:
         best = best_of.get(c, set())

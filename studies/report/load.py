@@ -104,6 +104,8 @@ class StudyResults:
     markers: dict
     case_parameters: tuple = ()  # parameters that differ between variants but not within one
     notes: tuple = field(default=())
+    reference: tuple = ()  # variants shown for reference ([report] reference), never ranked
+    baseline: str | None = None  # the variant margins are stated against ([report] baseline)
 
     @property
     def name(self):
@@ -254,10 +256,33 @@ def load_results(root):
     for ax in axes:
         runs[ax.key] = runs[ax.columns[0]].map(clean).astype(object)
     colours = variant_colours(runs, variants)
+    reference, baseline = _reference_and_baseline(runs, variants, spec.get("report") or {})
     markers = {v: _MARKERS[i % len(_MARKERS)] for i, v in enumerate(variants)}
     return StudyResults(
-        root, runs, manifest, variants, tuple(axes), colours, markers, tuple(case_params), tuple(_notes(root, manifest))
+        root,
+        runs,
+        manifest,
+        variants,
+        tuple(axes),
+        colours,
+        markers,
+        tuple(case_params),
+        tuple(_notes(root, manifest)),
+        reference,
+        baseline,
     )
+
+
+def _reference_and_baseline(runs, variants, report):
+    """The reference variants (by case label or name) and the baseline (default: the ``none`` variant)."""
+    wanted = set(report.get("reference") or [])
+    by_label = runs.groupby("variant")["label"].first()
+    reference = tuple(v for v in variants if v in wanted or by_label.get(v, "") in wanted)
+    baseline = report.get("baseline")
+    if baseline is None:
+        none = runs.loc[runs["strategy"] == "none", "variant"]
+        baseline = next((v for v in variants if v in set(none) and v not in reference), None)
+    return reference, baseline if baseline in variants else None
 
 
 def _notes(root, manifest):

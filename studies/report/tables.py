@@ -139,9 +139,11 @@ def comparison_table(res):
     rms = [c.header for c in cols if c.metric.template == "s{j}_rms"]
     table.insert(3, SCORE, table[rms].mean(axis=1, skipna=False) if rms else np.nan)
     shown = table[SCORE].map(lambda v: float(fmt(v)) if fmt(v) not in ("-", "inf") else np.inf)  # rank what is shown
+    ref = table.index.isin(res.reference)
     keys = list(zip(table["failed"] > 0, shown))
-    table.insert(0, "rank", [1 + sum(k < mine for k in keys) for mine in keys])
-    table = table.sort_values("rank", kind="stable")
+    ranked = [k for k, r in zip(keys, ref) if not r]
+    table.insert(0, "rank", [np.nan if r else 1 + sum(k < mine for k in ranked) for mine, r in zip(keys, ref)])
+    table = table.sort_values("rank", kind="stable", na_position="last")  # references after the ranked
     return table
 
 
@@ -152,6 +154,7 @@ def best_cells(table, columns):
     with failed runs cover fewer grid points), unless every variant has
     failed runs.  A column where every value is the same marks nothing.
     """
+    table = table[table["rank"].notna()]  # a reference is shown, never marked best
     complete = table[table["failed"] == 0]
     if not complete.empty:
         table = complete

@@ -8,6 +8,8 @@ of variants whose runs are identical (to 1e-12), which no ranking separates.
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 
 from .values import fmt
@@ -71,20 +73,32 @@ def identical_groups(res, columns=("ise", "norm_max_late", "norm_rms_late", "u_t
     return groups
 
 
-def _winners(res, column):
-    """``{grid point text: best variant}`` by ``column`` (lower is better)."""
+def _winners(res, column, ok):
+    """``{grid point text: best variant}`` among the runs ``ok`` by ``column`` (lower is better)."""
     keys = _point_keys(res)
     if not keys:
         return {}
     out = {}
-    for point, g in res.ok.dropna(subset=[column]).groupby(keys, sort=True):
+    for point, g in ok.dropna(subset=[column]).groupby(keys, sort=True):
         point = point if isinstance(point, tuple) else (point,)
         shown = [(k.removeprefix("axis:"), v if isinstance(v, str) else fmt(v)) for k, v in zip(keys, point)]
         text = ", ".join(v if k == "label" else f"{k}={v}" for k, v in shown if v != "")
         means = g.groupby("variant")[column].mean().sort_values()
+        if len(means) < 2:  # one variant at this point (a labelled case): nothing to win
+            continue
         tied = means.index[means <= means.iloc[0] * (1 + TIE)]
         out[text or "all"] = means.index[0] if len(tied) == 1 else f"a tie of {len(tied)}"
     return out
+
+
+def _strip(variant, res, label=None):
+    """``variant`` without its ``"label: "`` prefix (the label of its runs if not given)."""
+    if variant is None:
+        return None
+    if label is None:
+        labels = res.ok.loc[res.ok["variant"] == variant, "label"]
+        label = labels.iloc[0] if len(labels) else ""
+    return variant.removeprefix(f"{label}: ") if label else variant
 
 
 def verdict(res):
@@ -94,21 +108,31 @@ def verdict(res):
     -------
     list of str
     """
-    ok = res.ok
+    reference = set(getattr(res, "reference", ()))
+    ok = res.ok[~res.ok["variant"].isin(reference)]
+    baseline = _strip(getattr(res, "baseline", None), res)
+    # in a study of labelled cases a variant carries its case's label; the verdict compares strategies over cases
+    ok = ok.assign(variant=[_strip(v, res, lab) for v, lab in zip(ok["variant"], ok["label"])])
+    res = SimpleNamespace(ok=ok, axes=res.axes, variants=tuple(dict.fromkeys(ok["variant"])))
     lines = []
     for column, what, how, scale, unit in FAMILIES:
         if column not in ok or not ok[column].notna().any():
             continue
         agg = _aggregate(ok, column, how).sort_values() * scale
         best = agg.index[0]
-        if len(agg) > 1:
-            margin = f", {fmt(agg.iloc[1] / agg.iloc[0])}x better than `{agg.index[1]}` ({fmt(agg.iloc[1])}{unit})"
-        else:
-            margin = ""
+        others = agg[agg > agg.iloc[0] * (1 + TIE)]  # the runner-up: the first not tied with the best
+        tied = [v for v in agg.index[1:] if v not in others.index]
+        margin = f" (tied with {', '.join(f'`{v}`' for v in tied)})" if tied else ""
+        if len(others):
+            second, value = others.index[0], others.iloc[0]
+            margin += f", {fmt(value / agg.iloc[0])}x better than `{second}` ({fmt(value)}{unit})"
+        runner_up = others.index[0] if len(others) else None
+        if baseline in agg.index and baseline not in (best, runner_up, *tied):
+            margin += f"; the baseline `{baseline}`: {fmt(agg[baseline])}{unit}"
         lines.append(f"- **{what}**: `{best}` ({how} {fmt(agg.iloc[0])}{unit}){margin}.")
     judge = "gap" if "gap" in ok and ok["gap"].notna().any() else "norm_rms_late"
     if judge in ok and ok[judge].notna().any():
-        winners = _winners(res, judge)
+        winners = _winners(res, judge, ok)
         if winners:
             counts = {v: list(winners.values()).count(v) for v in dict.fromkeys(winners.values())}
             top = max(counts, key=counts.get)

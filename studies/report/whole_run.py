@@ -79,8 +79,10 @@ def whole_run_table(res):
     has_gap = any(m[0] == "gap" for m in present)
     score = "gap to the bound (ISE ratio) mean" if has_gap else "‖s‖ RMS (mm)"
     shown = table[score].map(lambda x: float(fmt(x)) if fmt(x) not in ("-", "inf") else np.inf)
-    table.insert(0, "rank", [str(1 + int((shown < s).sum())) for s in shown])
-    table = table.iloc[np.argsort(shown.to_numpy(), kind="stable")]
+    ref = table.index.isin(getattr(res, "reference", ()))
+    ranked = shown[~ref]
+    table.insert(0, "rank", ["reference" if r else str(1 + int((ranked < s).sum())) for s, r in zip(shown, ref)])
+    table = table.iloc[np.lexsort((shown.to_numpy(), ref))]  # references after the ranked
     if "bound_ise" in runs and runs["bound_ise"].notna().any():
         table.loc[BOUND_ROW] = _bound_row(res, table.columns)
     return table

@@ -6,6 +6,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 from report_tables import md_table, num
@@ -114,7 +115,8 @@ def test_report_command_rebuilds_from_stored_files_without_running(seed_study, t
     assert "report.html" in capsys.readouterr().out
     md = (tmp_path / "report.md").read_text()
     table = md_table(md, "variant", "rank")
-    assert list(table["variant"][:1]) == ["A: none"] and set(table["variant"]) == {"A: none", "B: none", "C: seed"}
+    assert list(table["variant"][-1:]) == ["A: none"] and set(table["variant"]) == {"A: none", "B: none", "C: seed"}
+    assert table.set_index("variant").loc["A: none", "rank"] == "reference"
     assert "The runs the spec's [report] show selects (A, B, C)." in md
     assert (tmp_path / "figures" / "time_histories.png").stat().st_size > 10_000
     assert not (tmp_path / "figures" / "metrics_vs_gone.png").exists()
@@ -174,3 +176,18 @@ def test_committed_reports_match_their_stored_results(study):
     assert table in (folder / "report.md").read_text(), (
         f"results/{study}/report.md is stale: run `servoreduce report results/{study}`"
     )
+
+
+def test_a_reference_case_is_shown_but_never_ranked(seed_study):
+    """seed_cases declares case A (no limit) a reference: B and C are ranked, A is listed last."""
+    res = rp.load_results(seed_study)
+    assert res.reference == ("A: none",) and res.baseline == "B: none"
+    table = rp.comparison_table(res)
+    assert list(table.index)[-1] == "A: none" and np.isnan(table.loc["A: none", "rank"])
+    assert sorted(table["rank"].dropna().astype(int)) == [1, 2]
+    best = rp.best_cells(table, [rp.SCORE])
+    assert "A: none" not in best[rp.SCORE]
+    md = md_table((seed_study / "report.md").read_text(), "variant", "rank")
+    assert md.set_index("variant").loc["A: none", "rank"] == "reference"
+    verdict = "\n".join(rp.verdict(res))
+    assert "`A: none` (" not in verdict
