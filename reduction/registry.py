@@ -63,6 +63,9 @@ def _discover_entry_points():
 def load_plugin(path):
     """Import a loose ``.py`` file and register the strategies it defines.
 
+    The file's folder is appended to ``sys.path`` first, so the plugin can
+    import helper modules kept beside it.
+
     Returns
     -------
     list of str
@@ -82,6 +85,9 @@ def load_plugin(path):
             raise ImportError("not a Python file")
         module = importlib.util.module_from_spec(spec)
         sys.modules[mod_name] = module
+        folder = str(path.parent)
+        if folder not in sys.path:  # a plugin may import the modules beside it
+            sys.path.append(folder)
         spec.loader.exec_module(module)
     except Exception as exc:
         _unavailable[path.name] = f"plugin {path}: {type(exc).__name__}: {exc}"

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import datetime as _dt
+import hashlib
 import math
 import platform
 import subprocess
@@ -121,7 +122,7 @@ def run_study(
     plugins = [*spec.plugins, *plugins]
     check_strategies(scenarios, plugins)
     out = Path(out) if out else Path("results") / spec.name
-    origin = {**provenance(), "overrides": list(overrides), "filters": list(filters)}  # before writing
+    origin = {**provenance(), "overrides": list(overrides), "filters": list(filters), "plugins": _plugin_files(plugins)}
     store = ResultStore(out)
     started = _dt.datetime.now(_dt.UTC).isoformat()
     done = store.finished_ids() if resume else set()
@@ -145,6 +146,16 @@ def run_study(
     return out, store.runs()
 
 
+def _plugin_files(plugins):
+    """``[{path, sha256}]`` of the plugin files a study loads (its manifest records what ran)."""
+    out = []
+    for p in plugins:
+        path = Path(p)
+        digest = hashlib.sha256(path.read_bytes()).hexdigest() if path.is_file() else None
+        out.append({"path": str(path), "sha256": digest})
+    return out
+
+
 def _execute_all(executor, todo, store, spec, plugins, progress, log, skipped):
     """Run ``todo`` on ``executor``, storing each run as it finishes, with a progress bar."""
     bar = tqdm(total=len(todo), disable=not progress, unit="run", dynamic_ncols=True)
@@ -157,7 +168,11 @@ def _execute_all(executor, todo, store, spec, plugins, progress, log, skipped):
             bar.update()
             bar.set_postfix(failed=failed, skipped=skipped)
             name = run_name(sc, record["run_id"])
-            log(f"{record['status']:>14}  {name}  {record['wall_time']:.2f} s  {record['message']}")
+            line = f"{record['status']:>14}  {name}  {record['wall_time']:.2f} s  {record['message']}"
+            if progress and log is print:
+                bar.write(line)  # above the bar, not through it
+            else:
+                log(line)
     finally:
         bar.close()
 

@@ -120,3 +120,27 @@ def test_messages_name_runs_by_variant_and_parameters():
     _, runs = load_spec(LIMITS, ['strategies=[{ name = "wls", params = { form = "redistributed" } }]'])
     name = run_name(runs[0], "0123456789abcdef")
     assert name == f"wls[form=redistributed] limits={runs[0].limits} (01234567)"
+
+
+def test_a_plugin_imports_a_module_beside_it_and_the_manifest_records_its_hash(tmp_path):
+    import hashlib
+
+    (tmp_path / "helpers_for_test_plugin.py").write_text("def rows(task):\n    return task.priority[:1]\n")
+    (tmp_path / "beside.py").write_text(
+        "from helpers_for_test_plugin import rows\n"
+        "from reduction import Reduction, ReductionStrategy\n\n\n"
+        "class Beside(ReductionStrategy):\n"
+        '    name = "beside"\n\n'
+        "    def reduce(self, task):\n"
+        "        held, values = task.clamped()\n"
+        "        return Reduction.keep_rows(held, values, rows(task)[: int((~held).sum())], task.l)\n"
+    )
+    out = tmp_path / "out"
+    argv = ["run", str(ROOT / "studies" / "seed_cases.toml"), "--out", str(out), "--quiet", "-j", "2"]
+    argv += ["--plugin", str(tmp_path / "beside.py"), "--set", 'cases=[{ label = "C", strategy = "beside" }]']
+    assert main(argv) == 0
+    runs = pd.read_parquet(out / "runs.parquet")
+    assert list(runs["strategy"]) == ["beside"] and list(runs["status"]) == ["ok"]
+    plugins = json.loads((out / "manifest.json").read_text())["plugins"]
+    digest = hashlib.sha256((tmp_path / "beside.py").read_bytes()).hexdigest()
+    assert {"path": str(tmp_path / "beside.py"), "sha256": digest} in plugins
