@@ -73,6 +73,12 @@ def _cmd_report(args):
     root = Path(args.dir)
     if not (root / RUNS).is_file():
         raise SpecError(f"{root}: no {RUNS} here; expected a results folder written by 'servoreduce run'")
+    if args.filter:
+        from .filters import filter_folder
+
+        if not args.out:
+            raise SpecError("--filter: give --out DIR for the report of the subset (the study's own stays as it is)")
+        root = filter_folder(root, args.out, args.filter)
     paths = build_report(root)
     print(f"{paths['html']}\n{paths['md']} ({len(paths['figures'])} figures in {root / 'figures'})")
     return 0
@@ -170,6 +176,10 @@ def parser():
         "folder from runs.parquet, timeseries.parquet and manifest.json alone; nothing is rerun.",
     )
     rp.add_argument("dir", help="results folder (e.g. results/strategies)")
+    rp.add_argument(
+        "--filter", action="append", default=[], metavar="KEY=V1,V2", help="report only the matching runs (needs --out)"
+    )
+    rp.add_argument("--out", default=None, metavar="DIR", help="folder for the report of the filtered runs")
     rp.set_defaults(func=_cmd_report)
     b = sub.add_parser(
         "bound",

@@ -39,6 +39,50 @@ def parse_filters(filters):
     return out
 
 
+def filter_folder(root, out, filters):
+    """Copy the runs of a results folder that match ``filters`` into ``out`` (for a report of a subset).
+
+    ``runs.parquet``, ``timeseries.parquet`` and ``bound.parquet`` keep the
+    matching runs (and their grid points); ``manifest.json`` records the
+    filters; ``figures/`` is not copied (the report draws its own).
+
+    Raises
+    ------
+    SpecError
+        A key ``runs.parquet`` has no column for, no run left, or ``out`` is ``root``.
+    """
+    import json
+    from pathlib import Path
+
+    import pandas as pd
+
+    from .storage import MANIFEST, RUNS, TIMESERIES, atomic_write_text
+
+    root, out = Path(root), Path(out)
+    if out.resolve() == root.resolve():
+        raise SpecError("--out: a filtered report needs a folder of its own, not the study's")
+    runs = pd.read_parquet(root / RUNS)
+    wanted = parse_filters(filters)
+    for key in wanted:
+        if key not in runs:
+            raise SpecError(f"--filter {key}: runs.parquet has no such column; expected one of {sorted(runs.columns)}")
+    keep = runs.apply(lambda r: all(_matches(r[k], v) for k, v in wanted.items()), axis=1)
+    if not keep.any():
+        raise SpecError(f"--filter {'; '.join(filters)}: matches none of the {len(runs)} runs")
+    out.mkdir(parents=True, exist_ok=True)
+    runs[keep].to_parquet(out / RUNS, index=False)
+    ids = set(runs.loc[keep, "run_id"])
+    if (root / TIMESERIES).exists():
+        pd.read_parquet(root / TIMESERIES, filters=[("run_id", "in", sorted(ids))]).to_parquet(out / TIMESERIES)
+    if (root / "bound.parquet").exists():
+        bound = pd.read_parquet(root / "bound.parquet")
+        bound[bound["run_ise"].map(lambda s: bool(ids & set(json.loads(s))))].to_parquet(out / "bound.parquet")
+    manifest = json.loads((root / MANIFEST).read_text()) if (root / MANIFEST).exists() else {}
+    manifest["report_filters"] = list(filters)
+    atomic_write_text(out / MANIFEST, json.dumps(manifest, indent=2, default=str))
+    return out
+
+
 def select(scenarios, filters):
     """The scenarios whose run-matrix columns match every filter (see the module text).
 

@@ -87,8 +87,14 @@ def _winners(res, column, ok):
         if len(means) < 2:  # one variant at this point (a labelled case): nothing to win
             continue
         tied = means.index[means <= means.iloc[0] * (1 + TIE)]
-        out[text or "all"] = means.index[0] if len(tied) == 1 else f"a tie of {len(tied)}"
+        names = ", ".join(f"`{v}`" for v in sorted(tied)) if len(tied) <= 3 else f"{len(tied)} variants"
+        out[text or "all"] = means.index[0] if len(tied) == 1 else f"a tie of {names}"
     return out
+
+
+def _code(name):
+    """A variant as code; a tie as words."""
+    return name if name.startswith("a tie") else f"`{name}`"
 
 
 def _strip(variant, res, label=None):
@@ -136,11 +142,10 @@ def verdict(res):
         if winners:
             counts = {v: list(winners.values()).count(v) for v in dict.fromkeys(winners.values())}
             top = max(counts, key=counts.get)
-            others = [(v if v.startswith("a tie") else f"`{v}`") + f" at {p}" for p, v in winners.items() if v != top]
+            others = [f"{_code(v)} at {p}" for p, v in winners.items() if v != top]
             where = f"; elsewhere {'; '.join(others[:6])}" + (" ..." if len(others) > 6 else "") if others else ""
-            lines.append(
-                f"- **winner per grid point** (by {judge}): `{top}` at {counts[top]} of {len(winners)} points{where}."
-            )
+            share = f"{counts[top]} of {len(winners)} points"
+            lines.append(f"- **winner per grid point** (by {judge}): {_code(top)} at {share}{where}.")
     for group in identical_groups(res):
         names = ", ".join(f"`{v}`" for v in group)
         lines.append(f"- {names} give identical runs (to 1e-12): no ranking separates them.")

@@ -144,3 +144,21 @@ def test_a_plugin_imports_a_module_beside_it_and_the_manifest_records_its_hash(t
     plugins = json.loads((out / "manifest.json").read_text())["plugins"]
     digest = hashlib.sha256((tmp_path / "beside.py").read_bytes()).hexdigest()
     assert {"path": str(tmp_path / "beside.py"), "sha256": digest} in plugins
+
+
+def test_a_report_of_a_filtered_subset_goes_to_its_own_folder(small, tmp_path, capsys):
+    from studies.storage import RUNS
+
+    sub = tmp_path / "sub"
+    argv = ["report", str(small), "--filter", "strategy=seed,wls", "--filter", "limits=0.05", "--out", str(sub)]
+    assert main(argv) == 0
+    runs = pd.read_parquet(sub / RUNS)
+    assert set(runs["strategy"]) == {"seed", "wls"} and set(runs["limits"]) == {0.05} and len(runs) == 4
+    ts = pd.read_parquet(sub / "timeseries.parquet")
+    assert set(ts["run_id"]) == set(runs["run_id"])
+    md = (sub / "report.md").read_text()
+    variants = md[md.index("### Variants compared") : md.index("### Swept axes")]
+    assert "## Verdict" in md and "fragile" not in variants and "| seed " in variants
+    assert json.loads((sub / "manifest.json").read_text())["report_filters"] == ["strategy=seed,wls", "limits=0.05"]
+    assert main(["report", str(small), "--filter", "strategy=seed"]) == 2  # no --out: the study's report stays
+    assert "--out" in capsys.readouterr().err
