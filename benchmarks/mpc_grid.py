@@ -28,6 +28,7 @@ import numpy as np  # noqa: E402
 import dynamics  # noqa: E402
 from reduction import simulate  # noqa: E402
 from reduction.registry import make_strategy  # noqa: E402
+from studies.overrides import parse_value  # noqa: E402
 
 LIMITS = (0.02, 0.03, 0.04, 0.06)
 SPEEDS = (1.0, 3.0, 5.0)
@@ -131,13 +132,7 @@ def main(argv=None):
     p.add_argument("-j", type=int, default=1, help="worker processes")
     p.add_argument("--mpc", nargs="*", default=[], metavar="KEY=VALUE", help="mpc parameters")
     args = p.parse_args(argv)
-    params = {}
-    for item in args.mpc:
-        k, v = item.split("=", 1)
-        try:
-            params[k] = float(v)
-        except ValueError:
-            params[k] = v
+    params = {k: parse_value(v) for k, _, v in (item.partition("=") for item in args.mpc)}
     t0 = time.perf_counter()
     results = grid(params, args.j)
     rows, ratios, priority = table(results, params)

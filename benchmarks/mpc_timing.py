@@ -27,6 +27,7 @@ from reduction import simulate  # noqa: E402
 simulate_module = importlib.import_module("reduction.simulate")  # the module, not the function it exports
 from reduction.preview import nominal_preview  # noqa: E402
 from reduction.registry import make_strategy  # noqa: E402
+from studies.overrides import parse_value  # noqa: E402
 
 
 def timed_run(limit, speed, params):
@@ -82,13 +83,7 @@ def main(argv=None):
     p.add_argument("--repeat", type=int, default=3)
     p.add_argument("params", nargs="*", metavar="KEY=VALUE")
     args = p.parse_args(argv)
-    params = {}
-    for item in args.params:
-        k, v = item.split("=", 1)
-        try:
-            params[k] = float(v)
-        except ValueError:
-            params[k] = v
+    params = {k: parse_value(v) for k, _, v in (item.partition("=") for item in args.params)}
     timed_run(args.limit, args.speed, params)  # compile and warm up
     best = None
     for _ in range(args.repeat):

@@ -167,6 +167,7 @@ def _spread(runs, variant, column, scale):
 def robustness_block(results=ROOT / "results"):
     """The Markdown table of results/robustness: per case, mpc against the best per-step strategy."""
     from studies import report as rp
+    from studies.report.variants import without_label
 
     res = rp.load_results(results / "robustness")
     ok = res.ok
@@ -175,7 +176,7 @@ def robustness_block(results=ROOT / "results"):
         "| `mpc[mode=priority]` s1 / s2 max (mm) | `seed` s1 / s2 max (mm) | `mpc` gap to the bound |",
         "|---|---|---|---|---|---|---|",
     ]
-    ok = ok.assign(variant=[v.removeprefix(f"{lab}: ") for v, lab in zip(ok["variant"], ok["label"])])
+    ok = ok.assign(variant=[without_label(v, lab) for v, lab in zip(ok["variant"], ok["label"])])
     cases = [c["label"] for c in res.manifest["spec"]["cases"]]  # the spec's order
     for case in cases:
         g = ok[ok["label"] == case]

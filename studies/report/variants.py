@@ -180,3 +180,8 @@ def parameters_text(row, pcols, manifest):
     defaults = recorded_defaults(manifest).get(row["strategy"]) or {}
     params = {**defaults, **stored}
     return ", ".join(f"{k}={format_param(x) if not isinstance(x, str) else x}" for k, x in params.items()) or "-"
+
+
+def without_label(variant, label):
+    """The strategy part of a variant name: ``"C: seed"`` with label ``"C"`` -> ``"seed"``."""
+    return variant.removeprefix(f"{label}: ") if label else variant

@@ -13,6 +13,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from .values import fmt
+from .variants import without_label
 
 #: (runs.parquet column, what it measures, aggregate over runs: "mean" or "worst", scale, unit).
 FAMILIES = (
@@ -104,7 +105,7 @@ def _strip(variant, res, label=None):
     if label is None:
         labels = res.ok.loc[res.ok["variant"] == variant, "label"]
         label = labels.iloc[0] if len(labels) else ""
-    return variant.removeprefix(f"{label}: ") if label else variant
+    return without_label(variant, label)
 
 
 def verdict(res):

@@ -13,6 +13,7 @@ import numpy as np
 import pandas as pd
 
 from .values import fmt
+from .variants import without_label
 
 #: (runs.parquet column, header, scale, aggregates) of the whole-run table.
 WHOLE_RUN = (
@@ -134,7 +135,7 @@ def gap_grid_table(res):
     )
     point = point.str.rstrip(", ").replace("", "all")
     # in a study of labelled cases the variant carries the label; the column is the strategy part
-    name = [v.removeprefix(f"{lab}: ") if lab else v for v, lab in zip(frame["variant"], label)]
+    name = [without_label(v, lab) for v, lab in zip(frame["variant"], label)]
     frame = frame.assign(_point=point.to_numpy(), _name=name)
     names = list(dict.fromkeys(n for v in res.variants for n in frame.loc[frame["variant"] == v, "_name"]))
     rows = []
