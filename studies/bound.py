@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import time
 import traceback
 from functools import partial
@@ -38,6 +39,8 @@ from .executors import SerialExecutor
 from .runner import build, cached_preview, flat_parameters, run_id, scenario_params
 from .spec import parse_spec
 from .storage import MANIFEST, RUNS, _atomic_parquet
+
+logger = logging.getLogger(__name__)
 
 BOUND = "bound.parquet"
 #: Scenario fields that tell the runs of one grid point apart.
@@ -181,12 +184,15 @@ def grid_points(runs, scenarios):
     return list(groups.items())
 
 
-def compute_bound(root, *, max_iter=None, tol=None, executor=None, log=print):
+def compute_bound(root, *, max_iter=None, tol=None, executor=None, log=None):
     """Write ``bound.parquet`` of a results folder (see the module text) and return it.
 
     ``max_iter`` and ``tol`` default to the spec's ``[bound]`` table; the grid
-    points are solved on ``executor`` (serial if None), which the caller closes.
+    points are solved on ``executor`` (serial if None), which the caller closes;
+    ``log`` receives one line per grid point (``logging``, logger
+    ``studies.bound`` at INFO, if None).
     """
+    log = log or logger.info
     root = Path(root)
     spec, scenarios = study_scenarios(root)
     runs = pd.read_parquet(root / RUNS)

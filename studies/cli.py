@@ -7,6 +7,7 @@ Exit codes: 0 success; 1 a run failed (results are still written);
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
 
 from .executors import single_thread_env
@@ -14,6 +15,33 @@ from .executors import single_thread_env
 single_thread_env()  # before numpy loads: one BLAS thread per process
 
 from reduction.errors import ServoreduceError, SpecError  # noqa: E402
+
+
+def _logging(level):
+    """Messages of the ``studies`` loggers at ``level`` and above on stdout, one line each, as plain text.
+
+    While a progress bar runs, :func:`main` routes them above it
+    (``tqdm.contrib.logging``), so neither garbles the other.
+    """
+    logger = logging.getLogger("studies")
+    logger.setLevel(level)
+    if not any(isinstance(h, _Stdout) for h in logger.handlers):
+        handler = _Stdout()
+        handler.setFormatter(logging.Formatter("%(message)s"))
+        logger.addHandler(handler)
+        logger.propagate = False
+
+
+class _Stdout(logging.StreamHandler):
+    """A handler on whatever ``sys.stdout`` is when a message comes (a test's capture, a notebook's)."""
+
+    @property
+    def stream(self):
+        return sys.stdout
+
+    @stream.setter
+    def stream(self, value):  # StreamHandler.__init__ sets it; the property always answers sys.stdout
+        pass
 
 
 def _overrides(args):
@@ -48,11 +76,11 @@ def _cmd_run(args):
 
     if args.jobs is not None and args.jobs < 1:
         raise SpecError(f"-j: expected a number of workers >= 1, got {args.jobs}")
+    _logging(logging.INFO if args.verbose else logging.WARNING)
     out, runs = run_study(
         args.spec,
         args.out,
         resume=args.resume,
-        log=(lambda *a: None) if (args.quiet or not args.verbose) else print,
         plugins=args.plugin,
         executor=make_executor(args.executor, args.jobs, args.scheduler),
         progress=not args.quiet,
@@ -79,7 +107,7 @@ def _cmd_report(args):
         if not args.out:
             raise SpecError("--filter: give --out DIR for the report of the subset (the study's own stays as it is)")
         root = filter_folder(root, args.out, args.filter)
-    paths = build_report(root)
+    paths = build_report(root, score=args.score)
     print(f"{paths['html']}\n{paths['md']} ({len(paths['figures'])} figures in {root / 'figures'})")
     return 0
 
@@ -92,15 +120,10 @@ def _cmd_bound(args):
         raise SpecError(f"-j: expected a number of workers >= 1, got {args.jobs}")
     if (args.max_iter is not None and args.max_iter < 0) or (args.tol is not None and not args.tol >= 0):
         raise SpecError(f"--max-iter, --tol: expected numbers >= 0, got {args.max_iter}, {args.tol}")
+    _logging(logging.WARNING if args.quiet else logging.INFO)
     executor = make_executor("local", args.jobs)
     try:
-        table = compute_bound(
-            args.dir,
-            max_iter=args.max_iter,
-            tol=args.tol,
-            executor=executor,
-            log=(lambda *a: None) if args.quiet else print,
-        )
+        table = compute_bound(args.dir, max_iter=args.max_iter, tol=args.tol, executor=executor)
     finally:
         executor.close()
     missing = int(table["ise_bound"].isna().sum()) if len(table) else 0
@@ -180,6 +203,12 @@ def parser():
         "--filter", action="append", default=[], metavar="KEY=V1,V2", help="report only the matching runs (needs --out)"
     )
     rp.add_argument("--out", default=None, metavar="DIR", help="folder for the report of the filtered runs")
+    rp.add_argument(
+        "--score",
+        default=None,
+        choices=["worst_rms", "priority", "mean_rms", "weighted"],
+        help="what ranks the comparison table, instead of the spec's [report] score (see the README)",
+    )
     rp.set_defaults(func=_cmd_report)
     b = sub.add_parser(
         "bound",
@@ -217,9 +246,12 @@ def _version():
 
 
 def main(argv=None):
+    from tqdm.contrib.logging import logging_redirect_tqdm
+
     args = parser().parse_args(argv)
     try:
-        return args.func(args)
+        with logging_redirect_tqdm(loggers=[logging.getLogger("studies")]):
+            return args.func(args)
     except ServoreduceError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -121,6 +121,18 @@ class ReportSpec(_Frozen):
         default_factory=list, description="case labels or variants shown for reference, never ranked"
     )
     baseline: str | None = Field(None, description="the variant margins are stated against (default: none)")
+    score: Literal["worst_rms", "priority", "mean_rms", "weighted"] = Field(
+        "worst_rms", description="what ranks the comparison table (studies.report.score)"
+    )
+    weights: list[float] | None = Field(None, description="servo-row weights of score = 'weighted'")
+
+    @model_validator(mode="after")
+    def _weights_for_weighted(self):
+        if self.score == "weighted" and not self.weights:
+            raise ValueError("score 'weighted' needs weights, one per servo row, e.g. weights = [1.0, 0.5]")
+        if self.weights is not None and not all(np.isfinite(w) and w >= 0 for w in self.weights):
+            raise ValueError(f"weights: expected finite numbers >= 0, got {self.weights}")
+        return self
 
 
 class BoundSpec(_Frozen):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import hashlib
+import logging
 import math
 import platform
 import subprocess
@@ -21,6 +22,8 @@ from .report import build_report
 from .runner import execute, run_id, run_name, strategy_defaults
 from .spec import check_strategies, load_spec
 from .storage import STRATEGY_DEFAULTS, ResultStore
+
+logger = logging.getLogger(__name__)
 
 PACKAGES = (
     "numpy",
@@ -81,7 +84,7 @@ def run_study(
     spec_path,
     out=None,
     resume=False,
-    log=print,
+    log=None,
     plugins=(),
     executor=None,
     progress=False,
@@ -97,8 +100,9 @@ def run_study(
         Results folder; ``results/<study>`` by default.
     resume : bool
         Skip runs already stored with the same id.
-    log : callable
-        Receives one line per finished run.
+    log : callable or None
+        Receives one line per finished run; ``logging`` (logger
+        ``studies.study``, level INFO) if None.
     plugins : sequence of path-like
         Strategy files besides the spec's ``plugins``.
     executor : executor or None
@@ -117,6 +121,7 @@ def run_study(
         ``runs.parquet`` after the study.
     """
     clock = time.perf_counter()
+    log = log or logger.info
     spec, scenarios = load_spec(spec_path, overrides)
     scenarios = select(scenarios, filters)
     plugins = [*spec.plugins, *plugins]
@@ -169,10 +174,7 @@ def _execute_all(executor, todo, store, spec, plugins, progress, log, skipped):
             bar.set_postfix(failed=failed, skipped=skipped)
             name = run_name(sc, record["run_id"])
             line = f"{record['status']:>14}  {name}  {record['wall_time']:.2f} s  {record['message']}"
-            if progress and log is print:
-                bar.write(line)  # above the bar, not through it
-            else:
-                log(line)
+            log(line)
     finally:
         bar.close()
 

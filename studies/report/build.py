@@ -12,7 +12,16 @@ from .figures import FIGURES, build_figures
 from .html import render_html
 from .load import StudyResults, load_results
 from .markdown import render_markdown
-from .tables import SCORE, best_cells, comparison_table, failed_runs, missing_notes, table_columns
+from .tables import (
+    SCORE,
+    best_cells,
+    comparison_table,
+    failed_runs,
+    metric_ranks,
+    missing_notes,
+    repetition_spread,
+    table_columns,
+)
 from .verdict import verdict
 from .whole_run import gap_grid_table, repetition_table, whole_run_table
 
@@ -38,14 +47,20 @@ class Report:
     repetitions: pd.DataFrame | None = None
     gaps: pd.DataFrame | None = None
     verdict: list = field(default_factory=list)
+    ranks: pd.DataFrame | None = None  # rank of each ranked variant per metric column
+    spread: pd.DataFrame | None = None  # repetition spread of the mean columns, if repeated
 
 
-def assemble(root):
-    """Load a results folder, compute the tables and write the figures; the :class:`Report`."""
-    res = load_results(root)
+def assemble(root, score=None):
+    """Load a results folder, compute the tables and write the figures; the :class:`Report`.
+
+    ``score`` overrides the spec's ``[report] score`` (:mod:`studies.report.score`).
+    """
+    res = load_results(root, score)
     table = comparison_table(res)
     cols = table_columns(res.runs)
-    best = best_cells(table, [SCORE] + [c.header for c in cols])
+    headers = [SCORE] + [c.header for c in cols]
+    best = best_cells(table, headers)
     figs, notes, how, tradeoff = build_figures(res, Path(root) / FIGURES)
     return Report(
         res,
@@ -62,16 +77,20 @@ def assemble(root):
         repetition_table(res),
         gap_grid_table(res),
         verdict(res),
+        metric_ranks(table, headers),
+        repetition_spread(res, table, cols),
     )
 
 
-def build_report(root):
+def build_report(root, score=None):
     """Regenerate ``report.html``, ``report.md`` and ``figures/`` of a results folder.
 
     Parameters
     ----------
     root : path-like
         A results folder with ``runs.parquet`` (as written by ``servoreduce run``).
+    score : str or None
+        A score kind instead of the spec's ``[report] score`` (``--score``).
 
     Returns
     -------
@@ -79,7 +98,7 @@ def build_report(root):
         Paths: ``html``, ``md``, ``figures`` (list).
     """
     root = Path(root)
-    rep = assemble(root)
+    rep = assemble(root, score)
     md = root / REPORT_MD
     page = root / REPORT_HTML
     atomic_write_text(md, render_markdown(rep))

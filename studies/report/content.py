@@ -7,7 +7,8 @@ import shlex
 import pandas as pd
 
 from ..metrics import TRANSIENT
-from .tables import SCORE
+from .score import SCORE
+from .tables import count
 from .values import fmt, text
 from .variants import param_columns, parameters_text
 
@@ -18,10 +19,17 @@ RANKING_TEXT = (
     "Lower is better in every column (utilisation: lower leaves more torque headroom; clipped: the torque the "
     "actuator cut off, h sum max(|u_cmd| - U, 0)); the best value of each column is marked (among the variants "
     "whose runs all succeeded). "
-    "Score: the variant's tracking error, the mean over servo rows of its s_j RMS columns; rank orders by score, "
-    "lowest first (equal scores as shown share a rank), a variant with failed runs after every variant whose runs "
-    "all succeeded; reference runs ([report] reference, e.g. the unconstrained case) are shown last and never "
-    "ranked or marked."
+    "Rank orders by the score, lowest first (equal scores as shown share a rank), a variant with failed runs "
+    "after every variant whose runs all succeeded; reference runs ([report] reference, e.g. the unconstrained "
+    "case) are shown last and never ranked or marked."
+)
+RANKS_TEXT = (
+    "Each ranked variant's place on every column of the comparison table alone (1 = the lowest value as shown; "
+    "equal values share a place): where a variant wins and where it loses, which one score cannot say."
+)
+SPREAD_TEXT = (
+    "Runs are repeated over {n} measurement-noise seeds: each mean is followed by ± the repetition spread, the "
+    "sample standard deviation over the seeds at a grid point, averaged over the grid points."
 )
 NO_AXIS = "No swept axis: every variant is one run or a set of runs with the same parameters."
 
@@ -104,15 +112,41 @@ def axes_rows(res):
     return pd.DataFrame([{"axis": a.name, "values": ", ".join(a.ticks), "count": len(a.values)} for a in res.axes])
 
 
-def table_display(t, columns, best_of, marker):
-    """The comparison table ``t`` as text cells, best values wrapped by ``marker(text)``."""
+def ranking_text(res):
+    """What the comparison table says about its aggregates, score and ranks (and spread, if repeated)."""
+    n_s = count(res.runs, r"s(\d+)_rms")
+    out = f"{RANKING_TEXT} {res.score.text(n_s)}"
+    if res.repeat_key:
+        out += " " + SPREAD_TEXT.format(n=res.runs[res.repeat_key].nunique())
+    return out
+
+
+def table_display(t, columns, best_of, marker, score_header=SCORE, spread=None):
+    """The comparison table ``t`` as text cells, best values wrapped by ``marker(text)``.
+
+    ``spread`` (:func:`~studies.report.tables.repetition_spread`) adds
+    ``± sd`` to the mean cells it has.
+    """
     value_cols = [c.header for c in columns]
     out = pd.DataFrame(index=t.index)
     out["rank"] = ["reference" if pd.isna(r) else str(int(r)) for r in t["rank"]]
     out["runs (ok/failed)"] = [f"{o}/{f}" for o, f in zip(t["ok"], t["failed"])]
     for c in [SCORE] + value_cols:
         best = best_of.get(c, set())
-        out[c] = [marker(fmt(val)) if v in best else fmt(val) for v, val in t[c].items()]
+        cells = [marker(fmt(val)) if v in best else fmt(val) for v, val in t[c].items()]
+        if spread is not None and c in spread:
+            sd = spread[c].reindex(t.index)
+            cells = [f"{x} ± {fmt(d)}" if pd.notna(d) else x for x, d in zip(cells, sd)]
+        out[score_header if c == SCORE else c] = cells
+    out.index.name = "variant"
+    return out.reset_index()
+
+
+def ranks_display(ranks, score_header, table):
+    """:func:`~studies.report.tables.metric_ranks` as text, with the overall rank first."""
+    out = ranks.astype(int).astype(str)
+    out.insert(0, "rank", table.loc[ranks.index, "rank"].astype(int).astype(str))
+    out = out.rename(columns={SCORE: score_header})
     out.index.name = "variant"
     return out.reset_index()
 

@@ -99,6 +99,8 @@ def metric_axis_figure(res, axis, path):
         ax.set_visible(False)
     others = [a.name for a in res.axes if a is not axis]
     sub = f" (mean over {', '.join(others)})" if others else ""
+    if res.repeat_key:
+        sub += f"; bands: lowest to highest over the {res.runs[res.repeat_key].nunique()} noise seeds"
     fig.suptitle(f"{res.name}: metrics against {axis.name}{sub}", fontsize=11)
     ordered = [v for v in res.variants if v in drawn]
     fig.legend(handles=variant_handles(res, ordered), loc="lower center", ncol=min(len(ordered), 5), fontsize=8.5,
@@ -116,16 +118,19 @@ def _metric_panel(ax, res, axis, c, drawn):
         sub = ok[ok["variant"] == v]
         if sub.empty:
             continue
-        y = (sub[c.source].astype(float) * c.metric.scale).groupby(sub[axis.key]).mean()
-        y = y.dropna()
+        vals = sub[c.source].astype(float) * c.metric.scale
+        y = vals.groupby(sub[axis.key]).mean().dropna()
         if y.empty:
             continue
-        xs = [axis.position(k) for k in y.index]
+        xs = np.asarray([axis.position(k) for k in y.index])
         o = np.argsort(xs)
         share = res.variants.index(v) / max(len(res.variants), 1)
         # earlier variants wider, markers hollow: identical results stay visible on top of each other
-        ax.plot(np.asarray(xs)[o], y.to_numpy()[o], color=res.colours[v], marker=res.markers[v], mfc="none",
+        ax.plot(xs[o], y.to_numpy()[o], color=res.colours[v], marker=res.markers[v], mfc="none",
                 ms=7 - 3 * share, mew=1.2, lw=2.6 - 1.6 * share)  # fmt: skip
+        band = repetition_band(vals, sub, axis.key, res.repeat_key, y.index)
+        if band is not None:
+            ax.fill_between(xs[o], band[0][o], band[1][o], color=res.colours[v], alpha=0.15, lw=0)
         if v not in drawn:
             drawn.append(v)
         logy = logy and bool((y > 0).all())
@@ -140,6 +145,34 @@ def _metric_panel(ax, res, axis, c, drawn):
     elif len(axis.values) <= 12:
         ax.set_xticks(axis.values, axis.ticks, fontsize=8)
     ax.grid(alpha=0.3, which="both")
+
+
+def repetition_band(vals, runs, key, repeat_key, index):
+    """Lowest and highest curve over the repetitions: each seed's mean over the other axes, per axis value.
+
+    Parameters
+    ----------
+    vals : pandas.Series
+        Metric values of the variant's ok runs (display unit).
+    runs : pandas.DataFrame
+        The same runs (for the axis and the seed columns).
+    key : str
+        The axis column.
+    repeat_key : str or None
+        The column the runs are repeated over; None: no band.
+    index : pandas.Index
+        The axis values of the drawn line, in its order.
+
+    Returns
+    -------
+    (numpy.ndarray, numpy.ndarray) or None
+        Band bottom and top at each value of ``index``; None without repetitions.
+    """
+    if repeat_key is None or runs[repeat_key].nunique() < 2:
+        return None
+    per_seed = vals.groupby([runs[key], runs[repeat_key]]).mean().unstack(repeat_key)
+    per_seed = per_seed.reindex(index)
+    return per_seed.min(axis=1).to_numpy(), per_seed.max(axis=1).to_numpy()
 
 
 # ----------------------------------------------------------------------------- heat maps
@@ -288,6 +321,9 @@ def _axis_figures(res, folder, notes):
         others = [a.name for a in res.axes if a is not ax]
         avg = f", averaged over {', '.join(others)}" if others else ""
         caption = f"Every metric against {ax.name}, one line per variant (mean of its ok runs{avg})."
+        if res.repeat_key:
+            caption += (" Shaded bands: from the lowest to the highest of the same mean taken over each "
+                        "noise seed's runs alone.")  # fmt: skip
         figs.append(Figure(f, caption, "metrics"))
     if not res.axes:
         notes["metrics"].append("The study sweeps no axis: the comparison table holds every value.")

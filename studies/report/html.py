@@ -1,4 +1,10 @@
-"""``report.html``: one self-contained page (images as data URIs, inline CSS, no script)."""
+"""``report.html``: one self-contained page (images as data URIs, inline CSS, one inline script, no network).
+
+The script (:data:`SORT_SCRIPT`) makes the tables of class ``sortable``
+sortable by clicking a header (numbers by value, text after them) and keeps
+the order in the address (``#sort=<table>.<column>[.desc]``, 0-based), so a
+sorted view can be linked; without script the page reads the same.
+"""
 
 from __future__ import annotations
 
@@ -11,15 +17,18 @@ import pandas as pd
 
 from .content import (
     NO_AXIS,
-    RANKING_TEXT,
+    RANKS_TEXT,
     axes_rows,
     pareto_text,
     provenance_frame,
+    ranking_text,
+    ranks_display,
     study_summary,
     table_display,
     variant_rows,
 )
 from .figures import FIGURES
+from .score import SCORE
 from .spec_toml import spec_toml
 from .tables import metric_columns, sorted_runs
 from .values import clean, fmt, text
@@ -58,9 +67,48 @@ CSS = "\n".join(
             ".note{background:#fff8e1;border-left:4px solid #f0ad4e;padding:.3em .7em}"
         ),
         "nav a{margin-right:1em}details{margin:.6em 0}",
+        'table.sortable th{cursor:pointer}table.sortable th[aria-sort="ascending"]::after{content:" \\25B2"}',
+        'table.sortable th[aria-sort="descending"]::after{content:" \\25BC"}',
         "",
     ]
 )
+
+SORT_SCRIPT = """(function () {
+  function key(cell) {
+    var m = cell.textContent.replace(/[*\\s]/g, "").match(/^[-+]?(\\d+\\.?\\d*|\\.\\d+)(e[-+]?\\d+)?/i);
+    return m ? parseFloat(m[0]) : cell.textContent.trim().toLowerCase();
+  }
+  function cmp(a, b) {
+    if (typeof a === typeof b) return a < b ? -1 : a > b ? 1 : 0;
+    return typeof a === "number" ? -1 : 1;
+  }
+  function sortBy(table, col, desc) {
+    var body = table.tBodies[0];
+    var rows = Array.prototype.slice.call(body.rows);
+    rows.sort(function (r, s) { var c = cmp(key(r.cells[col]), key(s.cells[col])); return desc ? -c : c; });
+    rows.forEach(function (r) { body.appendChild(r); });
+    Array.prototype.forEach.call(table.tHead.rows[0].cells, function (th, i) {
+      th.setAttribute("aria-sort", i === col ? (desc ? "descending" : "ascending") : "none");
+    });
+  }
+  var tables = document.querySelectorAll("table.sortable");
+  function fromAddress() {
+    var m = location.hash.match(/^#sort=(\\d+)\\.(\\d+)(\\.desc)?$/);
+    if (m && tables[+m[1]] && +m[2] < tables[+m[1]].tHead.rows[0].cells.length) sortBy(tables[+m[1]], +m[2], !!m[3]);
+  }
+  Array.prototype.forEach.call(tables, function (table, t) {
+    Array.prototype.forEach.call(table.tHead.rows[0].cells, function (th, i) {
+      th.title = "click to sort";
+      th.addEventListener("click", function () {
+        var desc = th.getAttribute("aria-sort") === "ascending";
+        history.replaceState(null, "", "#sort=" + t + "." + i + (desc ? ".desc" : ""));
+        sortBy(table, i, desc);
+      });
+    });
+  });
+  fromAddress();
+  window.addEventListener("hashchange", fromAddress);
+})();"""
 
 NAV = (
     '<nav><a href="#study">Study</a><a href="#comparison">Comparison</a><a href="#metrics">Metrics</a>'
@@ -79,16 +127,22 @@ def _h(s):
     return html.escape(str(s), quote=True)
 
 
-def _html_table(frame, classes="", cell_class=None, raw_cols=()):
-    """A table from a frame of text; ``cell_class(row, col) -> class or None``."""
+def _html_table(frame, classes="", cell_class=None, raw_cols=(), names=None):
+    """A table from a frame of text; ``cell_class(row, col) -> class or None``.
+
+    ``names`` (one plain text per row) makes each value cell's hover text
+    ``name · column``, so a value deep in a wide table says what it is.
+    """
     out = [f'<table class="{_h(classes)}">', "<thead><tr>"]
     out += [f"<th>{_h(c)}</th>" for c in frame.columns]
     out.append("</tr></thead><tbody>")
-    for i, row in frame.iterrows():
+    for k, (i, row) in enumerate(frame.iterrows()):
         out.append("<tr>")
-        for c in frame.columns:
+        for n, c in enumerate(frame.columns):
             cls = cell_class(i, c) if cell_class else None
             attr = f' class="{cls}"' if cls else ""
+            if names is not None and n:
+                attr += f' title="{_h(names[k])} · {_h(c)}"'
             val = row[c] if c in raw_cols else _h(row[c])
             out.append(f"<td{attr}>{val}</td>")
         out.append("</tr>")
@@ -123,7 +177,13 @@ def _notes(notes):
 
 
 def render_html(rep):
-    """``report.html``: one self-contained page (images as data URIs, inline CSS, no script)."""
+    """``report.html``: one self-contained page (images as data URIs, inline CSS, one inline script, no network).
+
+    The script (:data:`SORT_SCRIPT`) makes the tables of class ``sortable``
+    sortable by clicking a header (numbers by value, text after them) and keeps
+    the order in the address (``#sort=<table>.<column>[.desc]``, 0-based), so a
+    sorted view can be linked; without script the page reads the same.
+    """
     res = rep.res
     body = [f"<h1>Comparison report: {_h(res.name)}</h1>"]
     if res.manifest.get("description"):
@@ -140,7 +200,7 @@ def render_html(rep):
         '<meta name="viewport" content="width=device-width, initial-scale=1">\n'
         f"<title>{_h(title)}</title>\n<style>{CSS}</style>\n</head>\n<body>\n"
         + "\n".join(body)
-        + "\n</body>\n</html>\n"
+        + f"\n<script>\n{SORT_SCRIPT}\n</script>\n</body>\n</html>\n"
     )
 
 
@@ -168,21 +228,27 @@ def _study(res):
 def _comparison(rep):
     """The comparison table (best cells highlighted), notes on what failed runs miss, and every run."""
     res = rep.res
-    intro = f"<p>{_h(RANKING_TEXT)} Best values are highlighted.</p>"
+    intro = f"<p>{_h(ranking_text(res))} Best values are highlighted; click a header to sort.</p>"
     body = [f'<h2 id="comparison">Comparison of strategies</h2>{intro}']
-    disp = table_display(rep.table, rep.columns, rep.best, lambda s: s)
-    best = rep.best
+    disp = table_display(rep.table, rep.columns, rep.best, lambda s: s, res.score.header, rep.spread)
+    best = {c if c != SCORE else res.score.header: v for c, v in rep.best.items()}
 
     def cls(i, c):
         return "best" if disp.loc[i, "variant"] in best.get(c, set()) else None
 
+    names = list(disp["variant"])
     disp_html = disp.copy()
     disp_html["variant"] = _swatched(res, disp["variant"])
-    body.append(_html_table(disp_html, "comparison", cell_class=cls, raw_cols=("variant",)))
+    body.append(_html_table(disp_html, "comparison sortable", cls, ("variant",), names))
+    if rep.ranks is not None and len(rep.ranks) > 1:
+        ranks = ranks_display(rep.ranks, res.score.header, rep.table)
+        body.append(f"<h3>Rank on each metric</h3><p>{_h(RANKS_TEXT)}</p>")
+        body.append(_html_table(ranks, "comparison sortable", names=list(ranks["variant"])))
     body += _notes(rep.missing)
     if rep.whole_run is not None:
         body.append(f'<h2 id="whole">Whole runs</h2><p>{_h(WHOLE_RUN_TEXT)}</p>')
-        body.append(_html_table(display(rep.whole_run), "comparison"))
+        whole = display(rep.whole_run)
+        body.append(_html_table(whole, "comparison sortable", names=list(whole["variant"])))
     if rep.gaps is not None:
         frame, best = gap_display(rep.gaps, bold=False)
         marked = set(best)
@@ -190,7 +256,7 @@ def _comparison(rep):
         body.append(_html_table(frame, "comparison", cell_class=lambda i, c: "best" if (i, c) in marked else None))
     if rep.repetitions is not None:
         body.append(f'<h2 id="repetitions">Repetitions</h2><p>{_h(REPETITION_TEXT)}</p>')
-        body.append(_html_table(display(rep.repetitions), "comparison"))
+        body.append(_html_table(display(rep.repetitions), "comparison sortable"))
     body.append(_all_runs(res))
     return body
 
@@ -244,4 +310,4 @@ def _all_runs(res):
         rows.append(row)
     frame = pd.DataFrame(rows).fillna("")
     summary = f"Every run ({len(frame)}), values as in runs.parquet in the table's units"
-    return f"<details><summary>{summary}</summary>{_html_table(frame)}</details>"
+    return f"<details><summary>{summary}</summary>{_html_table(frame, 'sortable')}</details>"

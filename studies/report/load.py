@@ -13,6 +13,7 @@ import pandas as pd
 from ..bound import gap_table, read_bound
 from ..spec import Scenario
 from ..storage import MANIFEST, RUNS, TIMESERIES, ResultStore
+from .score import Score, score_of
 from .values import clean, text
 from .variants import variant_names, variant_order
 
@@ -106,6 +107,8 @@ class StudyResults:
     notes: tuple = field(default=())
     reference: tuple = ()  # variants shown for reference ([report] reference), never ranked
     baseline: str | None = None  # the variant margins are stated against ([report] baseline)
+    score: Score = Score()  # what ranks the comparison table ([report] score)
+    repeat_key: str | None = None  # the column the runs are repeated over (measurement.seed), if repeated
 
     @property
     def name(self):
@@ -218,7 +221,7 @@ def _axis(runs, columns):
     return Axis(tuple(columns), tuple(values), numeric, tuple(ticks))
 
 
-def load_results(root):
+def load_results(root, score=None):
     """Read a results folder and prepare it for the report.
 
     Parameters
@@ -226,6 +229,9 @@ def load_results(root):
     root : path-like
         Folder with ``runs.parquet`` (``timeseries.parquet`` and
         ``manifest.json`` are used if present).
+    score : str or None
+        A score kind of :data:`studies.report.score.SCORES` instead of the
+        spec's ``[report] score``.
 
     Returns
     -------
@@ -235,6 +241,8 @@ def load_results(root):
     ------
     FileNotFoundError
         If there is no ``runs.parquet``.
+    SpecError
+        If ``score`` (or the spec's) is not a known score.
     """
     root = Path(root)
     runs = pd.read_parquet(root / RUNS)
@@ -270,6 +278,8 @@ def load_results(root):
         tuple(_notes(root, manifest)),
         reference,
         baseline,
+        score_of(spec.get("report"), spec.get("scenario"), score),
+        "measurement.seed" if repeated else None,
     )
 
 

@@ -4,20 +4,25 @@ from __future__ import annotations
 
 from .content import (
     NO_AXIS,
-    RANKING_TEXT,
+    RANKS_TEXT,
     axes_rows,
     failed_display,
     pareto_text,
     provenance_frame,
+    ranking_text,
+    ranks_display,
     study_summary,
     table_display,
     variant_rows,
 )
 from .figures import FIGURES
 from .spec_toml import spec_toml
-from .tables import SCORE, best_cells, comparison_table, table_columns
+from .tables import SCORE, best_cells, comparison_table, repetition_spread, table_columns
 from .verdict import VERDICT_TEXT
 from .whole_run import GAP_GRID_TEXT, REPETITION_TEXT, WHOLE_RUN_TEXT, display, gap_display
+
+#: Widest a Markdown table may render (characters of a row): what a code-hosting site shows without cutting.
+MAX_WIDTH = 120
 
 
 def _bold(s):
@@ -28,19 +33,54 @@ def comparison_markdown(res):
     """The comparison table of :func:`~studies.report.tables.comparison_table` as ``report.md`` shows it (best bold)."""
     table = comparison_table(res)
     cols = table_columns(res.runs)
-    return md_table(table_display(table, cols, best_cells(table, [SCORE] + [c.header for c in cols]), _bold))
+    best = best_cells(table, [SCORE] + [c.header for c in cols])
+    spread = repetition_spread(res, table, cols)
+    return md_table(table_display(table, cols, best, _bold, res.score.header, spread), keep=2)
 
 
 def _md_escape(s):
     return str(s).replace("|", "\\|").replace("\n", " ")
 
 
-def md_table(frame):
-    """A frame of text as a Markdown table (pipes escaped, no number parsing)."""
+def md_table(frame, keep=1, width=MAX_WIDTH):
+    """A frame of text as Markdown tables (pipes escaped, no number parsing), split to fit ``width``.
+
+    A table wider than ``width`` characters is cut into consecutive tables
+    of whole columns, each starting with the first ``keep`` columns (the
+    variant, its rank, ...), so that every part fits a code-hosting site's
+    page; a single column wider than ``width`` stays as it is.
+
+    Parameters
+    ----------
+    frame : pandas.DataFrame
+        Text cells.
+    keep : int
+        Leading columns repeated in every part.
+    width : int
+        Widest rendered row (characters).
+
+    Returns
+    -------
+    str
+        The tables, separated by blank lines.
+    """
     frame = frame.copy()
     frame.columns = [_md_escape(c) for c in frame.columns]
     for c in frame.columns:
         frame[c] = frame[c].map(_md_escape)
+    widths = {c: len(_render(frame[[c]]).splitlines()[0]) - 1 for c in frame.columns}  # "| cell   " without "|"
+    head, rest = list(frame.columns[:keep]), list(frame.columns[keep:])
+    parts, part = [], []
+    for c in rest:
+        if part and sum(widths[x] for x in head + part + [c]) + 1 > width:
+            parts.append(part)
+            part = []
+        part.append(c)
+    parts.append(part)
+    return "\n\n".join(_render(frame[head + p]) for p in parts)
+
+
+def _render(frame):
     return frame.to_markdown(index=False, disable_numparse=True)
 
 
@@ -58,8 +98,18 @@ def render_markdown(rep):
     if rep.verdict:
         lines += ["## Verdict", "", VERDICT_TEXT, "", *rep.verdict, ""]
     lines += _study(res)
-    lines += ["## Comparison of strategies", "", RANKING_TEXT + " Best values are in **bold**.", ""]
-    lines += [md_table(table_display(rep.table, rep.columns, rep.best, _bold)), ""]
+    lines += ["## Comparison of strategies", "", ranking_text(res) + " Best values are in **bold**.", ""]
+    shown = table_display(rep.table, rep.columns, rep.best, _bold, res.score.header, rep.spread)
+    lines += [md_table(shown, keep=2), ""]
+    if rep.ranks is not None and len(rep.ranks) > 1:
+        lines += [
+            "### Rank on each metric",
+            "",
+            RANKS_TEXT,
+            "",
+            md_table(ranks_display(rep.ranks, res.score.header, rep.table), keep=2),
+            "",
+        ]
     for n in rep.missing:
         lines += [f"> {n}", ""]
     lines += _whole_run(rep)
@@ -83,7 +133,7 @@ def _whole_run(rep):
     """The whole-run comparison and the repetitions, when the runs have them."""
     lines = []
     if rep.whole_run is not None:
-        lines += ["## Whole runs", "", WHOLE_RUN_TEXT, "", md_table(display(rep.whole_run)), ""]
+        lines += ["## Whole runs", "", WHOLE_RUN_TEXT, "", md_table(display(rep.whole_run), keep=2), ""]
     if rep.gaps is not None:
         lines += ["### Gap to the bound per grid point", "", GAP_GRID_TEXT, "", md_table(gap_display(rep.gaps)[0]), ""]
     if rep.repetitions is not None:

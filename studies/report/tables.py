@@ -8,10 +8,9 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from .load import PARAMETER_FIELDS
+from .score import SCORE, rank_key, run_scores, score_value
 from .values import clean, fmt, sort_key
-
-#: Column of the comparison table that ranks the variants.
-SCORE = "score: mean s_j RMS (mm)"
 
 
 @dataclass(frozen=True)
@@ -105,11 +104,12 @@ def comparison_table(res):
 
     Only ok runs enter the aggregates.  Each metric column is the mean over
     the variant's ok runs of ``scale * runs.parquet[column]`` (``worst``: the
-    maximum).  The score (:data:`SCORE`) is the variant's tracking error:
-    the mean over servo rows j of its ``s_j RMS`` column (mm).  ``rank``
-    orders by score, lowest first, except that a variant with failed runs
-    ranks after every variant whose runs all succeeded (its aggregates
-    cover fewer grid points).
+    maximum).  The :data:`SCORE` column is the study's score
+    (:mod:`studies.report.score`, ``res.score``).  ``rank`` orders by score as
+    displayed (3 significant digits; ``priority``: then the later rows),
+    lowest first, equal keys sharing a rank, except that a variant with
+    failed runs ranks after every variant whose runs all succeeded (its
+    aggregates cover fewer grid points).  Reference variants get no rank.
 
     Parameters
     ----------
@@ -120,31 +120,93 @@ def comparison_table(res):
     pandas.DataFrame
         Index: variant (in rank order); columns ``rank``, ``runs``,
         ``ok``, ``failed``, :data:`SCORE`, one per :func:`table_columns`
-        (named by its header).  Ranks compare the scores as displayed (3
-        significant digits): equal scores share a rank.
+        (named by its header).
     """
     runs = res.runs
     cols = table_columns(runs)
+    n_s = count(runs, r"s(\d+)_rms")
     ok = res.ok
     rows = []
     for v in res.variants:
         all_v = runs[runs["variant"] == v]
         ok_v = ok[ok["variant"] == v]
         row = {"variant": v, "runs": len(all_v), "ok": len(ok_v), "failed": len(all_v) - len(ok_v)}
+        row[SCORE] = score_value(ok_v, res.score, n_s)
         for c in cols:
             vals = ok_v[c.source].astype(float) * c.metric.scale
             row[c.header] = (vals.max() if c.agg == "worst" else vals.mean()) if vals.notna().any() else np.nan
         rows.append(row)
     table = pd.DataFrame(rows).set_index("variant")
     rms = [c.header for c in cols if c.metric.template == "s{j}_rms"]
-    table.insert(3, SCORE, table[rms].mean(axis=1, skipna=False) if rms else np.nan)
-    shown = table[SCORE].map(lambda v: float(fmt(v)) if fmt(v) not in ("-", "inf") else np.inf)  # rank what is shown
     ref = table.index.isin(res.reference)
-    keys = list(zip(table["failed"] > 0, shown))
+    keys = [(f > 0, *rank_key(r, res.score, n_s, rms)) for (_, r), f in zip(table.iterrows(), table["failed"])]
     ranked = [k for k, r in zip(keys, ref) if not r]
     table.insert(0, "rank", [np.nan if r else 1 + sum(k < mine for k in ranked) for mine, r in zip(keys, ref)])
-    table = table.sort_values("rank", kind="stable", na_position="last")  # references after the ranked
-    return table
+    return table.sort_values("rank", kind="stable", na_position="last")  # references after the ranked
+
+
+def metric_ranks(table, columns):
+    """The rank of each ranked variant on each metric column (1 = lowest as shown; ties share a rank).
+
+    Parameters
+    ----------
+    table : pandas.DataFrame
+        :func:`comparison_table`'s result.
+    columns : list of str
+        Headers of the columns to rank.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Index: the ranked variants (references left out), in the table's
+        order; one integer column per header (missing values rank last).
+    """
+    ranked = table[table["rank"].notna()]
+    out = pd.DataFrame(index=ranked.index)
+    for c in columns:
+        shown = ranked[c].map(lambda v: np.inf if fmt(v) in ("-", "inf") else float(fmt(v)))
+        out[c] = [1 + int((shown < x).sum()) for x in shown]
+    return out
+
+
+def repetition_spread(res, table, columns):
+    """The repetition spread of each mean column: sd over the seeds at a grid point, mean over the points.
+
+    Parameters
+    ----------
+    res : StudyResults
+        With ``res.repeat_key`` (None: nothing repeated, the result is None).
+    table : pandas.DataFrame
+        :func:`comparison_table`'s result (its index and score).
+    columns : list of TableColumn
+
+    Returns
+    -------
+    pandas.DataFrame or None
+        Index as ``table``; :data:`SCORE` and each ``mean`` column's header
+        (same unit as the table); NaN where no grid point has two ok runs.
+    """
+    if not res.repeat_key:
+        return None
+    ok = res.ok.copy()
+    n_s = count(res.runs, r"s(\d+)_rms")
+    ok["_score"] = run_scores(ok, res.score, n_s) if n_s else np.nan
+    sources = {SCORE: ("_score", 1.0)} | {c.header: (c.source, c.metric.scale) for c in columns if c.agg == "mean"}
+    point = [c for c in _point_columns(ok) if c != res.repeat_key]
+    out = pd.DataFrame(index=table.index, columns=list(sources), dtype=float)
+    for v, g in ok.groupby("variant"):
+        if v not in out.index:
+            continue
+        keys = g[point].map(str).agg("|".join, axis=1) if point else pd.Series("", index=g.index)
+        for header, (src, scale) in sources.items():
+            sd = (g[src].astype(float) * scale).groupby(keys).std(ddof=1)
+            out.loc[v, header] = sd.mean() if sd.notna().any() else np.nan
+    return out
+
+
+def _point_columns(runs):
+    """The parameter columns that place a run: its grid point and variant (everything but metrics and ids)."""
+    return [c for c in runs.columns if c.split(".")[0] in PARAMETER_FIELDS or c in ("variant", "label")]
 
 
 def best_cells(table, columns):

@@ -12,6 +12,8 @@ from types import SimpleNamespace
 
 import numpy as np
 
+from .score import run_scores
+from .tables import count
 from .values import fmt
 from .variants import without_label
 
@@ -108,6 +110,20 @@ def _strip(variant, res, label=None):
     return without_label(variant, label)
 
 
+def _with_score_and_rows(ok, res):
+    """``ok`` with the report's score per run (``_score``, mm); the families with the score and each row added."""
+    n_s = count(res.runs, r"s(\d+)_rms")
+    if not n_s or ok.empty:
+        return ok, FAMILIES
+    rows = [(f"s{j}_rms", f"servo row s{j} (RMS over the run)", "mean", 1e3, " mm") for j in range(1, n_s + 1)]
+    if res.score.kind == "priority":  # the score is the first priority row's column: say so there
+        first = res.score.rows(n_s)[0]
+        rows[first] = (rows[first][0], rows[first][1] + ", the first priority and the report's score", *rows[first][2:])
+        return ok, (FAMILIES[0], *rows, *FAMILIES[1:])
+    score = [("_score", f"the report's score ({res.score.kind})", "mean", 1.0, " mm")]
+    return ok.assign(_score=run_scores(ok, res.score, n_s)), (FAMILIES[0], *score, *rows, *FAMILIES[1:])
+
+
 def verdict(res):
     """Plain sentences (Markdown) of what the study shows; empty when no run is ok.
 
@@ -120,9 +136,10 @@ def verdict(res):
     baseline = _strip(getattr(res, "baseline", None), res)
     # in a study of labelled cases a variant carries its case's label; the verdict compares strategies over cases
     ok = ok.assign(variant=[_strip(v, res, lab) for v, lab in zip(ok["variant"], ok["label"])])
+    ok, families = _with_score_and_rows(ok, res)
     res = SimpleNamespace(ok=ok, axes=res.axes, variants=tuple(dict.fromkeys(ok["variant"])))
     lines = []
-    for column, what, how, scale, unit in FAMILIES:
+    for column, what, how, scale, unit in families:
         if column not in ok or not ok[column].notna().any():
             continue
         agg = _aggregate(ok, column, how).sort_values() * scale

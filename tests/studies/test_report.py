@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from report_tables import md_table, num
+from report_tables import md_table, num, score_column
 
 from studies import report as rp
 from studies.cli import main
@@ -59,6 +59,8 @@ def test_every_table_value_traces_to_runs_parquet(small):
     """Recompute the comparison table from runs.parquet with pandas alone and compare with report.md."""
     runs = pd.read_parquet(small / "runs.parquet")
     table = md_table((small / "report.md").read_text(), "variant", "rank").set_index("variant")
+    score = score_column(table)
+    assert score == "score: worst row's s_j RMS (mm)"
     select = {
         "none": runs["strategy"] == "none",
         "seed": runs["strategy"] == "seed",
@@ -82,12 +84,12 @@ def test_every_table_value_traces_to_runs_parquet(small):
         for col, (src, scale, agg) in checks.items():
             expected = getattr(ok[src] * scale, agg)()
             assert num(table.loc[variant, col]) == pytest.approx(expected, rel=5e-3, abs=1e-12), (variant, col)
-        scores[variant] = 1e3 * (ok["s1_rms"].mean() + ok["s2_rms"].mean()) / 2
-        assert num(table.loc[variant, rp.SCORE]) == pytest.approx(scores[variant], rel=5e-3)
+        scores[variant] = 1e3 * ok[["s1_rms", "s2_rms"]].max(axis=1).mean()  # the default score: worst row
+        assert num(table.loc[variant, score]) == pytest.approx(scores[variant], rel=5e-3)
     # the best (lowest) value of a column among the variants without failed runs is bold, and only it
     complete = table[table["runs (ok/failed)"].str.endswith("/0")]
     assert len(complete) == 3
-    for col in ("s1 RMS (mm)", "s2 max (mm) worst", rp.SCORE):
+    for col in ("s1 RMS (mm)", "s2 max (mm) worst", score):
         values = complete[col].map(num)
         bold = set(table.index[table[col].str.startswith("**")])
         assert bold == set(values.index[values == values.min()]), col

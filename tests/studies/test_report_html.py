@@ -7,6 +7,7 @@ import shutil
 import subprocess
 
 import pytest
+from report_tables import md_table, num
 
 # ------------------------------------------------------------------ the HTML page
 
@@ -43,7 +44,11 @@ def test_html_has_no_external_references_and_embeds_every_figure(small):
     p.feed(page)
     external = [r for r in p.refs if not (r[2].startswith("data:") or r[2].startswith("#"))]
     assert external == []
-    assert not {"script", "link", "iframe", "object", "embed"} & set(p.tags)
+    assert not {"link", "iframe", "object", "embed"} & set(p.tags)
+    assert p.tags.count("script") == 1 and not any(r[0] == "script" for r in p.refs)  # the inline sorting script
+    script = page.split("<script>")[1].split("</script>")[0]
+    for network in ("fetch", "XMLHttpRequest", "WebSocket", "import", "http", "src", "eval"):
+        assert network not in script, network
     css = " ".join(p.styles)
     assert "url(" not in css and "@import" not in css
     n_figs = len(list((small / "figures").glob("*.png")))
@@ -99,6 +104,44 @@ def test_report_renders_in_headless_chromium_with_every_image_loaded(chromium, s
     loaded, total = _images_loaded(chromium, page, tmp_path)
     assert total == page.count("<img ") and total >= 6
     assert loaded == total
+
+
+SORTED = """<script>
+window.addEventListener("load", function () {
+  var t = document.querySelectorAll("table.sortable")[0];
+  var d = document.createElement("div");
+  d.id = "sorted";
+  var first = function (r) { return r.cells[0].textContent; };
+  d.textContent = Array.prototype.map.call(t.tBodies[0].rows, first).join(";");
+  document.body.appendChild(d);
+});
+</script>"""
+
+
+def _sorted_rows(exe, page, hash_, tmp_path):
+    """The first cells of the first sortable table after Chromium loaded ``page`` at ``#hash_``."""
+    target = tmp_path / "sorted.html"
+    target.write_text(page.replace("</body>", SORTED + "</body>"))
+    cmd = [exe, "--headless=new", "--no-sandbox", "--disable-gpu", "--no-first-run", "--disable-extensions",
+           f"--user-data-dir={tmp_path / 'profile2'}", "--virtual-time-budget=5000", "--dump-dom",
+           target.as_uri() + hash_]  # fmt: skip
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=90)
+    m = re.search(r'<div id="sorted">([^<]*)</div>', out.stdout)
+    assert m, f"no marker in Chromium's DOM (exit {out.returncode}): {out.stderr[-2000:]}"
+    return html.unescape(m.group(1)).split(";")
+
+
+def test_comparison_table_sorts_by_a_column_in_the_browser(chromium, small, tmp_path):
+    """#sort=0.<column>[.desc] orders the comparison table's rows by that column's numbers."""
+    page = (small / "report.html").read_text()
+    md = md_table((small / "report.md").read_text(), "variant", "runs (ok/failed)").set_index("variant")
+    header = [c.strip() for c in re.search(r'<table class="comparison sortable"><thead><tr>(.*?)</tr>', page)
+              .group(1).replace("<th>", "").split("</th>") if c.strip()]  # fmt: skip
+    col = header.index("s2 RMS (mm)")
+    values = md["s2 RMS (mm)"].map(num)
+    assert _sorted_rows(chromium, page, f"#sort=0.{col}", tmp_path) == list(values.sort_values(kind="stable").index)
+    assert _sorted_rows(chromium, page, f"#sort=0.{col}.desc", tmp_path)[0] == values.idxmax()
+    assert _sorted_rows(chromium, page, "", tmp_path) == list(md.index)  # no hash: the rank order
 
 
 def test_the_browser_check_detects_a_broken_image(chromium, seed_study, tmp_path):
