@@ -46,7 +46,8 @@ AXIS_UNITS = {
 }
 
 PARETO_CAPTION = (
-    "Tracking error (mean over rows of s_j RMS) against actuator utilisation (mean over actuators of mean "
+    "Tracking error (each run's score, as the comparison table ranks) against actuator utilisation "
+    "(mean over actuators of mean "
     "|u_j|/U_j); small faint markers: each ok run; large hollow markers: the mean of each variant; black rings "
     "and dashed line: the Pareto front of the variant means (no other variant has both lower error and lower "
     "utilisation)."

@@ -10,7 +10,12 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
 from .drawing import g_formatter, save_png, variant_handles
+from .score import run_scores
 from .tables import count
+
+#: Candidate label offsets (points) around a marker, nearest first; the first free one is taken.
+OFFSETS = [(dx * r, dy * r) for r in (1.0, 1.6, 2.3, 3.2, 4.4) for dx, dy in
+           ((14, 10), (14, -12), (-14, 10), (-14, -12), (16, 0), (-16, 0), (4, 18), (4, -18))]  # fmt: skip
 
 
 def pareto_front(x, y):
@@ -31,8 +36,9 @@ def pareto_front(x, y):
 def tradeoff_points(res):
     """Per-run and per-variant (error, utilisation) of the trade-off plot.
 
-    ``error`` is the mean over servo rows of ``s_j RMS`` (mm);
-    ``utilisation`` the mean over actuators of ``u_j mean |u|/U`` (%).
+    ``error`` is the run's score (:func:`studies.report.score.run_scores`,
+    mm: by default its worst row's ``s_j RMS``); ``utilisation`` the mean
+    over actuators of ``u_j mean |u|/U`` (%).
 
     Returns
     -------
@@ -43,7 +49,7 @@ def tradeoff_points(res):
     """
     ok = res.ok
     n_s, n_u = count(ok, r"s(\d+)_rms"), count(ok, r"u(\d+)_mean_utilisation")
-    err = ok[[f"s{j}_rms" for j in range(1, n_s + 1)]].astype(float).mean(axis=1, skipna=False) * 1e3
+    err = run_scores(ok, res.score, n_s) if n_s else pd.Series(np.nan, index=ok.index)
     use = ok[[f"u{j}_mean_utilisation" for j in range(1, n_u + 1)]].astype(float).mean(axis=1, skipna=False) * 100
     per_run = pd.DataFrame({"variant": ok["variant"], "utilisation": use, "error": err})
     per_variant = per_run.groupby("variant")[["utilisation", "error"]].mean(numeric_only=True)
@@ -60,6 +66,13 @@ def pareto_figure(res, path):
     pandas.DataFrame
         The per-variant points (see :func:`tradeoff_points`).
     """
+    fig, per_variant = trade_off_drawing(res)
+    save_png(fig, path)
+    return per_variant
+
+
+def trade_off_drawing(res):
+    """The figure of :func:`pareto_figure` (a :class:`matplotlib.figure.Figure`) and its per-variant points."""
     per_run, per_variant = tradeoff_points(res)
     fig = Figure(figsize=(12, 5.4))
     ax_r, ax_m = fig.subplots(1, 2)
@@ -76,7 +89,7 @@ def pareto_figure(res, path):
     _pareto_means(ax_m, pts, res)
     for ax in (ax_r, ax_m):
         ax.set_xlabel("actuator utilisation: mean over actuators\nof mean |u_j| / U_j (%)", fontsize=9)
-        ax.set_ylabel("tracking error: mean over rows of s_j RMS (mm)", fontsize=9)
+        ax.set_ylabel(f"tracking error: {res.score.header.removeprefix('score: ')}", fontsize=9)
         ax.grid(alpha=0.3, which="both")
     handles = variant_handles(res, list(per_variant.index))
     for h in handles:
@@ -92,9 +105,10 @@ def pareto_figure(res, path):
         title += f"\n(not drawn, no utilisation -- no finite limit -- or no ok run: {', '.join(missing)})"
     fig.suptitle(title, fontsize=11)
     rows = math.ceil(len(handles) / 5)
+    ax_m.margins(0.25)
     fig.tight_layout(rect=(0, (0.3 * rows + 0.1) / 5.4, 1, 1))
-    save_png(fig, path)
-    return per_variant
+    _label_points(ax_m, pts, res)  # after the layout: placed where they will be drawn
+    return fig, per_variant
 
 
 def _pareto_means(ax, pts, res):
@@ -106,12 +120,17 @@ def _pareto_means(ax, pts, res):
     for k, (v, p) in enumerate(pts.iterrows()):
         ax.scatter(p["utilisation"], p["error"], s=200 - 110 * k / max(len(pts), 1), facecolor="none",
                    edgecolor=res.colours[v], marker=res.markers[v], lw=2, zorder=4)  # fmt: skip
-    _label_points(ax, pts, res)
     ax.set_title("mean of each variant; Pareto front ringed", fontsize=10)
 
 
 def _label_points(ax, pts, res):
-    """Name each point; points that coincide (within 1 % of the span) share one label."""
+    """Name each point without overlap: coinciding points (1 % of the span) share a label, placed greedily.
+
+    Each label takes the first offset of :data:`OFFSETS` whose box (estimated
+    from the text's size) overlaps no label placed before, no marker and
+    stays inside the axes (else the one with the fewest overlaps); a leader
+    line joins it to its point.
+    """
     if pts.empty:
         return
     x, y = pts["utilisation"].to_numpy(), pts["error"].to_numpy()
@@ -119,17 +138,38 @@ def _label_points(ax, pts, res):
     sy = max(np.ptp(y), 1e-12 + 1e-3 * abs(y).max())
     groups = []
     for i in range(len(pts)):
-        for g in groups:
-            j = g[0]
-            if abs(x[i] - x[j]) <= 0.01 * sx and abs(y[i] - y[j]) <= 0.01 * sy:
-                g.append(i)
-                break
-        else:
+        g = next((g for g in groups if abs(x[i] - x[g[0]]) <= 0.01 * sx and abs(y[i] - y[g[0]]) <= 0.01 * sy), None)
+        if g is None:
             groups.append([i])
-    for n, g in enumerate(groups):
-        i = g[0]
+        else:
+            g.append(i)
+    ax.get_xlim(), ax.get_ylim()  # settle the (lazy) autoscaled limits before mapping data to pixels
+    scale = ax.figure.dpi / 72  # points to pixels
+    anchors = ax.transData.transform(np.column_stack([x, y]))  # pixels
+    frame = ax.get_window_extent()
+    markers = [(mx, my, 6 * scale) for mx, my in anchors]  # circles of 6 pt
+    boxes = []
+    for g in groups:
         names = [pts.index[k] for k in g]
-        ax.annotate("\n".join(names), (x[i], y[i]), xytext=(14, 10 - 26 * (n % 2)), textcoords="offset points",
-                    fontsize=7.5, color=res.colours[names[0]], va="center",
+        w, h = scale * 4.3 * max(map(len, names)), scale * 10.5 * len(names)  # 7.5 pt text
+        px, py = anchors[g[0]]
+        hits = [_hits(_box(px + dx * scale, py + dy * scale, w, h, dx), boxes, markers, frame) for dx, dy in OFFSETS]
+        dx, dy = OFFSETS[int(np.argmin(hits))]  # the nearest free place, else the one with the fewest overlaps
+        boxes.append(_box(px + dx * scale, py + dy * scale, w, h, dx))
+        ax.annotate("\n".join(names), (x[g[0]], y[g[0]]), xytext=(dx, dy), textcoords="offset points", fontsize=7.5,
+                    color=res.colours[names[0]], va="center", ha="left" if dx >= 0 else "right",
                     arrowprops={"arrowstyle": "-", "color": "0.6", "lw": 0.6})  # fmt: skip
-    ax.margins(0.25)
+
+
+def _box(x, y, w, h, dx):
+    """Pixel box ``(x0, y0, x1, y1)`` of a label anchored at ``(x, y)``, left-aligned if ``dx >= 0``, centred in y."""
+    x0 = x if dx >= 0 else x - w
+    return (x0, y - h / 2, x0 + w, y + h / 2)
+
+
+def _hits(box, boxes, markers, frame):
+    """How many of the other ``boxes`` and ``markers`` (x, y, radius) ``box`` overlaps; +10 if it leaves ``frame``."""
+    x0, y0, x1, y1 = box
+    outside = 10 * (x0 < frame.x0 or x1 > frame.x1 or y0 < frame.y0 or y1 > frame.y1)
+    labels = sum(x0 < b[2] and b[0] < x1 and y0 < b[3] and b[1] < y1 for b in boxes)
+    return outside + labels + sum(x0 - r < mx < x1 + r and y0 - r < my < y1 + r for mx, my, r in markers)

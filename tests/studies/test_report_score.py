@@ -129,3 +129,24 @@ def test_wide_markdown_tables_are_split_to_fit_a_page(small):
     assert tables.count("| variant") >= 4
     for line in tables.splitlines():
         assert not line.startswith("|") or len(line) <= MAX_WIDTH, line
+
+
+def test_pareto_labels_do_not_overlap(variants_study):
+    """Nine variants, several at one point: every label box (as Agg draws it) is clear of the others."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.text import Annotation
+
+    from studies.report.tradeoff import trade_off_drawing
+
+    fig, pts = trade_off_drawing(rp.load_results(variants_study))
+    renderer = FigureCanvasAgg(fig).get_renderer()
+    ax = fig.axes[1]
+    labels = [a for a in ax.texts if isinstance(a, Annotation)]
+    names = [n for a in labels for n in a.get_text().split("\n")]
+    assert sorted(names) == sorted(pts.dropna().index) and len(labels) < len(names)  # coinciding points share one
+    boxes = [a.get_window_extent(renderer) for a in labels]
+    frame = ax.get_window_extent(renderer)
+    for i, b in enumerate(boxes):
+        assert frame.x0 <= b.x0 and b.x1 <= frame.x1 and frame.y0 <= b.y0 and b.y1 <= frame.y1, labels[i].get_text()
+        for c in boxes[i + 1 :]:
+            assert not b.overlaps(c), (labels[i].get_text(), b, c)
