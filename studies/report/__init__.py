@@ -11,8 +11,10 @@ installed strategy is asked for anything.  The steps, one module each:
 * :mod:`~studies.report.tables`: :func:`comparison_table`, :func:`failed_runs`,
   :func:`missing_notes` (pure);
 * :mod:`~studies.report.figures` (with :mod:`~studies.report.tradeoff`,
-  :mod:`~studies.report.time_histories` and :mod:`~studies.report.drawing`):
-  :func:`build_figures` writes ``figures/*.png``;
+  :mod:`~studies.report.time_histories` over
+  :mod:`~studies.report.time_panels` and :mod:`~studies.report.time_lanes`,
+  and :mod:`~studies.report.drawing`): :func:`build_figures` writes
+  ``figures/*.png``;
 * :mod:`~studies.report.markdown`, :mod:`~studies.report.html`:
   :func:`render_markdown`, :func:`render_html` (pure, text), with what both
   say in :mod:`~studies.report.content`;
@@ -57,7 +59,14 @@ from .tables import (
     missing_notes,
     table_columns,
 )
-from .time_histories import MAX_TIME_HISTORIES, select_time_histories, time_histories, time_history_figure
+from .time_histories import (
+    MAX_POINTS,
+    MAX_TIME_HISTORIES,
+    draw_time_histories,
+    select_time_histories,
+    time_histories,
+    time_history_figure,
+)
 from .tradeoff import pareto_figure, pareto_front, tradeoff_points
 from .values import fmt
 from .variants import recorded_defaults, strategy_variant, variant_names
@@ -71,11 +80,11 @@ __all__ = [
     "repetition_table",
     "verdict",
     "whole_run_table",
-    "DPI", "FIGURE_PREFIXES", "FIGURES", "MAX_TIME_HISTORIES", "METRICS", "PARAMETER_FIELDS", "REPORT_HTML",
-    "REPORT_MD", "SCORE", "Axis", "Figure", "Metric", "Report", "StudyResults", "TableColumn", "assemble",
-    "best_cells", "build_figures", "build_report", "comparison_markdown", "comparison_table", "failed_runs",
-    "find_axes", "fmt", "grid_point", "heatmap_figure", "load_results", "metric_axis_figure", "missing_notes",
-    "pareto_figure", "pareto_front", "recorded_defaults", "render_html", "render_markdown", "save_png",
-    "select_time_histories", "spec_toml", "strategy_variant", "table_columns", "time_histories",
-    "time_history_figure", "tradeoff_points", "variant_names",
+    "DPI", "FIGURE_PREFIXES", "FIGURES", "MAX_POINTS", "MAX_TIME_HISTORIES", "METRICS", "PARAMETER_FIELDS",
+    "REPORT_HTML", "REPORT_MD", "SCORE", "Axis", "Figure", "Metric", "Report", "StudyResults", "TableColumn",
+    "assemble", "best_cells", "build_figures", "build_report", "comparison_markdown", "comparison_table",
+    "draw_time_histories", "failed_runs", "find_axes", "fmt", "grid_point", "heatmap_figure", "load_results",
+    "metric_axis_figure", "missing_notes", "pareto_figure", "pareto_front", "recorded_defaults", "render_html",
+    "render_markdown", "save_png", "select_time_histories", "spec_toml", "strategy_variant", "table_columns",
+    "time_histories", "time_history_figure", "tradeoff_points", "variant_names",
 ]  # fmt: skip

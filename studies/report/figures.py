@@ -52,9 +52,14 @@ PARETO_CAPTION = (
     "utilisation)."
 )
 TIME_CAPTION = (
-    "Servo errors (mm, left) and applied torques (N m, right) against time: row / actuator 1 solid, 2 dashed; "
-    "torque limits black; shaded: intervals where an actuator is at its limit (grey: actuator 1, hatched: "
-    "actuator 2)."
+    "The chosen runs, one block per grid point with its variants overlaid on shared axes, each in its colour "
+    "(line style and width keep variants giving the same run visible): servo errors s_j (mm) and applied torques "
+    "u_j (N m; thin black lines: the limits ±U_j) over the whole run (left) and zoomed on the saturation window "
+    "(right; dashed lines mark it on the left): the span of the intervals where some run has an actuator at its "
+    "limit or an input held, padded by 30 % (the longest such episode if they lie far apart; no zoom if there is "
+    "none). Below each block, one lane per variant and actuator: bars in the variant's colour where |u_j| = U_j "
+    "(the time at the limit the tables count), thin black bars where the strategy held the input (at the limit or "
+    "inside the box). A run that failed is drawn up to where it stopped (x)."
 )
 
 

@@ -146,28 +146,24 @@ def test_a_strategy_has_one_colour_in_every_report_and_its_variants_share_the_hu
     assert strategy_colour("mine") == strategy_colour("mine") == b["mine"]  # a plugin: by a stable hash
 
 
-def test_time_history_shades_real_saturation_and_draws_held_inputs_apart():
-    """A strategy holding an input inside the box (as mpc does) is not drawn as saturated."""
+def test_time_history_lanes_mark_real_saturation_and_draw_held_inputs_apart():
+    """A strategy holding an input inside the box (as mpc does) is not drawn as at its limit."""
     from matplotlib.figure import Figure
 
-    from studies.report.time_histories import _draw_run
+    from studies.report.time_lanes import draw_lanes, lanes_of, make_trace
 
     t = np.round(np.arange(0, 1.0, 0.01), 6)
     u1 = np.where((t >= 0.2) & (t < 0.4), 0.04, 0.01)  # at the limit 0.2-0.4 s
     held1 = ((t >= 0.6) & (t < 0.8)).astype(float)  # held inside the box 0.6-0.8 s
     wide = pd.DataFrame({"s1": 0.0 * t, "u1": u1, "held1": held1}, index=pd.Index(t, name="t"))
-    row = Figure().subplots(1, 2)
-    _draw_run(row, pd.Series({"limits": 0.04, "label": "x"}), wide, "C0", "x")
-    ax_s, ax_u = row
+    trace = make_trace(pd.Series({"run_id": "r", "variant": "x", "limits": 0.04, "status": "ok"}), wide)
+    assert trace.at_limit == {1: [(0.2, 0.4)]} and trace.held == {1: [(0.6, 0.8)]}
+    ax = Figure().subplots()
+    draw_lanes(ax, lanes_of([trace]), {"x": "C0"})
 
-    def spans(ax, full):
-        out = []
-        for p in ax.patches:
-            x0, x1 = p.get_x(), p.get_x() + p.get_width()
-            y0, y1 = p.get_y(), p.get_y() + p.get_height()
-            if (y1 - y0 > 0.5) == full:
-                out.append((round(x0, 6), round(x1, 6)))
-        return out
+    def spans(gid):
+        return [(round(p.get_x(), 6), round(p.get_x() + p.get_width(), 6)) for p in ax.patches if p.get_gid() == gid]
 
-    assert spans(ax_s, True) == [(0.2, 0.4)] and spans(ax_u, True) == [(0.2, 0.4)]
-    assert spans(ax_u, False) == [(0.6, 0.8)]  # the held strip, not a shading
+    assert spans("at_limit") == [(0.2, 0.4)]
+    assert spans("held") == [(0.6, 0.8)]  # a bar of its own, not an at-limit one
+    assert [t.get_text() for t in ax.get_yticklabels()] == ["x u1"]
