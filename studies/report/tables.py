@@ -192,7 +192,7 @@ def repetition_spread(res, table, columns):
     n_s = count(res.runs, r"s(\d+)_rms")
     ok["_score"] = run_scores(ok, res.score, n_s) if n_s else np.nan
     sources = {SCORE: ("_score", 1.0)} | {c.header: (c.source, c.metric.scale) for c in columns if c.agg == "mean"}
-    point = [c for c in _point_columns(ok) if c != res.repeat_key]
+    point = [c for c in point_columns(ok) if c != res.repeat_key]
     out = pd.DataFrame(index=table.index, columns=list(sources), dtype=float)
     for v, g in ok.groupby("variant"):
         if v not in out.index:
@@ -204,7 +204,7 @@ def repetition_spread(res, table, columns):
     return out
 
 
-def _point_columns(runs):
+def point_columns(runs):
     """The parameter columns that place a run: its grid point and variant (everything but metrics and ids)."""
     return [c for c in runs.columns if c.split(".")[0] in PARAMETER_FIELDS or c in ("variant", "label")]
 

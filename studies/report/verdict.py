@@ -11,9 +11,10 @@ from __future__ import annotations
 from types import SimpleNamespace
 
 import numpy as np
+import pandas as pd
 
 from .score import run_scores
-from .tables import count
+from .tables import count, point_columns
 from .values import fmt
 from .variants import without_label
 
@@ -28,7 +29,9 @@ FAMILIES = (
 TIE = 1e-3
 VERDICT_TEXT = (
     "Computed from the ok runs of this folder: for each metric family the best variant (lower is better) "
-    "and its margin over the runner-up, the winner at each grid point, and the variants no ranking can separate."
+    "and its margin over the runner-up, the winner at each grid point, and the variants no ranking can separate; "
+    "with repetitions, each mean is followed by ± the standard deviation over the noise seeds at a grid point "
+    "(averaged over the points)."
 )
 #: Relative difference below which two variants' runs count as identical.
 SAME = 1e-12
@@ -124,6 +127,36 @@ def _with_score_and_rows(ok, res):
     return ok.assign(_score=run_scores(ok, res.score, n_s)), (FAMILIES[0], *score, *rows, *FAMILIES[1:])
 
 
+def _spread(ok, column, repeat_key):
+    """Per variant: sd of ``column`` over the repetitions at a grid point, mean over the points (None: no repeats)."""
+    if not repeat_key or repeat_key not in ok or ok[repeat_key].nunique() < 2:
+        return None
+    point = [c for c in point_columns(ok) if c not in (repeat_key, "variant")]
+    keys = ok[point].map(str).agg("|".join, axis=1) if point else pd.Series("", index=ok.index)
+    return ok.groupby(["variant", keys])[column].std(ddof=1).groupby(level=0).mean()
+
+
+def _pm(sd, variant):
+    """`` ± sd`` of ``variant`` where there is a spread."""
+    if sd is None or variant not in sd.index or not np.isfinite(sd[variant]):
+        return ""
+    return f" ± {fmt(sd[variant])}"
+
+
+def _failures(res, reference):
+    """A sentence per compared variant with failed runs: its means cover only the runs it survived."""
+    runs = res.runs[~res.runs["variant"].isin(reference)]
+    runs = runs.assign(variant=[_strip(v, res, lab) for v, lab in zip(runs["variant"], runs["label"])])
+    out = []
+    for v, g in runs.groupby("variant", sort=False):
+        bad = g[g["status"] != "ok"]
+        if len(bad):
+            kinds = ", ".join(f"{n} {s}" for s, n in bad["status"].value_counts().items())
+            out.append(f"- `{v}`: {len(bad)} of {len(g)} runs failed ({kinds}); its values above cover only the "
+                       f"{len(g) - len(bad)} it finished, so they compare it where it survived.")  # fmt: skip
+    return out
+
+
 def verdict(res):
     """Plain sentences (Markdown) of what the study shows; empty when no run is ok.
 
@@ -136,24 +169,28 @@ def verdict(res):
     baseline = _strip(getattr(res, "baseline", None), res)
     # in a study of labelled cases a variant carries its case's label; the verdict compares strategies over cases
     ok = ok.assign(variant=[_strip(v, res, lab) for v, lab in zip(ok["variant"], ok["label"])])
+    failures = _failures(res, reference)
     ok, families = _with_score_and_rows(ok, res)
+    repeat_key = getattr(res, "repeat_key", None)
     res = SimpleNamespace(ok=ok, axes=res.axes, variants=tuple(dict.fromkeys(ok["variant"])))
     lines = []
     for column, what, how, scale, unit in families:
         if column not in ok or not ok[column].notna().any():
             continue
         agg = _aggregate(ok, column, how).sort_values() * scale
+        sd = _spread(ok, column, repeat_key) if how == "mean" else None
+        sd = None if sd is None else sd * scale
         best = agg.index[0]
         others = agg[agg > agg.iloc[0] * (1 + TIE)]  # the runner-up: the first not tied with the best
         tied = [v for v in agg.index[1:] if v not in others.index]
         margin = f" (tied with {', '.join(f'`{v}`' for v in tied)})" if tied else ""
         if len(others):
             second, value = others.index[0], others.iloc[0]
-            margin += f", {fmt(value / agg.iloc[0])}x better than `{second}` ({fmt(value)}{unit})"
+            margin += f", {fmt(value / agg.iloc[0])}x better than `{second}` ({fmt(value)}{_pm(sd, second)}{unit})"
         runner_up = others.index[0] if len(others) else None
         if baseline in agg.index and baseline not in (best, runner_up, *tied):
             margin += f"; the baseline `{baseline}`: {fmt(agg[baseline])}{unit}"
-        lines.append(f"- **{what}**: `{best}` ({how} {fmt(agg.iloc[0])}{unit}){margin}.")
+        lines.append(f"- **{what}**: `{best}` ({how} {fmt(agg.iloc[0])}{_pm(sd, best)}{unit}){margin}.")
     judge = "gap" if "gap" in ok and ok["gap"].notna().any() else "norm_rms_late"
     if judge in ok and ok[judge].notna().any():
         winners = _winners(res, judge, ok)
@@ -164,6 +201,7 @@ def verdict(res):
             where = f"; elsewhere {'; '.join(others[:6])}" + (" ..." if len(others) > 6 else "") if others else ""
             share = f"{counts[top]} of {len(winners)} points"
             lines.append(f"- **winner per grid point** (by {judge}): {_code(top)} at {share}{where}.")
+    lines += failures
     for group in identical_groups(res):
         names = ", ".join(f"`{v}`" for v in group)
         lines.append(f"- {names} give identical runs (to 1e-12): no ranking separates them.")
