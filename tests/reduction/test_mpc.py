@@ -339,7 +339,11 @@ def grid_point(limit, speed):
     return per, best, tail(seed_run(limit, speed, "mpc")), tail(seed_run(limit, speed, "mpc", mode="priority"))
 
 
-@pytest.mark.parametrize("limit, speed", [(0.04, 3.0), (0.02, 5.0)], ids=["seed-case", "0.02Nm-speed5"])
+@pytest.mark.parametrize(
+    "limit, speed",
+    [(0.04, 3.0), pytest.param(0.02, 5.0, marks=pytest.mark.slow)],  # the grid point: test_claims_over_the_grid
+    ids=["seed-case", "0.02Nm-speed5"],
+)
 def test_mpc_beats_the_best_per_step_strategy(limit, speed):
     per, best, mpc, _ = grid_point(limit, speed)
     assert per[best][0] > 1e-3
