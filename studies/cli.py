@@ -134,13 +134,15 @@ def _cmd_bound(args):
 def _cmd_validate(args):
     import pandas as pd
 
+    from .checks import check_runs
     from .filters import select
     from .runner import flat_parameters, run_id
     from .spec import check_strategies, load_spec
 
-    spec, scenarios = load_spec(args.spec, _overrides(args))
-    scenarios = select(scenarios, args.filter)
+    spec, every = load_spec(args.spec, _overrides(args))
+    scenarios = select(every, args.filter)
     check_strategies(scenarios, [*spec.plugins, *args.plugin])
+    check_runs(spec, scenarios, every)
     rows = [{"run_id": run_id(s), **flat_parameters(s)} for s in scenarios]
     frame = pd.DataFrame(rows)
     print(f"{spec.name}: {len(frame)} runs")

@@ -21,7 +21,7 @@ from dynamics.errors import ParameterError, SpecError
 
 
 class _Frozen(BaseModel):
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", strict=True)  # strict: no number given as a string
 
 
 class Gains(_Frozen):
@@ -87,8 +87,11 @@ class Scenario(_Frozen):
     @field_validator("trajectory")
     @classmethod
     def _has_kind(cls, v):
-        if "kind" not in v:
+        if "kind" not in v or not isinstance(v["kind"], str):
             raise ValueError("expected a 'kind' (arctan, quintic or sinusoid)")
+        for key, value in v.items():
+            if key != "kind" and isinstance(value, str):
+                raise ValueError(f"{key}: expected a number, got the string {value!r}")
         return v
 
 
@@ -135,6 +138,14 @@ class ReportSpec(_Frozen):
         return self
 
 
+class ResourceSpec(_Frozen):
+    """Bounds on one run, checked before anything runs; raise them explicitly for a run that needs more."""
+
+    max_steps: int = Field(1_000_000, ge=1, description="controller steps of one run (duration / h)")
+    max_stored: int = Field(20_000_000, ge=1, description="stored time-series values of one run")
+    timeout: float = Field(600.0, gt=0, allow_inf_nan=True, description="wall-clock seconds of one run; inf: none")
+
+
 class BoundSpec(_Frozen):
     """The offline optimum per grid point (``servoreduce bound``), at the end of ``servoreduce run`` if enabled."""
 
@@ -144,7 +155,7 @@ class BoundSpec(_Frozen):
 
 
 class StudySpec(_Frozen):
-    name: str = Field(pattern=r"^[A-Za-z0-9_.-]+$")
+    name: str = Field(pattern=r"^[A-Za-z0-9_][A-Za-z0-9_.-]*$", description="results/<name>: a folder name")
     description: str = ""
     scenario: dict
     cases: list[dict] = Field(default_factory=list)
@@ -154,6 +165,7 @@ class StudySpec(_Frozen):
     storage: StorageSpec = StorageSpec()
     report: ReportSpec = ReportSpec()
     bound: BoundSpec = BoundSpec()
+    resources: ResourceSpec = ResourceSpec()
     repeat: int = Field(1, ge=1, le=1000, description="repetitions over measurement-noise seeds 0..repeat-1")
 
 
@@ -277,9 +289,13 @@ def expand(spec):
     lengths = {len(v) for v in zipped.values()}
     if len(lengths) > 1:
         raise SpecError(f"axes.zip: lists must have equal lengths, got { {k: len(v) for k, v in zipped.items()} }")
-    for name, values in {**spec.axes.product, **zipped}.items():
-        if not values:
-            raise SpecError(f"axes.{name}: expected a non-empty list of values")
+    for kind, axes in (("product", spec.axes.product), ("zip", zipped)):
+        for name, values in axes.items():
+            if name.split(".")[0] not in Scenario.model_fields:
+                known = sorted(set(Scenario.model_fields) - {"label"})
+                raise SpecError(f"axes.{kind}.{name}: no such scenario field; expected a path under one of {known}")
+            if not values:
+                raise SpecError(f"axes.{kind}.{name}: expected a non-empty list of values")
     zip_rows = [dict(zip(zipped, row)) for row in zip(*zipped.values())] if zipped else [{}]
     prod_rows = _grid(spec.axes.product) if spec.axes.product else [{}]
     strat_rows = [{"strategy": e.name, "strategy_params": p} for e in spec.strategies for p in _grid(e.params)] or [{}]

@@ -16,6 +16,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+from .checks import check_runs
 from .executors import SerialExecutor
 from .filters import select
 from .report import build_report
@@ -122,10 +123,11 @@ def run_study(
     """
     clock = time.perf_counter()
     log = log or logger.info
-    spec, scenarios = load_spec(spec_path, overrides)
-    scenarios = select(scenarios, filters)
+    spec, every = load_spec(spec_path, overrides)
+    scenarios = select(every, filters)
     plugins = [*spec.plugins, *plugins]
     check_strategies(scenarios, plugins)
+    check_runs(spec, scenarios, every)
     out = Path(out) if out else Path("results") / spec.name
     origin = {**provenance(), "overrides": list(overrides), "filters": list(filters), "plugins": _plugin_files(plugins)}
     store = ResultStore(out)

@@ -138,6 +138,7 @@ def test_a_plugin_imports_a_module_beside_it_and_the_manifest_records_its_hash(t
     out = tmp_path / "out"
     argv = ["run", str(ROOT / "studies" / "seed_cases.toml"), "--out", str(out), "--quiet", "-j", "2"]
     argv += ["--plugin", str(tmp_path / "beside.py"), "--set", 'cases=[{ label = "C", strategy = "beside" }]']
+    argv += ["--set", 'report.show=["C"]', "--set", "report.reference=[]"]  # the spec's A and B are gone
     assert main(argv) == 0
     runs = pd.read_parquet(out / "runs.parquet")
     assert list(runs["strategy"]) == ["beside"] and list(runs["status"]) == ["ok"]

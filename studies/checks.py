@@ -1,0 +1,134 @@
+"""Everything ``run`` would refuse, refused before anything runs (``validate`` and ``run`` alike).
+
+:func:`parse_spec` checks each field on its own (types strict, names
+known); :func:`check_runs` checks what depends on the resolved system: it
+builds every distinct run's model, path, initial state and strategy exactly
+as a worker would (:func:`studies.runner.build`), and checks lengths against
+the system (``limits`` per input, ``weights`` and ``priority`` per servo row,
+``q``/``y`` per coordinate), that every number that must be finite is, the
+resource bounds of ``[resources]``, the stored signal names and the
+``[report]`` names.  Each error is a :class:`SpecError` naming the run, the
+field path, the value and what is expected.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+
+import numpy as np
+
+from dynamics.errors import ServoreduceError, SpecError
+
+#: Prefixes of the stored signals (``[storage] signals``).
+SIGNALS = ("s", "u", "u_cmd", "held", "servo_cost", "q", "y", "newton_iterations")
+#: Fields whose numbers may be infinite (``limits = inf``: no limit).
+MAY_BE_INFINITE = ("limits",)
+
+
+def check_runs(spec, scenarios, every=None):
+    """Check every run of a study against its resolved system; raise :class:`SpecError` at the first problem.
+
+    Parameters
+    ----------
+    spec : StudySpec
+    scenarios : list of Scenario
+        The runs (after repetitions and filters).
+    every : list of Scenario or None
+        The spec's runs before filters (what ``[report]`` names are checked
+        against); ``scenarios`` if None.
+    """
+    from .runner import build, run_id
+
+    _check_signals(spec.storage.signals)
+    seen = set()
+    for k, sc in enumerate(scenarios):
+        key = json.dumps(sc.model_dump(mode="json", exclude={"label", "strategy", "strategy_params"}), sort_keys=True)
+        where = f"run {k} ({sc.label + ': ' if sc.label else ''}{sc.strategy})"
+        try:
+            _check_finite(sc.model_dump(exclude={"strategy", "strategy_params", "label"}))
+            _check_size(sc, spec)
+            if key in seen:
+                continue
+            seen.add(key)
+            kw = build(sc)
+            _check_lengths(sc, kw)
+        except SpecError as exc:
+            raise SpecError(f"{where}: {exc}") from None
+        except ServoreduceError as exc:  # raised by the layers below for a value they cannot use
+            raise SpecError(f"{where}: {exc}") from None
+    every = scenarios if every is None else every
+    _check_report(spec, every, [run_id(sc) for sc in every])
+
+
+def _check_finite(data, path=""):
+    """Every number of ``data`` (a nested dict of a scenario) finite, but in :data:`MAY_BE_INFINITE`."""
+    if isinstance(data, dict):
+        for k, v in data.items():
+            _check_finite(v, f"{path}.{k}" if path else str(k))
+    elif isinstance(data, (list, tuple)):
+        for i, v in enumerate(data):
+            _check_finite(v, f"{path}[{i}]")
+    elif isinstance(data, float) and not math.isfinite(data):
+        top = path.split(".")[0].split("[")[0]
+        if not (top in MAY_BE_INFINITE and data > 0):
+            raise SpecError(f"{path}: expected a finite number, got {data}")
+
+
+def _check_size(sc, spec):
+    """The run's step count and stored values within ``[resources]``."""
+    steps = sc.duration / sc.h
+    res = spec.resources
+    if steps > res.max_steps:
+        raise SpecError(
+            f"duration / h: {sc.duration:g} s / {sc.h:g} s = {steps:.3g} steps, more than resources.max_steps = "
+            f"{res.max_steps}; shorten the run, coarsen h, or raise [resources] max_steps if you mean it"
+        )
+    stored = steps / spec.storage.every * 12  # about a dozen signals per sample of a two-link arm
+    if stored > res.max_stored:
+        raise SpecError(
+            f"storage: about {stored:.3g} stored values per run ({steps:.3g} steps / every {spec.storage.every}), "
+            f"more than resources.max_stored = {res.max_stored}; raise [storage] every, keep fewer signals, "
+            "or raise [resources] max_stored if you mean it"
+        )
+
+
+def _check_lengths(sc, kw):
+    """``limits``, ``weights`` and ``priority`` against the resolved model and servo."""
+    model, servo = kw["model"], kw["servo"]
+    n_u, l = len(model.input_names), servo.G.shape[0]
+    limits = np.atleast_1d(np.asarray(sc.limits, dtype=float))
+    if limits.size not in (1, n_u):
+        raise SpecError(f"limits: expected one number or {n_u} (one per input of {model.name}), got {limits.size}")
+    if sc.weights is not None:
+        w = np.asarray(sc.weights, dtype=float)
+        if w.shape != (l,) or not (w > 0).all():
+            raise SpecError(f"weights: expected {l} positive numbers (one per servo row), got {sc.weights}")
+    if sc.priority is not None:
+        p = list(sc.priority)
+        if len(set(p)) != len(p) or not all(0 <= i < l for i in p):
+            raise SpecError(f"priority: expected distinct servo rows 0..{l - 1} (0-based), got {p}")
+
+
+def _check_signals(signals):
+    """Each ``[storage] signals`` item a prefix of a stored signal (``s``, ``u1``, ``held``, ``q3``, ``servo_cost``)."""
+    for s in signals or ():
+        if not (any(p.startswith(s) for p in SIGNALS if s) or re.fullmatch(r"(s|u|held|q|y)\d+(_cmd)?", s)):
+            raise SpecError(f"storage.signals: unknown signal {s!r}; expected prefixes of {list(SIGNALS)}")
+
+
+def _check_report(spec, scenarios, ids):
+    """``[report] show``, ``reference`` and ``baseline`` name runs the study has."""
+    labels = {sc.label for sc in scenarios if sc.label}
+    strategies = {sc.strategy for sc in scenarios}
+    known = labels | set(ids) | {i[:8] for i in ids}
+    for s in spec.report.show:
+        if s not in known:
+            raise SpecError(f"report.show: {s!r} names no run; expected a case label ({sorted(labels)}) or a run id")
+    for s in spec.report.reference:
+        if s not in labels and s.split(":")[0] not in labels and s.split("[")[0] not in strategies:
+            raise SpecError(f"report.reference: {s!r} names no case or variant; expected one of {sorted(labels)}")
+    b = spec.report.baseline
+    if b is not None and b.split(": ")[-1].split("[")[0] not in strategies:
+        raise SpecError(f"report.baseline: {b!r} names no variant of this study (strategies {sorted(strategies)})")
