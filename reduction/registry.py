@@ -33,6 +33,8 @@ from .wls import WeightedLeastSquares
 BUILTINS = (IgnoreLimits, SeedClampPriority, RowDrop, WeightedLeastSquares, BoxQP, Lexicographic, TaskScaling, MPC)
 ENTRY_POINT_GROUP = "servoreduce.strategies"
 
+BUILTIN_NAMES = frozenset(cls.name for cls in BUILTINS)
+
 _registry = {cls.name: (cls, "built-in") for cls in BUILTINS}
 _unavailable: dict[str, str] = {}
 _loaded_files: dict[str, list[str]] = {}
@@ -60,11 +62,13 @@ def _discover_entry_points():
             _unavailable[ep.name] = f"entry point {ep.value} is not a ReductionStrategy subclass"
 
 
-def load_plugin(path):
+def load_plugin(path, override=()):
     """Import a loose ``.py`` file and register the strategies it defines.
 
     The file's folder is appended to ``sys.path`` first, so the plugin can
-    import helper modules kept beside it.
+    import helper modules kept beside it.  A strategy named like a built-in
+    is refused (recorded in :func:`unavailable`) unless its name is in
+    ``override`` (the spec's ``override_builtins``).
 
     Returns
     -------
@@ -73,7 +77,7 @@ def load_plugin(path):
         :func:`unavailable`).
     """
     path = Path(path).resolve()
-    key = str(path)
+    key = f"{path}|{','.join(sorted(override))}"
     if key in _loaded_files:
         return _loaded_files[key]
     names = []
@@ -100,10 +104,16 @@ def load_plugin(path):
             and obj.__module__ == mod_name
             and obj.name != ReductionStrategy.name
         ):
+            if obj.name in BUILTIN_NAMES and obj.name not in override:
+                _unavailable[path.name] = (
+                    f"plugin {path}: defines strategy {obj.name!r}, the name of a built-in; rename it, or list it "
+                    f"in the spec's override_builtins = [{obj.name!r}] to replace the built-in"
+                )
+                continue
             obj.source_digest = digest
             _register(obj, f"plugin {path}")
             names.append(obj.name)
-    if not names:
+    if not names and path.name not in _unavailable:
         _unavailable[path.name] = f"plugin {path}: defines no ReductionStrategy subclass"
     _loaded_files[key] = names
     return names
@@ -128,13 +138,22 @@ def make_strategy(name, **params):
 def strategy_identity(cls):
     """A stable identity of a strategy class for run ids.
 
-    Name, module and qualname; for a loose plugin file also the hash of its
-    source, so editing the plugin changes the run ids.
+    Name, module and qualname and the hash of the module's source file (a
+    loose plugin: of the file), so editing a strategy, built-ins included,
+    changes its run ids and ``--resume`` recomputes its runs.
     """
     digest = getattr(cls, "source_digest", None)
     if digest:  # a loose file: its module name is generated, its source is the identity
         return f"{cls.name}:{cls.__qualname__}@{digest}"
-    return f"{cls.name}:{cls.__module__}.{cls.__qualname__}"
+    return f"{cls.name}:{cls.__module__}.{cls.__qualname__}@{_module_digest(cls)}"
+
+
+def _module_digest(cls):
+    """Hash of the source file of ``cls``'s module: a changed built-in changes its runs' ids."""
+    try:
+        return hashlib.sha256(Path(inspect.getsourcefile(cls)).read_bytes()).hexdigest()[:12]
+    except (OSError, TypeError):  # no source (a frozen install): the name alone
+        return "nosource"
 
 
 def registered():

@@ -1,20 +1,27 @@
 """The ``servoreduce`` command line.
 
 Exit codes: 0 success; 1 a run failed (results are still written);
-2 bad input (malformed spec or argument; nothing runs).
+2 bad input (malformed spec or argument, a folder that cannot be written or
+read; nothing runs); 130 interrupted (Ctrl-C; every finished run is kept).
+Errors are one line; ``--debug`` adds the traceback.
 """
 
 from __future__ import annotations
 
 import argparse
 import logging
+import os
+import signal
 import sys
+import traceback
 
 from .executors import single_thread_env
 
 single_thread_env()  # before numpy loads: one BLAS thread per process
 
 from reduction.errors import ServoreduceError, SpecError  # noqa: E402
+
+from .limits import mark_interrupted  # noqa: E402
 
 
 def _logging(level):
@@ -76,6 +83,10 @@ def _cmd_run(args):
 
     if args.jobs is not None and args.jobs < 1:
         raise SpecError(f"-j: expected a number of workers >= 1, got {args.jobs}")
+    if args.timeout is not None and not args.timeout > 0:
+        raise SpecError(f"--timeout: expected seconds > 0 (inf: none), got {args.timeout}")
+    if args.retry_failed and not args.resume:
+        raise SpecError("--retry-failed: only with --resume (it reruns the stored runs that failed)")
     _logging(logging.INFO if args.verbose else logging.WARNING)
     out, runs = run_study(
         args.spec,
@@ -86,6 +97,8 @@ def _cmd_run(args):
         progress=not args.quiet,
         overrides=_overrides(args),
         filters=args.filter,
+        timeout=args.timeout,
+        retry_failed=args.retry_failed,
     )
     failed = runs[runs["status"] != "ok"]
     print(f"{len(runs)} runs, {len(failed)} failed -> {out}")
@@ -141,7 +154,7 @@ def _cmd_validate(args):
 
     spec, every = load_spec(args.spec, _overrides(args))
     scenarios = select(every, args.filter)
-    check_strategies(scenarios, [*spec.plugins, *args.plugin])
+    check_strategies(scenarios, [*spec.plugins, *args.plugin], spec.override_builtins)
     check_runs(spec, scenarios, every)
     rows = [{"run_id": run_id(s), **flat_parameters(s)} for s in scenarios]
     frame = pd.DataFrame(rows)
@@ -180,11 +193,16 @@ def parser():
         prog="servoreduce", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     p.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
+    p.add_argument("--debug", action="store_true", help="show the traceback of an error")
     sub = p.add_subparsers(dest="command", required=True)
     r = sub.add_parser("run", help="run a study spec and write its results")
     r.add_argument("spec", help="study spec (TOML)")
     r.add_argument("--out", help="results folder (default results/<study>)")
     r.add_argument("--resume", action="store_true", help="skip runs already stored with the same id")
+    r.add_argument("--retry-failed", action="store_true", help="with --resume: rerun the stored runs that failed")
+    r.add_argument(
+        "--timeout", type=float, default=None, metavar="SECONDS", help="time limit of one run (default [resources])"
+    )
     chatter = r.add_mutually_exclusive_group()
     chatter.add_argument("--quiet", action="store_true", help="no progress bar or output but the summary")
     chatter.add_argument("--verbose", action="store_true", help="one line per finished run")
@@ -251,12 +269,46 @@ def main(argv=None):
     from tqdm.contrib.logging import logging_redirect_tqdm
 
     args = parser().parse_args(argv)
+    previous = signal.signal(signal.SIGINT, _interrupt)
     try:
         with logging_redirect_tqdm(loggers=[logging.getLogger("studies")]):
             return args.func(args)
-    except ServoreduceError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+    except KeyboardInterrupt as exc:
+        signal.signal(signal.SIGINT, _at_once)  # a second Ctrl-C ends at once
+        where = f"{exc}; rerun the same command with --resume to finish" if str(exc) else "nothing was changed"
+        print(f"interrupted: {where}", file=sys.stderr)
+        return 130
+    except (ServoreduceError, OSError, UnicodeDecodeError) as exc:
+        if args.debug:
+            traceback.print_exc()
+        print(f"error: {_one_line(exc)}", file=sys.stderr)
         return 2
+    except Exception as exc:
+        if args.debug:
+            raise
+        print(f"error: {type(exc).__name__}: {_one_line(exc)} (a bug? rerun with --debug for the traceback)",
+              file=sys.stderr)  # fmt: skip
+        return 1
+    finally:
+        mark_interrupted(False)
+        signal.signal(signal.SIGINT, previous)
+
+
+def _interrupt(signum, frame):
+    """The first Ctrl-C: mark it as the user's, and stop where the command is (KeyboardInterrupt)."""
+    mark_interrupted()
+    signal.signal(signal.SIGINT, _at_once)
+    raise KeyboardInterrupt
+
+
+def _at_once(signum, frame):
+    """A second Ctrl-C: end now, whatever is still being cleaned up."""
+    os._exit(130)
+
+
+def _one_line(exc):
+    text = " ".join(str(exc).split())
+    return text if len(text) < 600 else text[:600] + " ..."
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -11,7 +11,9 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
-from concurrent.futures import ProcessPoolExecutor, as_completed
+import time
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 
 #: Thread variables set to 1 so that workers do not oversubscribe the cores.
 THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
@@ -28,8 +30,8 @@ class SerialExecutor:
 
     name = "serial"
 
-    def map_unordered(self, fn, items):
-        """Yield ``(item, fn(item))`` for each item, in order."""
+    def map_unordered(self, fn, items, fallback=None):
+        """Yield ``(item, fn(item))`` for each item, in order (``fallback`` unused: nothing can die alone here)."""
         for item in items:
             yield item, fn(item)
 
@@ -38,31 +40,114 @@ class SerialExecutor:
 
 
 class LocalExecutor:
-    """A local process pool of ``workers`` processes, one BLAS thread each.
+    """A local process pool of ``workers`` processes, one BLAS thread each, that survives its workers.
 
     Workers fork from a server process that has imported the runner once
     (``forkserver`` with preload), so they start in milliseconds without
-    inheriting this process's threads.
+    inheriting this process's threads; they ignore Ctrl-C (this process
+    handles it) and exit when this process is gone (:func:`worker_init`).
+    At most ``workers`` runs are handed out at a time, so when a worker dies
+    (``os._exit``, a signal, the OOM killer) only those runs are in doubt:
+    the pool is replaced, they are rerun one at a time, and the one that
+    kills its worker again is reported through ``fallback`` as
+    ``worker_died``.  A run still going ``grace`` seconds after its
+    ``timeout`` (one that does not let the worker's own time limit act) has
+    its worker killed and is reported as ``timeout``.
     """
 
     name = "local"
 
-    def __init__(self, workers):
+    def __init__(self, workers, timeout=None, grace=30.0):
         single_thread_env()
         self.workers = workers
-        ctx = mp.get_context("forkserver")
-        ctx.set_forkserver_preload(["studies._worker"])
-        self._pool = ProcessPoolExecutor(workers, mp_context=ctx)
+        self.timeout, self.grace = timeout, grace
+        self._ctx = mp.get_context("forkserver")
+        self._ctx.set_forkserver_preload(["studies._worker"])
+        self._pool = self._new_pool()
 
-    def map_unordered(self, fn, items):
-        """Yield ``(item, fn(item))`` as the workers finish them."""
-        futures = {self._pool.submit(fn, item): item for item in items}
-        for fut in as_completed(futures):
-            yield futures[fut], fut.result()
+    def _new_pool(self):
+        return ProcessPoolExecutor(self.workers, mp_context=self._ctx, initializer=worker_init, initargs=(os.getpid(),))
+
+    def map_unordered(self, fn, items, fallback=None):
+        """Yield ``(item, fn(item))`` as the workers finish them (``fallback(item, status, message)`` if none can)."""
+        pending, suspects, running = list(items)[::-1], [], {}
+        while pending or suspects or running:
+            queue, limit = (suspects, 1) if suspects else (pending, self.workers)
+            while queue and len(running) < limit:
+                item = queue.pop()
+                running[self._pool.submit(fn, item)] = (item, time.monotonic())
+            done, _ = wait(running, timeout=0.5, return_when=FIRST_COMPLETED)
+            finished = [f for f in done if not isinstance(f.exception(), BrokenProcessPool)]
+            for f in finished:
+                item, _ = running.pop(f)
+                yield item, f.result()
+            if len(finished) < len(done):  # the pool broke: a worker died
+                broken = [running.pop(f)[0] for f in list(running)]
+                self._replace_pool()
+                if len(broken) == 1:
+                    yield broken[0], _fallback(fallback, broken[0], "worker_died", WORKER_DIED)
+                else:
+                    suspects.extend(broken[::-1])  # each rerun alone: the one that dies again is the cause
+                continue
+            late = [f for f, (_, t0) in running.items() if self._overdue(t0)]
+            if late:
+                for f in late:
+                    item, _ = running.pop(f)
+                    yield item, _fallback(fallback, item, "timeout", TIMED_OUT.format(t=self.timeout))
+                pending.extend(item for item, _ in running.values())  # innocent: handed out again
+                running.clear()
+                self._replace_pool()
+
+    def _overdue(self, t0):
+        return self.timeout is not None and time.monotonic() - t0 > self.timeout + self.grace
+
+    def _replace_pool(self):
+        self._kill()
+        self._pool = self._new_pool()
+
+    def _kill(self):
+        """End the workers now (they are owned by this process alone) and the pool with them."""
+        for p in list((getattr(self._pool, "_processes", None) or {}).values()):
+            p.kill()
+        self._pool.shutdown(wait=False, cancel_futures=True)
 
     def close(self):
-        """Shut the pool down, cancelling the runs not started."""
-        self._pool.shutdown(wait=False, cancel_futures=True)
+        """End the workers (a run still going is abandoned) and the pool."""
+        self._kill()
+
+
+#: Messages of the runs a local pool could not finish.
+WORKER_DIED = (
+    "the worker process running this run died (os._exit, a signal or out of memory) while no other run was "
+    "in flight; no result"
+)
+TIMED_OUT = "the run was still going {t:g} s after its time limit and its worker was killed (resources.timeout)"
+
+
+def _fallback(fallback, item, status, message):
+    if fallback is None:
+        raise RuntimeError(f"{status}: {message}")
+    return fallback(item, status, message)
+
+
+def worker_init(parent):
+    """In each worker: ignore Ctrl-C (the main process handles it) and exit when ``parent`` is gone."""
+    import signal
+    import threading
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    def watch():
+        while True:
+            time.sleep(0.5)
+            try:
+                os.kill(parent, 0)
+            except ProcessLookupError:
+                os._exit(1)
+            except PermissionError:  # a process of another user took the pid: ours is gone
+                os._exit(1)
+
+    threading.Thread(target=watch, daemon=True, name="servoreduce-parent-watch").start()
 
 
 class DaskExecutor:
@@ -99,15 +184,26 @@ class DaskExecutor:
             )
             self.client = Client(self._cluster)
 
-    def map_unordered(self, fn, items):
-        """Yield ``(item, fn(item))`` as the Dask workers finish them."""
+    def map_unordered(self, fn, items, fallback=None):
+        """Yield ``(item, fn(item))`` as the Dask workers finish them.
+
+        A run whose worker dies is retried by Dask on another worker
+        (``allowed_failures``, default 3); after that it is reported through
+        ``fallback(item, "worker_died", message)``.
+        """
         from dask.distributed import as_completed as dask_as_completed
 
         items = list(items)
         futures = self.client.map(fn, items, pure=False)
         index = {f.key: k for k, f in enumerate(futures)}
         for fut in dask_as_completed(futures):
-            yield items[index[fut.key]], fut.result()
+            item = items[index[fut.key]]
+            try:
+                yield item, fut.result()
+            except Exception as exc:  # KilledWorker: the run took its workers down every time
+                if type(exc).__name__ != "KilledWorker":
+                    raise
+                yield item, _fallback(fallback, item, "worker_died", f"{WORKER_DIED} ({exc})")
 
     def close(self):
         """Close the client, and the local cluster if this executor started it."""
@@ -116,7 +212,7 @@ class DaskExecutor:
             self._cluster.close()
 
 
-def make_executor(kind="local", workers=None, scheduler=None):
+def make_executor(kind="local", workers=None, scheduler=None, timeout=None):
     """An executor by name.
 
     Parameters
@@ -128,6 +224,9 @@ def make_executor(kind="local", workers=None, scheduler=None):
         Number of workers; None: one per core.
     scheduler : str or None
         Address of a running Dask scheduler (``dask`` only).
+    timeout : float or None
+        Per-run time limit (s) the local pool enforces by killing a worker
+        when a run ignores its own (see :class:`LocalExecutor`).
 
     Returns
     -------
@@ -140,7 +239,7 @@ def make_executor(kind="local", workers=None, scheduler=None):
     """
     workers = workers or os.cpu_count() or 1
     if kind == "local":
-        return SerialExecutor() if workers == 1 else LocalExecutor(workers)
+        return SerialExecutor() if workers == 1 else LocalExecutor(workers, timeout)
     if kind == "dask":
         return DaskExecutor(workers=workers, scheduler=scheduler)
     from reduction.errors import SpecError

@@ -17,6 +17,7 @@ from reduction import simulate
 from reduction.preview import nominal_preview
 from reduction.registry import get_strategy, load_plugin, strategy_identity
 
+from .limits import RunTimeout, interrupted, time_limit
 from .metrics import path_metrics, run_metrics
 from .spec import spec_field
 
@@ -162,12 +163,17 @@ def flat_parameters(scenario):
     return flat
 
 
-def execute(scenario, storage=None, plugins=()):
+def execute(scenario, storage=None, plugins=(), timeout=None, override=()):
     """Run one scenario; never raises for a failing run.
 
     ``storage`` (:class:`~studies.spec.StorageSpec`) selects and decimates
     the stored signals; ``plugins`` are loose strategy files to load first
-    (a worker process starts without them).
+    (a worker process starts without them; ``override``: the built-ins
+    they may replace); ``timeout`` (s) ends the run as
+    status ``timeout`` (:func:`studies.limits.time_limit`).  A plugin's
+    ``sys.exit`` or ``KeyboardInterrupt`` is its run's ``error``, not the
+    sweep's end (unless this process was interrupted: see
+    :func:`studies.limits.interrupted`).
 
     Returns
     -------
@@ -179,21 +185,27 @@ def execute(scenario, storage=None, plugins=()):
     """
     wall0 = time.perf_counter()
     for p in plugins:
-        load_plugin(p)
+        load_plugin(p, override)
     rid = run_id(scenario)
     record = {"run_id": rid, **flat_parameters(scenario)}
     try:
-        kw = build(scenario)
-        if kw["strategy"].needs_preview:
-            kw["preview"] = cached_preview(scenario, kw)
-        res = simulate(**kw)
+        with time_limit(timeout):
+            kw = build(scenario)
+            if kw["strategy"].needs_preview:
+                kw["preview"] = cached_preview(scenario, kw)
+            res = simulate(**kw)
     except ServoreduceError as exc:
-        record.update(status="invalid", message=str(exc), wall_time=time.perf_counter() - wall0)
-        return record, empty_timeseries()
+        return _failed(record, "invalid", str(exc), wall0)
+    except RunTimeout:
+        msg = f"the run went past its time limit of {timeout:g} s (resources.timeout, --timeout)"
+        return _failed(record, "timeout", msg, wall0)
+    except (KeyboardInterrupt, SystemExit) as exc:
+        if isinstance(exc, KeyboardInterrupt) and interrupted():
+            raise  # the user's Ctrl-C: the sweep stops
+        msg = f"{type(exc).__name__}({exc}) raised inside the run (a plugin?)\n{traceback.format_exc(limit=3)}"
+        return _failed(record, "error", msg, wall0)
     except Exception as exc:  # a bug or a plugin's failure must not stop the sweep
-        msg = f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=3)}"
-        record.update(status="error", message=msg, wall_time=time.perf_counter() - wall0)
-        return record, empty_timeseries()
+        return _failed(record, "error", f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=3)}", wall0)
     record.update(status=res.status, message=res.message)
     record.update(run_metrics(res, weights=scenario.weights))
     servo = kw["servo"]
@@ -205,6 +217,17 @@ def execute(scenario, storage=None, plugins=()):
         plant_time=res.timings["plant"],
     )
     return record, tidy_timeseries(rid, res, storage)
+
+
+def _failed(record, status, message, wall0):
+    record.update(status=status, message=message, wall_time=time.perf_counter() - wall0)
+    return record, empty_timeseries()
+
+
+def failed_run(scenario, status, message):
+    """The stored result of a run that could not report one itself (its worker died, it hung)."""
+    record = {"run_id": run_id(scenario), **flat_parameters(scenario), "status": status, "message": message}
+    return record, empty_timeseries()
 
 
 def empty_timeseries():

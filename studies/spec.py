@@ -162,6 +162,9 @@ class StudySpec(_Frozen):
     axes: Axes = Axes()
     strategies: list[StrategyEntry] = Field(default_factory=list)
     plugins: list[str] = Field(default_factory=list)
+    override_builtins: list[str] = Field(
+        default_factory=list, description="built-in strategies a plugin of the same name may replace"
+    )
     storage: StorageSpec = StorageSpec()
     report: ReportSpec = ReportSpec()
     bound: BoundSpec = BoundSpec()
@@ -243,16 +246,19 @@ def spec_field(prefix):
         raise SpecError(f"{prefix}.{exc.quantity}: {exc.detail}") from None
 
 
-def check_strategies(scenarios, plugins=()):
+def check_strategies(scenarios, plugins=(), override=()):
     """Load ``plugins`` and check every run's strategy name and parameters.
 
+    ``override`` names the built-ins a plugin may replace (``override_builtins``).
     Raises SpecError naming the run and the field.
     """
     from reduction.registry import get_strategy, load_plugin, unavailable
 
     for p in plugins:
-        if not load_plugin(p):
-            raise SpecError(f"plugins: {unavailable().get(Path(p).name, p)}")
+        loaded = load_plugin(p, override)
+        problem = unavailable().get(Path(p).name)
+        if not loaded or (problem and "name of a built-in" in problem):
+            raise SpecError(f"plugins: {problem or p}")
     seen = set()
     for k, sc in enumerate(scenarios):
         key = (sc.strategy, repr(sorted(sc.strategy_params.items())))

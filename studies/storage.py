@@ -10,12 +10,16 @@ from __future__ import annotations
 
 import json
 import os
+import uuid
+from contextlib import contextmanager
 from pathlib import Path
 
 import pandas as pd
 import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
+
+from dynamics.errors import ServoreduceError
 
 RUNS = "runs.parquet"
 TIMESERIES = "timeseries.parquet"
@@ -24,20 +28,35 @@ MANIFEST = "manifest.json"
 STRATEGY_DEFAULTS = "strategy_defaults"
 
 
+def _tmp(path):
+    """A temporary name beside ``path`` that no other process or call uses (pid and a random part)."""
+    return path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
+
+
 def atomic_write_text(path, text):
     """Write ``text`` (UTF-8) to ``path`` by an atomic rename."""
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
+    tmp = _tmp(path)
+    try:
+        tmp.write_text(text, encoding="utf-8")
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
 
 
 def _atomic_parquet(table, path, compression="zstd"):
     """Write a pyarrow Table or DataFrame to ``path`` by an atomic rename."""
     if isinstance(table, pd.DataFrame):
         table = pa.Table.from_pandas(table, preserve_index=False)
-    tmp = path.with_name(path.name + ".tmp")
-    pq.write_table(table, tmp, compression=compression)
-    os.replace(tmp, path)
+    tmp = _tmp(path)
+    try:
+        pq.write_table(table, tmp, compression=compression)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def _ts_part(run_part):
+    return run_part.with_name(run_part.name.replace(".run.", ".ts."))
 
 
 class ResultStore:
@@ -61,12 +80,21 @@ class ResultStore:
         _atomic_parquet(timeseries, self.parts / f"{rid}.ts.parquet", "snappy")
         _atomic_parquet(pa.Table.from_pylist([record]), self.parts / f"{rid}.run.parquet", "snappy")
 
-    def finished_ids(self):
-        """Ids of runs stored, consolidated or as parts."""
-        ids = {p.name.split(".")[0] for p in self.parts.glob("*.run.parquet")} if self.parts.exists() else set()
+    def finished_ids(self, ok_only=False):
+        """Ids of runs stored, consolidated or as parts (``ok_only``: those whose status is ``ok``)."""
+        frames = [pd.read_parquet(p, columns=["run_id", "status"]) for p in self._run_parts()]
         if (self.root / RUNS).exists():
-            ids |= set(pd.read_parquet(self.root / RUNS, columns=["run_id"])["run_id"])
-        return ids
+            frames.insert(0, pd.read_parquet(self.root / RUNS, columns=["run_id", "status"]))
+        if not frames:
+            return set()
+        runs = pd.concat(frames).drop_duplicates("run_id", keep="last")  # a part is newer than the merged file
+        return set(runs.loc[runs["status"] == "ok", "run_id"] if ok_only else runs["run_id"])
+
+    def _run_parts(self):
+        """Run parts whose time-series part is there too (a run part is written last, so it has one)."""
+        if not self.parts.exists():
+            return []
+        return [p for p in sorted(self.parts.glob("*.run.parquet")) if _ts_part(p).exists()]
 
     def consolidate(self, keep=None):
         """Merge part files into ``runs.parquet`` and ``timeseries.parquet``.
@@ -74,13 +102,13 @@ class ResultStore:
         ``keep`` (set of run ids): drop stored runs not in it, e.g. runs of an
         earlier version of the spec.
         """
-        run_parts = sorted(self.parts.glob("*.run.parquet")) if self.parts.exists() else []
+        run_parts = self._run_parts()
         if not run_parts:
             if keep is not None and (self.root / RUNS).exists():
                 self._drop_stale(keep)
             return
         runs = [pd.read_parquet(p) for p in run_parts]
-        ts = [pq.read_table(p.with_name(p.name.replace(".run.", ".ts."))) for p in run_parts]
+        ts = [pq.read_table(_ts_part(p)) for p in run_parts]
         if (self.root / RUNS).exists():
             old = pd.read_parquet(self.root / RUNS)
             new_ids = pa.array(sorted(set(pd.concat(runs)["run_id"])))
@@ -95,9 +123,12 @@ class ResultStore:
             ts = ts.filter(pc.is_in(ts["run_id"], value_set=pa.array(sorted(keep))))
         _atomic_parquet(runs, self.root / RUNS)
         _atomic_parquet(ts, self.root / TIMESERIES)
-        for p in run_parts:
-            p.with_name(p.name.replace(".run.", ".ts.")).unlink(missing_ok=True)
+        for p in run_parts:  # the run part first: a crash between the two leaves a time series no run claims
             p.unlink()
+            _ts_part(p).unlink(missing_ok=True)
+        for p in self.parts.glob("*.ts.parquet"):
+            if not p.with_name(p.name.replace(".ts.", ".run.")).exists():
+                p.unlink()  # a time series whose run part was merged (or never written)
         if not any(self.parts.iterdir()):
             self.parts.rmdir()
 
@@ -122,3 +153,62 @@ class ResultStore:
 
     def write_manifest(self, manifest):
         atomic_write_text(self.root / MANIFEST, json.dumps(manifest, indent=2, default=str))
+
+
+#: The lock file of a results folder: the pid of the one command writing it.
+LOCK = ".servoreduce.lock"
+
+
+class FolderBusy(ServoreduceError):
+    """Another live command writes this results folder."""
+
+
+@contextmanager
+def folder_lock(root):
+    """Hold ``root``'s lock while a command writes it: one writer per results folder.
+
+    The lock is a file holding the owner's pid, created exclusively; a lock
+    left by a process that is gone (kill -9) is taken over, a live owner's is
+    refused with :class:`FolderBusy`.
+    """
+    root = Path(root)
+    root.mkdir(parents=True, exist_ok=True)
+    path = root / LOCK
+    for _ in range(2):
+        try:
+            fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+            break
+        except FileExistsError:
+            owner = _lock_owner(path)
+            if owner is not None and owner != os.getpid() and _alive(owner):
+                raise FolderBusy(
+                    f"{root}: another servoreduce command (pid {owner}) is writing this folder; wait for it, or "
+                    f"remove {path} if no such process is running"
+                ) from None
+            path.unlink(missing_ok=True)  # a stale lock of a process that is gone
+    else:
+        raise FolderBusy(f"{root}: could not take the lock {path}")
+    with os.fdopen(fd, "w") as f:
+        f.write(str(os.getpid()))
+    try:
+        yield
+    finally:
+        if _lock_owner(path) == os.getpid():
+            path.unlink(missing_ok=True)
+
+
+def _lock_owner(path):
+    try:
+        return int(Path(path).read_text().strip() or 0) or None
+    except (OSError, ValueError):
+        return None
+
+
+def _alive(pid):
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True

@@ -20,9 +20,9 @@ from .checks import check_runs
 from .executors import SerialExecutor
 from .filters import select
 from .report import build_report
-from .runner import execute, run_id, run_name, strategy_defaults
+from .runner import execute, failed_run, run_id, run_name, strategy_defaults
 from .spec import check_strategies, load_spec
-from .storage import STRATEGY_DEFAULTS, ResultStore
+from .storage import STRATEGY_DEFAULTS, ResultStore, folder_lock
 
 logger = logging.getLogger(__name__)
 
@@ -91,6 +91,8 @@ def run_study(
     progress=False,
     overrides=(),
     filters=(),
+    timeout=None,
+    retry_failed=False,
 ):
     """Run every run of a spec and write the results folder, report included.
 
@@ -113,6 +115,10 @@ def run_study(
     overrides, filters : sequence of str
         ``--set PATH=VALUE`` and ``--filter KEY=V1,V2`` items
         (:mod:`studies.overrides`); both are recorded in the manifest.
+    timeout : float or None
+        Per-run time limit (s) instead of the spec's ``[resources] timeout``.
+    retry_failed : bool
+        With ``resume``: also rerun the stored runs whose status is not ``ok``.
 
     Returns
     -------
@@ -126,14 +132,70 @@ def run_study(
     spec, every = load_spec(spec_path, overrides)
     scenarios = select(every, filters)
     plugins = [*spec.plugins, *plugins]
-    check_strategies(scenarios, plugins)
+    check_strategies(scenarios, plugins, spec.override_builtins)
     check_runs(spec, scenarios, every)
     out = Path(out) if out else Path("results") / spec.name
+    executor = executor or SerialExecutor()
     origin = {**provenance(), "overrides": list(overrides), "filters": list(filters), "plugins": _plugin_files(plugins)}
-    store = ResultStore(out)
-    started = _dt.datetime.now(_dt.UTC).isoformat()
-    done = store.finished_ids() if resume else set()
-    ids = [run_id(sc) for sc in scenarios]
+    timeout = spec.resources.timeout if timeout is None else timeout
+    if hasattr(executor, "timeout"):
+        executor.timeout = timeout  # the local pool's last resort: kill a worker whose run ignores its limit
+    try:
+        with folder_lock(out):  # one writer per folder, from before the stored runs are read
+            store = ResultStore(out)
+            started = _dt.datetime.now(_dt.UTC).isoformat()
+            ids = [run_id(sc) for sc in scenarios]
+            todo = _todo(scenarios, ids, store.finished_ids(ok_only=retry_failed) if resume else set(), log)
+            timings = {"expand": time.perf_counter() - clock}
+            clock = time.perf_counter()
+            fn = partial(
+                execute, storage=spec.storage, plugins=plugins, timeout=timeout, override=tuple(spec.override_builtins)
+            )
+            try:
+                _execute_all(executor, fn, todo, store, progress, log, skipped=len(scenarios) - len(todo))
+            except KeyboardInterrupt:
+                executor.close()  # no worker goes on computing
+                store.consolidate()  # the finished runs in the study's files: `report` and `--resume` read them
+                _write_manifest(store, spec, spec_path, scenarios, origin, started, timings, interrupted=True)
+                raise StudyInterrupted(out, len(store.finished_ids())) from None
+            timings["runs"] = time.perf_counter() - clock
+            _finish(out, store, spec, spec_path, scenarios, ids, origin, started, timings, log, executor)
+            return out, store.runs()
+    finally:
+        executor.close()
+
+
+class StudyInterrupted(KeyboardInterrupt):
+    """Ctrl-C during a study: ``out`` holds ``stored`` finished runs (``--resume`` goes on)."""
+
+    def __init__(self, out, stored):
+        super().__init__(f"{stored} runs are stored in {out}")
+        self.out, self.stored = out, stored
+
+
+def _write_manifest(store, spec, spec_path, scenarios, origin, started, timings, interrupted=False):
+    """``manifest.json``: spec, strategy defaults, command, provenance, times (``interrupted``: a partial sweep)."""
+    # what the report names the variants by: the defaults now, not those installed when it is rebuilt
+    defaults = {s: strategy_defaults(s) for s in dict.fromkeys(sc.strategy for sc in scenarios)}
+    store.write_manifest(
+        {
+            "study": spec.name,
+            "description": spec.description,
+            "spec": jsonable(spec.model_dump(mode="python")),
+            STRATEGY_DEFAULTS: jsonable(defaults),
+            "spec_path": str(spec_path),
+            "command": sys.argv,
+            "started": started,
+            "finished": None if interrupted else _dt.datetime.now(_dt.UTC).isoformat(),
+            "interrupted": interrupted,
+            "timings": timings,
+            **origin,
+        }
+    )
+
+
+def _todo(scenarios, ids, done, log):
+    """The scenarios still to run: not in ``done`` (stored), each id once."""
     todo, seen = [], set(done)
     for sc, rid in zip(scenarios, ids):
         if rid in seen:
@@ -141,16 +203,7 @@ def run_study(
             continue
         seen.add(rid)
         todo.append(sc)
-    timings = {"expand": time.perf_counter() - clock}
-    clock = time.perf_counter()
-    executor = executor or SerialExecutor()
-    try:
-        _execute_all(executor, todo, store, spec, plugins, progress, log, skipped=len(scenarios) - len(todo))
-        timings["runs"] = time.perf_counter() - clock
-        _finish(out, store, spec, spec_path, scenarios, ids, origin, started, timings, log, executor)
-    finally:
-        executor.close()
-    return out, store.runs()
+    return todo
 
 
 def _plugin_files(plugins):
@@ -163,13 +216,13 @@ def _plugin_files(plugins):
     return out
 
 
-def _execute_all(executor, todo, store, spec, plugins, progress, log, skipped):
-    """Run ``todo`` on ``executor``, storing each run as it finishes, with a progress bar."""
+def _execute_all(executor, fn, todo, store, progress, log, skipped):
+    """Run ``fn`` over ``todo`` on ``executor``, storing each run as it finishes, with a progress bar."""
     bar = tqdm(total=len(todo), disable=not progress, unit="run", dynamic_ncols=True)
     failed = 0
     bar.set_postfix(failed=failed, skipped=skipped)
     try:
-        for sc, (record, ts) in executor.map_unordered(partial(execute, storage=spec.storage, plugins=plugins), todo):
+        for sc, (record, ts) in executor.map_unordered(fn, todo, fallback=failed_run):
             store.save_run(record, ts)
             failed += record["status"] != "ok"
             bar.update()
@@ -186,24 +239,15 @@ def _finish(out, store, spec, spec_path, scenarios, ids, origin, started, timing
     clock = time.perf_counter()
     store.consolidate(keep=set(ids))
     timings["consolidate"] = time.perf_counter() - clock
-    # what the report names the variants by: the defaults now, not those installed when it is rebuilt
-    defaults = {s: strategy_defaults(s) for s in dict.fromkeys(sc.strategy for sc in scenarios)}
-    store.write_manifest(
-        {
-            "study": spec.name,
-            "description": spec.description,
-            "spec": jsonable(spec.model_dump(mode="python")),
-            STRATEGY_DEFAULTS: jsonable(defaults),
-            "spec_path": str(spec_path),
-            "command": sys.argv,
-            "started": started,
-            "finished": _dt.datetime.now(_dt.UTC).isoformat(),
-            "timings": timings,
-            **origin,
-        }
-    )
+    _write_manifest(store, spec, spec_path, scenarios, origin, started, timings)
     if spec.bound.enabled:
         from .bound import compute_bound
 
         compute_bound(out, log=log, executor=executor)
-    build_report(out)
+    try:
+        build_report(out)
+    except Exception as exc:  # the runs are stored: a failing report must not hide them
+        logger.warning(
+            f"warning: the runs are stored in {out}, but its report failed ({type(exc).__name__}: {exc}); "
+            f"`servoreduce --debug report {out}` shows why"
+        )

@@ -71,6 +71,8 @@ def study_summary(res):
     outcome = f", {len(runs) - n_ok} failed ({failed})" if n_ok < len(runs) else ", none failed"
     summary = f"{len(runs)} runs: {n_ok} ok" + outcome + "."
     expected = _expected_runs(res)
+    if res.manifest.get("interrupted"):
+        summary += " The sweep was interrupted (Ctrl-C): this report is partial; `run --resume` completes it."
     if expected is not None and expected != len(runs):
         summary += (
             f" The spec expands to {expected} runs; {expected - len(runs)} are not stored (an interrupted sweep?)."

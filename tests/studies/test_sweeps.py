@@ -140,6 +140,26 @@ def test_dask_existing_scheduler_on_loopback(tmp_path, serial_runs):
     pd.testing.assert_frame_equal(runs[METRICS], serial_runs[METRICS])
 
 
+def _children(pid):
+    """Pids of the processes below ``pid`` (the fork server and the workers)."""
+    out = subprocess.run(["ps", "-o", "pid=,ppid=", "-e"], capture_output=True, text=True).stdout.split()
+    pairs = list(zip(map(int, out[::2]), map(int, out[1::2])))
+    found, frontier = set(), {pid}
+    while frontier:
+        frontier = {c for c, p in pairs if p in frontier} - found
+        found |= frontier
+    return found
+
+
+def _alive(pid):
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    stat = Path(f"/proc/{pid}/stat")
+    return not (stat.exists() and stat.read_text().split(")")[-1].split()[0] == "Z")  # a zombie is gone
+
+
 def _finished_parts(out):
     parts = Path(out) / "parts"
     return sorted(parts.glob("*.run.parquet")) if parts.exists() else []
@@ -150,20 +170,34 @@ def test_interrupted_sweep_keeps_finished_runs_and_resume_completes(tmp_path, se
     spec = sweep_spec(tmp_path)
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "studies.cli", "run", str(spec), "--out", str(out), "-j", "2", "--quiet"]
-    proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 120
     while len(_finished_parts(out)) < 3 and time.time() < deadline and proc.poll() is None:
         time.sleep(0.05)
     assert proc.poll() is None, "the sweep finished before it could be interrupted"
-    os.killpg(proc.pid, sig)  # the whole sweep: parent and workers
-    proc.wait(timeout=30)
-    kept = _finished_parts(out)
-    assert 3 <= len(kept) < 12
-    for p in kept:  # every stored run is complete and readable
-        row = pd.read_parquet(p)
-        assert row.loc[0, "status"] == "ok"
-        assert len(pd.read_parquet(p.with_name(p.name.replace(".run.", ".ts.")))) > 0
-    kept_ids = {p.name.split(".")[0] for p in kept}
+    workers = _children(proc.pid)
+    os.killpg(proc.pid, sig)  # the whole sweep: parent and workers (as a terminal's Ctrl-C does)
+    err = proc.communicate(timeout=30)[1]
+    if sig == signal.SIGINT:  # one line, exit 130, the finished runs merged: `report` reads them
+        assert proc.returncode == 130 and len(err.strip().splitlines()) == 1, err
+        stored = pd.read_parquet(out / "runs.parquet")
+        assert f"interrupted: {len(stored)} runs are stored in {out}; rerun" in err and "--resume" in err
+        assert 3 <= len(stored) < 12 and (stored["status"] == "ok").all()
+        assert set(pd.read_parquet(out / "timeseries.parquet")["run_id"]) == set(stored["run_id"])
+        kept_ids = set(stored["run_id"])
+        assert main(["report", str(out)]) == 0
+        assert "are not stored (an interrupted sweep?)" in (out / "report.md").read_text()
+    else:
+        kept = _finished_parts(out)
+        assert 3 <= len(kept) < 12
+        for p in kept:  # every stored run is complete and readable
+            assert pd.read_parquet(p).loc[0, "status"] == "ok"
+            assert len(pd.read_parquet(p.with_name(p.name.replace(".run.", ".ts.")))) > 0
+        kept_ids = {p.name.split(".")[0] for p in kept}
+    deadline = time.time() + 10
+    while any(_alive(w) for w in workers) and time.time() < deadline:
+        time.sleep(0.1)
+    assert not [w for w in workers if _alive(w)], "a worker outlived the command"
     # resume: only the missing runs are computed, the result equals an uninterrupted sweep
     log = subprocess.run([*cmd[:-1], "--resume", "--verbose"], capture_output=True, text=True, check=True).stdout
     assert log.count("skip") == len(kept_ids)

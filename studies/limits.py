@@ -1,0 +1,66 @@
+"""Time limits of a run and the user's interrupt, as the runner and the command line share them.
+
+:func:`time_limit` ends the code inside it with :class:`RunTimeout` after a
+number of seconds: by ``SIGALRM`` in a process's main thread (a pool
+worker, a serial run), else by an exception raised asynchronously in the
+running thread (a Dask worker thread), which acts at the next Python
+bytecode.  :class:`RunTimeout` derives from ``BaseException`` so that a
+plugin's ``except Exception`` cannot swallow it.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+import signal
+import threading
+from contextlib import contextmanager
+
+_STATE = {"interrupted": False}
+
+
+class RunTimeout(BaseException):
+    """A run went past its time limit."""
+
+
+def interrupted():
+    """Whether the user interrupted this process (Ctrl-C): a ``KeyboardInterrupt`` is then the user's."""
+    return _STATE["interrupted"]
+
+
+def mark_interrupted(value=True):
+    """Record that the user interrupted this process (the command line's SIGINT handler calls it)."""
+    _STATE["interrupted"] = value
+
+
+@contextmanager
+def time_limit(seconds):
+    """Raise :class:`RunTimeout` in this thread if the block runs longer than ``seconds`` (None or inf: no limit)."""
+    if seconds is None or not math.isfinite(seconds):
+        yield
+        return
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGALRM, _alarm)
+        signal.setitimer(signal.ITIMER_REAL, seconds)
+        try:
+            yield
+        finally:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+            signal.signal(signal.SIGALRM, previous)
+        return
+    ident = threading.get_ident()
+    timer = threading.Timer(seconds, _raise_in, (ident,))
+    timer.daemon = True
+    timer.start()
+    try:
+        yield
+    finally:
+        timer.cancel()
+
+
+def _alarm(signum, frame):
+    raise RunTimeout
+
+
+def _raise_in(ident):
+    ctypes.pythonapi.PyThreadState_SetAsyncExc(ctypes.c_ulong(ident), ctypes.py_object(RunTimeout))
