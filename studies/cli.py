@@ -21,7 +21,7 @@ single_thread_env()  # before numpy loads: one BLAS thread per process
 
 from reduction.errors import ServoreduceError, SpecError  # noqa: E402
 
-from .limits import mark_interrupted  # noqa: E402
+from .limits import interrupted, mark_interrupted  # noqa: E402
 
 
 def _logging(level):
@@ -290,8 +290,9 @@ def main(argv=None):
               file=sys.stderr)  # fmt: skip
         return 1
     finally:
+        if not interrupted():  # after a Ctrl-C the process ends: a second one must still end it at once
+            signal.signal(signal.SIGINT, previous)
         mark_interrupted(False)
-        signal.signal(signal.SIGINT, previous)
 
 
 def _interrupt(signum, frame):

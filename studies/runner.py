@@ -227,7 +227,7 @@ def _failed(record, status, message, wall0):
 def failed_run(scenario, status, message):
     """The stored result of a run that could not report one itself (its worker died, it hung)."""
     record = {"run_id": run_id(scenario), **flat_parameters(scenario), "status": status, "message": message}
-    return record, empty_timeseries()
+    return {**record, "wall_time": float("nan")}, empty_timeseries()
 
 
 def empty_timeseries():

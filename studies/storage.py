@@ -9,6 +9,7 @@ merges the parts into the two study files and removes them.
 from __future__ import annotations
 
 import json
+import logging
 import os
 import uuid
 from contextlib import contextmanager
@@ -55,8 +56,29 @@ def _atomic_parquet(table, path, compression="zstd"):
         tmp.unlink(missing_ok=True)
 
 
+def _readable(path):
+    """Whether ``path`` is a Parquet file whose footer reads."""
+    try:
+        pq.read_metadata(path)
+        return True
+    except (OSError, pa.ArrowException):
+        return False
+
+
+def _set_aside(path, folder):
+    """Move an unreadable file into ``folder`` (never delete what a user may want), with a warning; False."""
+    folder.mkdir(parents=True, exist_ok=True)
+    target = folder / f"{path.name}.{os.getpid()}.{uuid.uuid4().hex[:6]}"
+    os.replace(path, target)
+    logger.warning(f"warning: {path} is not a readable Parquet file; set aside as {target}")
+    return False
+
+
 def _ts_part(run_part):
     return run_part.with_name(run_part.name.replace(".run.", ".ts."))
+
+
+logger = logging.getLogger(__name__)
 
 
 class ResultStore:
@@ -83,7 +105,7 @@ class ResultStore:
     def finished_ids(self, ok_only=False):
         """Ids of runs stored, consolidated or as parts (``ok_only``: those whose status is ``ok``)."""
         frames = [pd.read_parquet(p, columns=["run_id", "status"]) for p in self._run_parts()]
-        if (self.root / RUNS).exists():
+        if self._study_file(RUNS):
             frames.insert(0, pd.read_parquet(self.root / RUNS, columns=["run_id", "status"]))
         if not frames:
             return set()
@@ -91,10 +113,20 @@ class ResultStore:
         return set(runs.loc[runs["status"] == "ok", "run_id"] if ok_only else runs["run_id"])
 
     def _run_parts(self):
-        """Run parts whose time-series part is there too (a run part is written last, so it has one)."""
+        """Run parts whose time-series part is there too (a run part is written last, so it has one).
+
+        A part that is not a readable Parquet file (truncated, foreign) is
+        set aside under ``parts/corrupt/`` with a warning naming it.
+        """
         if not self.parts.exists():
             return []
-        return [p for p in sorted(self.parts.glob("*.run.parquet")) if _ts_part(p).exists()]
+        out = []
+        for p in sorted(self.parts.glob("*.run.parquet")):
+            if _ts_part(p).exists() and all(
+                _readable(f) or _set_aside(f, self.parts / "corrupt") for f in (p, _ts_part(p))
+            ):
+                out.append(p)
+        return out
 
     def consolidate(self, keep=None):
         """Merge part files into ``runs.parquet`` and ``timeseries.parquet``.
@@ -109,11 +141,11 @@ class ResultStore:
             return
         runs = [pd.read_parquet(p) for p in run_parts]
         ts = [pq.read_table(_ts_part(p)) for p in run_parts]
-        if (self.root / RUNS).exists():
+        if self._study_file(RUNS):
             old = pd.read_parquet(self.root / RUNS)
             new_ids = pa.array(sorted(set(pd.concat(runs)["run_id"])))
             runs.insert(0, old[~old["run_id"].isin(new_ids.to_pylist())])
-            if (self.root / TIMESERIES).exists():
+            if self._study_file(TIMESERIES):
                 old_ts = pq.read_table(self.root / TIMESERIES)
                 ts.insert(0, old_ts.filter(pc.invert(pc.is_in(old_ts["run_id"], value_set=new_ids))))
         runs = pd.concat(runs, ignore_index=True)
@@ -139,6 +171,13 @@ class ResultStore:
         _atomic_parquet(runs[runs["run_id"].isin(keep)], self.root / RUNS)
         ts = pq.read_table(self.root / TIMESERIES)
         _atomic_parquet(ts.filter(pc.is_in(ts["run_id"], value_set=pa.array(sorted(keep)))), self.root / TIMESERIES)
+
+    def _study_file(self, name):
+        """Whether the study file ``name`` is there and readable; an unreadable one is set aside (rerun the runs)."""
+        path = self.root / name
+        if not path.exists():
+            return False
+        return _readable(path) or _set_aside(path, self.root / "corrupt")
 
     def runs(self):
         return pd.read_parquet(self.root / RUNS)

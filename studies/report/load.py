@@ -9,6 +9,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import pandas as pd
+from pyarrow import ArrowException
+
+from dynamics.errors import SpecError
 
 from ..bound import gap_table, read_bound
 from ..spec import Scenario
@@ -245,8 +248,14 @@ def load_results(root, score=None):
         If ``score`` (or the spec's) is not a known score.
     """
     root = Path(root)
-    runs = pd.read_parquet(root / RUNS)
-    manifest = json.loads((root / MANIFEST).read_text()) if (root / MANIFEST).exists() else {}
+    try:
+        runs = pd.read_parquet(root / RUNS)
+    except (OSError, ArrowException) as exc:
+        raise SpecError(f"{root / RUNS}: not a readable Parquet file ({exc}); rerun the study with --resume") from None
+    try:
+        manifest = json.loads((root / MANIFEST).read_text()) if (root / MANIFEST).exists() else {}
+    except (ValueError, UnicodeDecodeError):  # the report says what it lacks: no provenance
+        manifest = {}
     spec = manifest.get("spec") or {}
     bound = read_bound(root)
     runs = gap_table(runs, bound) if bound is not None else runs.copy()

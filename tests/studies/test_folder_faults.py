@@ -1,0 +1,149 @@
+"""Results folders under faults: two writers, a crash at every step of the merge, corrupt files, bad paths."""
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+import studies.storage as storage
+from studies.cli import main
+from studies.storage import LOCK, ResultStore, folder_lock
+
+ROOT = Path(__file__).resolve().parents[2]
+SEED = str(ROOT / "studies" / "seed_cases.toml")
+
+
+def _run_part(store, i, n=5):
+    record = {"run_id": f"r{i}", "status": "ok", "value": float(i)}
+    ts = pd.DataFrame({"run_id": f"r{i}", "t": [0.002 * k for k in range(n)], "signal": "s1", "value": float(i)})
+    store.save_run(record, ts)
+
+
+class Crash(BaseException):
+    """Stands for a kill -9 at one step of the merge."""
+
+
+@pytest.mark.parametrize("step", range(8))
+def test_a_crash_at_any_step_of_the_merge_leaves_a_folder_resume_accepts(tmp_path, monkeypatch, step):
+    store = ResultStore(tmp_path)
+    for i in range(2):
+        _run_part(store, i)
+    store.consolidate()  # an earlier sweep's runs r0, r1 in the study files
+    for i in range(2, 5):
+        _run_part(store, i)
+    calls = {"n": 0}
+
+    def counted(real):
+        def op(*a, **k):
+            calls["n"] += 1
+            if calls["n"] == step + 1:
+                raise Crash
+            return real(*a, **k)
+
+        return op
+
+    monkeypatch.setattr(storage.os, "replace", counted(os.replace))
+    monkeypatch.setattr(Path, "unlink", counted(Path.unlink))
+    try:
+        store.consolidate()
+    except Crash:
+        pass
+    monkeypatch.undo()
+    again = ResultStore(tmp_path)
+    assert again.finished_ids() == {f"r{i}" for i in range(5)}  # nothing lost, whatever the step
+    again.consolidate()
+    runs = pd.read_parquet(tmp_path / "runs.parquet")
+    ts = pd.read_parquet(tmp_path / "timeseries.parquet")
+    assert sorted(runs["run_id"]) == [f"r{i}" for i in range(5)]
+    assert ts.groupby("run_id").size().to_dict() == {f"r{i}": 5 for i in range(5)}
+    assert not (tmp_path / "parts").exists() and not list(tmp_path.glob(".*.tmp"))
+
+
+def test_a_corrupt_part_is_set_aside_and_named(tmp_path, caplog):
+    store = ResultStore(tmp_path)
+    for i in range(3):
+        _run_part(store, i)
+    (tmp_path / "parts" / "r1.run.parquet").write_bytes(b"PAR1 truncated")
+    (tmp_path / "parts" / "junk.run.parquet").write_bytes(b"not parquet")
+    (tmp_path / "parts" / "junk.ts.parquet").write_bytes(b"not parquet")
+    assert store.finished_ids() == {"r0", "r2"}
+    assert "r1.run.parquet is not a readable Parquet file; set aside" in caplog.text
+    store.consolidate()
+    assert sorted(pd.read_parquet(tmp_path / "runs.parquet")["run_id"]) == ["r0", "r2"]
+    aside = sorted(p.name.split(".")[0] for p in (tmp_path / "parts" / "corrupt").iterdir())
+    assert aside == ["junk", "r1"]  # kept for whoever wants to look
+
+
+def test_a_corrupt_study_file_is_one_line_for_report_and_set_aside_by_resume(seed_study, tmp_path, capsys):
+    for name in ("runs.parquet", "timeseries.parquet", "manifest.json"):
+        shutil.copy(seed_study / name, tmp_path / name)
+    data = (tmp_path / "runs.parquet").read_bytes()
+    (tmp_path / "runs.parquet").write_bytes(data[: len(data) // 2])  # truncated
+    assert main(["report", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: ") and "runs.parquet: not a readable Parquet file" in err and "\n" not in err
+    assert main(["run", SEED, "--out", str(tmp_path), "--resume", "--quiet"]) == 0  # recomputed, the bad file kept
+    assert len(pd.read_parquet(tmp_path / "runs.parquet")) == 3
+    assert [p.name.split(".")[0] for p in (tmp_path / "corrupt").iterdir()] == ["runs"]
+    (tmp_path / "manifest.json").write_text('{"study": ')  # truncated JSON: the report says it lacks a manifest
+    assert main(["report", str(tmp_path)]) == 0
+    assert "No manifest.json" in (tmp_path / "report.md").read_text()
+
+
+def test_one_writer_per_folder(tmp_path, capsys):
+    holder = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        tmp_path.joinpath(LOCK).write_text(str(holder.pid))  # a live command holds the folder
+        assert main(["run", SEED, "--out", str(tmp_path), "--quiet"]) == 2
+        err = capsys.readouterr().err
+        assert f"another servoreduce command (pid {holder.pid}) is writing this folder" in err
+        assert not (tmp_path / "runs.parquet").exists()
+    finally:
+        holder.kill()
+        holder.wait()
+    with folder_lock(tmp_path):  # the holder is gone: its stale lock is taken over
+        assert tmp_path.joinpath(LOCK).read_text() == str(os.getpid())
+    assert not tmp_path.joinpath(LOCK).exists()
+
+
+@pytest.mark.parametrize("where", ["a-file", "under-a-file"])
+def test_an_output_path_that_cannot_be_a_folder_is_one_line(tmp_path, capsys, where):
+    (tmp_path / "f").write_text("x")
+    out = tmp_path / "f" if where == "a-file" else tmp_path / "f" / "out"
+    assert main(["run", SEED, "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: ") and "\n" not in err and str(tmp_path / "f") in err
+
+
+@pytest.mark.parametrize("kind", ["folder", "not-utf8"])
+def test_a_spec_that_is_a_folder_or_not_text_is_one_line(tmp_path, capsys, kind):
+    spec = tmp_path / "spec.toml"
+    spec.mkdir() if kind == "folder" else spec.write_bytes(b"name = '\xff\xfe'\n")
+    assert main(["validate", str(spec)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: ") and "\n" not in err and "Traceback" not in err
+
+
+def test_a_second_ctrl_c_ends_at_once(tmp_path):
+    spec = tmp_path / "long.toml"
+    spec.write_text(Path(SEED).read_text().replace("duration = 10.0", "duration = 600.0"))
+    cmd = [sys.executable, "-m", "studies.cli", "run", str(spec), "--out", str(tmp_path / "out"), "-j", "1", "--quiet"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 60
+    while not (tmp_path / "out" / LOCK).exists() and time.time() < deadline:
+        time.sleep(0.05)
+    time.sleep(1.0)  # running its first run
+    proc.send_signal(signal.SIGINT)
+    time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    t0 = time.time()
+    proc.wait(timeout=20)
+    # 130 from the handler, or killed by the SIGINT itself if it came while Python was exiting (a shell: 130 too)
+    assert proc.returncode in (130, -signal.SIGINT) and time.time() - t0 < 10
+    assert "Traceback" not in proc.stderr.read()

@@ -1,0 +1,145 @@
+"""Plugins that exit, interrupt, kill their worker or never return: each is its run's status, the sweep goes on."""
+
+import pandas as pd
+import pytest
+
+from studies.cli import main
+
+HOSTILE = """
+import os, sys, time
+from reduction import ReductionStrategy
+
+class _Base(ReductionStrategy):
+    def reduce(self, task):
+        if task.t > 0.1:
+            self.misbehave()
+        held, values = task.clamped()
+        return self.keep_rows(task, held, values)
+
+    def keep_rows(self, task, held, values):
+        from reduction import Reduction
+        return Reduction.keep_rows(held, values, task.priority[: int((~held).sum())], task.l)
+
+class Exits(_Base):
+    name = "exits"
+    def misbehave(self):
+        sys.exit(3)
+
+class Interrupts(_Base):
+    name = "interrupts"
+    def misbehave(self):
+        raise KeyboardInterrupt
+
+class KillsItsWorker(_Base):
+    name = "kills"
+    def misbehave(self):
+        os._exit(7)
+
+class Sleeps(_Base):
+    name = "sleeps"
+    def misbehave(self):
+        time.sleep(1000)
+
+class Spins(_Base):
+    name = "spins"
+    def misbehave(self):
+        while True:
+            try:
+                pass
+            except Exception:  # swallows what it can: the time limit is not an Exception
+                pass
+"""
+
+SWEEP = """
+name = "hostile"
+plugins = ["hostile.py"]
+[scenario]
+trajectory = {{ kind = "arctan", speed = 3.0 }}
+limits = 0.001
+duration = 0.4
+initial_state = {{ q = [0.0, 0.0, -0.33623458, -0.21667097, -0.18752428, -0.588] }}
+[resources]
+timeout = {timeout}
+{strategies}
+"""
+
+
+def _sweep(tmp_path, names, timeout=4.0):
+    (tmp_path / "hostile.py").write_text(HOSTILE)
+    spec = tmp_path / "hostile.toml"
+    spec.write_text(SWEEP.format(timeout=timeout, strategies="".join(f'[[strategies]]\nname = "{n}"\n' for n in names)))
+    return spec
+
+
+def test_every_kind_of_plugin_failure_is_a_status_in_a_two_worker_sweep(tmp_path, capsys):
+    names = ["seed", "exits", "interrupts", "kills", "sleeps", "spins", "none"]
+    out = tmp_path / "out"
+    assert main(["run", str(_sweep(tmp_path, names)), "--out", str(out), "-j", "2", "--quiet"]) == 1
+    runs = pd.read_parquet(out / "runs.parquet").set_index("strategy")
+    status = runs["status"].to_dict()
+    assert status == {
+        "seed": "ok",
+        "none": "ok",
+        "exits": "error",
+        "interrupts": "error",
+        "kills": "worker_died",
+        "sleeps": "timeout",
+        "spins": "timeout",
+    }
+    assert "SystemExit(3)" in runs.loc["exits", "message"]
+    assert "KeyboardInterrupt" in runs.loc["interrupts", "message"]
+    assert "time limit of 4 s" in runs.loc["sleeps", "message"]
+    assert "worker process running this run died" in runs.loc["kills", "message"]
+    assert "7 runs, 5 failed" in capsys.readouterr().out
+
+
+def test_in_one_process_the_time_limit_and_exits_act_too(tmp_path):
+    out = tmp_path / "out"
+    spec = _sweep(tmp_path, ["exits", "spins", "seed"], timeout=2.0)
+    assert main(["run", str(spec), "--out", str(out), "-j", "1", "--quiet", "--timeout", "1.5"]) == 1
+    runs = pd.read_parquet(out / "runs.parquet").set_index("strategy")
+    assert runs["status"].to_dict() == {"exits": "error", "spins": "timeout", "seed": "ok"}
+    assert "1.5 s" in runs.loc["spins", "message"]
+
+
+def test_retry_failed_reruns_only_the_failed_runs(tmp_path, capsys):
+    out = tmp_path / "out"
+    spec = _sweep(tmp_path, ["exits", "seed"])
+    assert main(["run", str(spec), "--out", str(out), "-j", "1", "--quiet"]) == 1
+    first = pd.read_parquet(out / "runs.parquet").set_index("strategy")
+    assert main(["run", str(spec), "--out", str(out), "-j", "1", "--resume", "--verbose"]) == 1
+    assert capsys.readouterr().out.count("skip") == 2  # --resume alone keeps the failed run as it is
+    assert main(["run", str(spec), "--out", str(out), "-j", "1", "--resume", "--retry-failed", "--verbose"]) == 1
+    log = capsys.readouterr().out
+    assert log.count("skip") == 1 and "skip seed" in log and "exits" in log
+    again = pd.read_parquet(out / "runs.parquet").set_index("strategy")
+    assert len(again) == 2 and again.loc["seed", "wall_time"] == first.loc["seed", "wall_time"]
+
+
+NAMED_LIKE_SEED = """
+from reduction import ReductionStrategy
+from reduction.seed import SeedClampPriority
+
+class MySeed(SeedClampPriority):
+    name = "seed"
+"""
+
+
+@pytest.mark.parametrize("override", [False, True])
+def test_a_plugin_named_like_a_built_in_is_refused_unless_the_spec_overrides(tmp_path, capsys, override):
+    (tmp_path / "myseed.py").write_text(NAMED_LIKE_SEED)
+    spec = tmp_path / "s.toml"
+    spec.write_text(
+        SWEEP.format(timeout=60, strategies='[[strategies]]\nname = "seed"\n').replace("hostile.py", "myseed.py")
+        + ('override_builtins = ["seed"]\n' if override else "")
+    )
+    text = spec.read_text()
+    if override:  # a top-level key must come before the tables
+        text = 'override_builtins = ["seed"]\n' + text.replace('override_builtins = ["seed"]\n', "")
+        spec.write_text(text)
+    code = main(["validate", str(spec)])
+    err = capsys.readouterr().err
+    if override:
+        assert code == 0
+    else:
+        assert code == 2 and "defines strategy 'seed', the name of a built-in" in err and "override_builtins" in err
