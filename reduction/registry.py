@@ -104,6 +104,12 @@ def load_plugin(path, override=()):
             and obj.__module__ == mod_name
             and obj.name != ReductionStrategy.name
         ):
+            if not isinstance(obj.parameters, dict) or not isinstance(obj.choices, dict):
+                _unavailable[path.name] = (
+                    f"plugin {path}: {obj.__name__}.parameters and .choices must be dicts "
+                    f"(name -> default, name -> allowed values), got {type(obj.parameters).__name__}"
+                )
+                continue
             if obj.name in BUILTIN_NAMES and obj.name not in override:
                 _unavailable[path.name] = (
                     f"plugin {path}: defines strategy {obj.name!r}, the name of a built-in; rename it, or list it "

@@ -173,7 +173,12 @@ class DaskExecutor:
         single_thread_env()
         self._cluster = None
         if scheduler:
-            self.client = Client(scheduler)
+            try:
+                self.client = Client(scheduler, timeout="10s")
+            except (OSError, TimeoutError) as exc:
+                from reduction.errors import SpecError
+
+                raise SpecError(f"--scheduler {scheduler}: no Dask scheduler answers there ({exc})") from None
         else:
             self._cluster = LocalCluster(
                 n_workers=workers or os.cpu_count() or 1,

@@ -257,7 +257,7 @@ def check_strategies(scenarios, plugins=(), override=()):
     for p in plugins:
         loaded = load_plugin(p, override)
         problem = unavailable().get(Path(p).name)
-        if not loaded or (problem and "name of a built-in" in problem):
+        if not loaded or (problem and ("name of a built-in" in problem or "must be dicts" in problem)):
             raise SpecError(f"plugins: {problem or p}")
     seen = set()
     for k, sc in enumerate(scenarios):
@@ -272,6 +272,11 @@ def check_strategies(scenarios, plugins=(), override=()):
             raise SpecError(f"run {k} ({sc.label or sc.strategy}): {exc}") from None
         except KeyError as exc:
             raise SpecError(f"run {k}: strategy: {exc}") from None
+        except Exception as exc:  # a plugin's constructor that raises: its fault, named, before anything runs
+            raise SpecError(
+                f"run {k} ({sc.label or sc.strategy}): strategy {sc.strategy!r} could not be made with "
+                f"{dict(sc.strategy_params)}: {type(exc).__name__}: {exc}"
+            ) from None
 
 
 def _nested(path, value):

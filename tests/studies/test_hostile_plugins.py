@@ -143,3 +143,29 @@ def test_a_plugin_named_like_a_built_in_is_refused_unless_the_spec_overrides(tmp
         assert code == 0
     else:
         assert code == 2 and "defines strategy 'seed', the name of a built-in" in err and "override_builtins" in err
+
+
+BAD_CLASSES = {
+    "constructor": 'class P(ReductionStrategy):\n    name = "p"\n    def __init__(self, **kw):\n'
+    '        raise ValueError("no")\n    def reduce(self, task):\n        pass\n',
+    "parameters": 'class P(ReductionStrategy):\n    name = "p"\n    parameters = ["gain"]\n'
+    "    def reduce(self, task):\n        pass\n",
+}
+
+
+@pytest.mark.parametrize("kind", sorted(BAD_CLASSES))
+def test_a_plugin_class_that_cannot_be_made_is_refused_in_one_line(tmp_path, capsys, kind):
+    (tmp_path / "p.py").write_text("from reduction import ReductionStrategy\n" + BAD_CLASSES[kind])
+    spec = tmp_path / "s.toml"
+    spec.write_text(SWEEP.format(timeout=60, strategies='[[strategies]]\nname = "p"\n').replace("hostile.py", "p.py"))
+    assert main(["validate", str(spec)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and {"constructor": "ValueError: no", "parameters": "must be dicts"}[kind] in err
+
+
+def test_an_unreachable_scheduler_is_one_line(tmp_path, capsys):
+    spec = _sweep(tmp_path, ["seed"])
+    args = ["run", str(spec), "--out", str(tmp_path / "o"), "--executor", "dask", "--scheduler", "tcp://127.0.0.1:9"]
+    assert main([*args, "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: --scheduler tcp://127.0.0.1:9: no Dask scheduler answers there") and "\n" not in err
