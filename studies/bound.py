@@ -37,7 +37,7 @@ from reduction.registry import get_strategy, load_plugin
 
 from .executors import SerialExecutor
 from .runner import build, cached_preview, flat_parameters, run_id, scenario_params
-from .spec import parse_spec
+from .spec import from_manifest, parse_spec
 from .storage import MANIFEST, RUNS, _atomic_parquet
 
 logger = logging.getLogger(__name__)
@@ -73,7 +73,7 @@ def study_scenarios(root):
     path = root / MANIFEST
     if not path.is_file() or not (root / RUNS).is_file():
         raise SpecError(f"{root}: expected {RUNS} and {MANIFEST} written by 'servoreduce run'")
-    spec, scenarios = parse_spec(json.loads(path.read_text())["spec"])
+    spec, scenarios = parse_spec(from_manifest(json.loads(path.read_text())["spec"]))
     for plugin in spec.plugins:
         load_plugin(plugin)
     return spec, {run_id(sc): sc for sc in scenarios}

@@ -335,6 +335,21 @@ def repetitions(scenarios, repeat):
     return out
 
 
+def from_manifest(data):
+    """A spec as ``manifest.json`` stores it, with ``"inf"``, ``"-inf"``, ``"nan"`` read back as numbers.
+
+    JSON has no infinity, so the manifest spells non-finite numbers as TOML
+    does (``studies.study.jsonable``); the strict spec models want numbers.
+    """
+    if isinstance(data, dict):
+        return {k: from_manifest(v) for k, v in data.items()}
+    if isinstance(data, list):
+        return [from_manifest(v) for v in data]
+    if isinstance(data, str) and data in ("inf", "-inf", "nan"):
+        return float(data)
+    return data
+
+
 def parse_spec(data):
     """Validate spec data (a dict as read from TOML); see :func:`load_spec`."""
     try:

@@ -84,10 +84,10 @@ def _expected_runs(res):
     spec = res.manifest.get("spec")
     if not spec:
         return None
-    from ..spec import StudySpec, expand
+    from ..spec import from_manifest, parse_spec
 
     try:
-        return sum(1 for _ in expand(StudySpec.model_validate(spec)))
+        return len(parse_spec(from_manifest(spec))[1])
     except Exception:  # an old or foreign manifest: the count is only informative
         return None
 
