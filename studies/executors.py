@@ -116,6 +116,9 @@ class LocalExecutor:
         self._kill()
 
 
+#: How long to wait for a Dask scheduler given by address before saying none answers.
+SCHEDULER_TIMEOUT = "10s"
+
 #: Messages of the runs a local pool could not finish.
 WORKER_DIED = (
     "the worker process running this run died (os._exit, a signal or out of memory) while no other run was "
@@ -174,7 +177,7 @@ class DaskExecutor:
         self._cluster = None
         if scheduler:
             try:
-                self.client = Client(scheduler, timeout="10s")
+                self.client = Client(scheduler, timeout=SCHEDULER_TIMEOUT)
             except (OSError, TimeoutError) as exc:
                 from reduction.errors import SpecError
 

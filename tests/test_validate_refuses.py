@@ -57,3 +57,63 @@ def test_validate_and_run_refuse_with_the_field_named(item, says, tmp_path, caps
 def test_an_explicit_resource_bound_lets_a_long_run_through(capsys):
     assert main(["validate", SEED, "--set", "scenario.duration=3000.0"]) == 2
     assert main(["validate", SEED, "--set", "scenario.duration=3000.0", "--set", "resources.max_steps=2000000"]) == 0
+
+
+CORPUS = [  # (--set item, a word the one-line error must name): more bad values, each refused before running
+    ("scenario.gains.P=-1.0", "gains.P"),
+    ("scenario.gains.D=nan", "gains.D"),
+    ("scenario.limits=-1.0", "limits"),
+    ("scenario.limits=0.0", "limits"),
+    ("scenario.limits=nan", "limits"),
+    ("scenario.h=0.0", "h"),
+    ("scenario.h=-0.002", "h"),
+    ("scenario.duration=0.0", "duration"),
+    ("scenario.measurement.noise=-1e-6", "noise"),
+    ("scenario.measurement.quantization=nan", "quantization"),
+    ("scenario.measurement.seed=1.5", "seed"),
+    ("scenario.system_params.m1=-0.2", "m1"),
+    ("scenario.system_params.L1=nan", "L1"),
+    ('scenario.system_params.m1="0.2"', "m1"),
+    ("scenario.plant.substeps=0", "substeps"),
+    ("scenario.plant.mismatch.m2=inf", "mismatch"),
+    ("scenario.trajectory={ speed = 3.0 }", "kind"),
+    ("scenario.trajectory.speed=inf", "speed"),
+    ("scenario.initial_state={ q = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0], offset = [0.0, 0.0] }", "offset"),
+    ('scenario.initial_state.q="zeros"', "q"),
+    ("scenario.weights=[1.0, -1.0]", "weights"),
+    ("scenario.weights=[1.0, nan]", "weights"),
+    ("scenario.priority=[0, 1, 2]", "priority"),
+    ("scenario.priority=[-1, 0]", "priority"),
+    ('cases=[{ label = "A", strategy = "nope" }]', "nope"),
+    ("scenario.bogus=1.0", "bogus"),
+    ('repeat="3"', "repeat"),
+    ("repeat=1001", "repeat"),
+    ("storage.every=0", "every"),
+    ('storage.signals="s"', "signals"),
+    ('strategies=[{ name = "nope" }]', "nope"),
+    ('strategies=[{ name = "qp", params = { backend = "gurobi" } }]', "backend"),
+    ('strategies=[{ name = "mpc", params = { horizon = -1.0 } }]', "horizon"),
+    ('strategies=[{ name = "wls", params = { form = ["x"] } }]', "form"),
+    ('cases=[{ label = "A" }, { label = "A" }]', "labels"),
+    ('axes.zip={ "gains.P" = [9.0, 25.0], "gains.D" = [6.0] }', "zip"),
+    ("axes.product.limits=[]", "limits"),
+    ('axes.product.h=["0.002"]', "h"),
+    ('plugins=["missing.py"]', "missing.py"),
+    ("report.score=best", "score"),
+    ("report.weights=[nan]", "weights"),
+    ("bound.max_iter=-1", "max_iter"),
+    ('bound.enabled="yes"', "enabled"),
+    ("resources.max_steps=0", "max_steps"),
+    ("resources.timeout=nan", "timeout"),
+    ('name="a/b"', "name"),
+    ('name=""', "name"),
+    ("description=3", "description"),
+]
+
+
+@pytest.mark.parametrize(("item", "names"), CORPUS, ids=[c[0] for c in CORPUS])
+def test_a_corpus_of_bad_values_is_refused_in_one_line(item, names, capsys):
+    assert main(["validate", SEED, "--set", item]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: ") and len(err.splitlines()) == 1 and "Traceback" not in err, err
+    assert names in err, err

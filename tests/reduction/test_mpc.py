@@ -322,14 +322,13 @@ def test_gate_leaves_case_a_unchanged_bit_for_bit(limit, params):
 
 
 @pytest.mark.parametrize("params", [{}, {"output": "reduce"}, {"mode": "priority"}], ids=["hold", "reduce", "priority"])
-def test_bounds_respected_and_deterministic(params):
+def test_bounds_respected(params):
+    """(Determinism: tests/reduction/test_conformance.py::test_deterministic runs every mpc variant twice.)"""
     limit = 0.03
     res = seed_run(limit, strategy="mpc", duration=6.5, **params)
     assert res.status == "ok", res.message
     assert np.nanmax(np.abs(res.u_cmd)) <= limit + 1e-9  # nothing left to the actuator to clip
     assert res.held.any() and res.strategy_info["active"]["sum"] > 0
-    again = seed_run(limit, strategy="mpc", duration=6.5, **params)
-    np.testing.assert_array_equal(again.u_cmd, res.u_cmd)
 
 
 def grid_point(limit, speed):

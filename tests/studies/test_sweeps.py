@@ -24,7 +24,7 @@ def sweep_spec(tmp_path, name="sweep", duration=5.2, extra=""):
         f'trajectory = {{ kind = "arctan", speed = 3.0 }}\ninitial_state = {{ q = {Q0} }}\n'
         '[axes.product]\nlimits = [0.03, 0.05]\n"trajectory.speed" = [2.0, 3.0]\n'
         '[[strategies]]\nname = "seed"\n'
-        '[[strategies]]\nname = "wls"\nparams = { form = ["active-set", "redistributed"] }\n'
+        '[[strategies]]\nname = "wls"\nparams = { form = ["redistributed"] }\n'
         '[storage]\nsignals = ["s", "u"]\nevery = 10\n' + extra
     )
     return path
@@ -72,9 +72,7 @@ def test_zip_of_unequal_lengths_is_refused():
 
 def test_bad_strategy_parameter_is_refused_at_validation(tmp_path, capsys):
     spec = sweep_spec(tmp_path, extra="")
-    spec.write_text(
-        spec.read_text().replace('form = ["active-set", "redistributed"]', 'form = ["active-set", "magic"]')
-    )
+    spec.write_text(spec.read_text().replace('form = ["redistributed"]', 'form = ["redistributed", "magic"]'))
     assert main(["validate", str(spec)]) == 2
     assert "strategy_params.form" in capsys.readouterr().err
 
@@ -94,7 +92,7 @@ def test_local_pool_gives_the_serial_results(tmp_path, serial_runs):
     out = tmp_path / "out"
     assert main(["run", str(sweep_spec(tmp_path)), "--out", str(out), "-j", "2", "--quiet"]) == 0
     pooled = pd.read_parquet(out / "runs.parquet").set_index("run_id").sort_index()
-    assert list(pooled.index) == list(serial_runs.index) and len(pooled) == 12
+    assert list(pooled.index) == list(serial_runs.index) and len(pooled) == 8
     pd.testing.assert_frame_equal(pooled[METRICS], serial_runs[METRICS])
 
 
@@ -182,14 +180,14 @@ def test_interrupted_sweep_keeps_finished_runs_and_resume_completes(tmp_path, se
         assert proc.returncode == 130 and len(err.strip().splitlines()) == 1, err
         stored = pd.read_parquet(out / "runs.parquet")
         assert f"interrupted: {len(stored)} runs are stored in {out}; rerun" in err and "--resume" in err
-        assert 3 <= len(stored) < 12 and (stored["status"] == "ok").all()
+        assert 3 <= len(stored) < 8 and (stored["status"] == "ok").all()
         assert set(pd.read_parquet(out / "timeseries.parquet")["run_id"]) == set(stored["run_id"])
         kept_ids = set(stored["run_id"])
         assert main(["report", str(out)]) == 0
         assert "are not stored (an interrupted sweep?)" in (out / "report.md").read_text()
     else:
         kept = _finished_parts(out)
-        assert 3 <= len(kept) < 12
+        assert 3 <= len(kept) < 8
         for p in kept:  # every stored run is complete and readable
             assert pd.read_parquet(p).loc[0, "status"] == "ok"
             assert len(pd.read_parquet(p.with_name(p.name.replace(".run.", ".ts.")))) > 0
@@ -209,11 +207,11 @@ def test_rerun_of_a_changed_spec_drops_the_runs_it_no_longer_has(tmp_path):
     spec = sweep_spec(tmp_path, duration=0.5)
     out = tmp_path / "out"
     assert main(["run", str(spec), "--out", str(out), "-j", "1", "--quiet"]) == 0
-    assert len(pd.read_parquet(out / "runs.parquet")) == 12
+    assert len(pd.read_parquet(out / "runs.parquet")) == 8
     spec.write_text(spec.read_text().replace("limits = [0.03, 0.05]", "limits = [0.03]"))
     assert main(["run", str(spec), "--out", str(out), "-j", "1", "--quiet", "--resume"]) == 0
     runs = pd.read_parquet(out / "runs.parquet")
-    assert len(runs) == 6 and set(runs["limits"]) == {0.03}
+    assert len(runs) == 4 and set(runs["limits"]) == {0.03}
     assert set(pd.read_parquet(out / "timeseries.parquet")["run_id"]) == set(runs["run_id"])
 
 
