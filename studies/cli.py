@@ -133,10 +133,13 @@ def _cmd_bound(args):
         raise SpecError(f"-j: expected a number of workers >= 1, got {args.jobs}")
     if (args.max_iter is not None and args.max_iter < 0) or (args.tol is not None and not args.tol >= 0):
         raise SpecError(f"--max-iter, --tol: expected numbers >= 0, got {args.max_iter}, {args.tol}")
+    from .storage import folder_lock
+
     _logging(logging.WARNING if args.quiet else logging.INFO)
     executor = make_executor("local", args.jobs)
     try:
-        table = compute_bound(args.dir, max_iter=args.max_iter, tol=args.tol, executor=executor)
+        with folder_lock(args.dir, create=False):  # bound.parquet: not while a run writes the folder
+            table = compute_bound(args.dir, max_iter=args.max_iter, tol=args.tol, executor=executor)
     finally:
         executor.close()
     missing = int(table["ise_bound"].isna().sum()) if len(table) else 0

@@ -203,14 +203,18 @@ class FolderBusy(ServoreduceError):
 
 
 @contextmanager
-def folder_lock(root):
+def folder_lock(root, create=True):
     """Hold ``root``'s lock while a command writes it: one writer per results folder.
 
     The lock is a file holding the owner's pid, created exclusively; a lock
     left by a process that is gone (kill -9) is taken over, a live owner's is
-    refused with :class:`FolderBusy`.
+    refused with :class:`FolderBusy`.  ``create``: make the folder if it is
+    not there (else there is nothing to lock).
     """
     root = Path(root)
+    if not create and not root.is_dir():  # nothing there to protect (the command says what is missing)
+        yield
+        return
     root.mkdir(parents=True, exist_ok=True)
     path = root / LOCK
     for _ in range(2):
