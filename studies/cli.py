@@ -198,23 +198,7 @@ def parser():
     p.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     p.add_argument("--debug", action="store_true", help="show the traceback of an error")
     sub = p.add_subparsers(dest="command", required=True)
-    r = sub.add_parser("run", help="run a study spec and write its results")
-    r.add_argument("spec", help="study spec (TOML)")
-    r.add_argument("--out", help="results folder (default results/<study>)")
-    r.add_argument("--resume", action="store_true", help="skip runs already stored with the same id")
-    r.add_argument("--retry-failed", action="store_true", help="with --resume: rerun the stored runs that failed")
-    r.add_argument(
-        "--timeout", type=float, default=None, metavar="SECONDS", help="time limit of one run (default [resources])"
-    )
-    chatter = r.add_mutually_exclusive_group()
-    chatter.add_argument("--quiet", action="store_true", help="no progress bar or output but the summary")
-    chatter.add_argument("--verbose", action="store_true", help="one line per finished run")
-    r.add_argument("-j", "--jobs", type=int, default=None, help="worker processes (default: all cores; 1 = serial)")
-    r.add_argument("--executor", choices=["local", "dask"], default="local", help="local process pool or Dask")
-    r.add_argument("--scheduler", default=None, metavar="ADDR", help="address of a running Dask scheduler")
-    r.add_argument("--plugin", action="append", default=[], metavar="PATH", help="load strategies from a .py file")
-    _spec_options(r)
-    r.set_defaults(func=_cmd_run)
+    _run_parser(sub)
     rp = sub.add_parser(
         "report",
         help="regenerate report.html, report.md and figures/ of a results folder from its stored files",
@@ -257,6 +241,27 @@ def parser():
     y = sub.add_parser("systems", help="list systems")
     y.set_defaults(func=_cmd_systems)
     return p
+
+
+def _run_parser(sub):
+    """The ``run`` command's options."""
+    r = sub.add_parser("run", help="run a study spec and write its results")
+    r.add_argument("spec", help="study spec (TOML)")
+    r.add_argument("--out", help="results folder (default results/<study>)")
+    r.add_argument("--resume", action="store_true", help="skip runs already stored with the same id")
+    r.add_argument("--retry-failed", action="store_true", help="with --resume: rerun the stored runs that failed")
+    r.add_argument(
+        "--timeout", type=float, default=None, metavar="SECONDS", help="time limit of one run (default [resources])"
+    )
+    chatter = r.add_mutually_exclusive_group()
+    chatter.add_argument("--quiet", action="store_true", help="no progress bar or output but the summary")
+    chatter.add_argument("--verbose", action="store_true", help="one line per finished run")
+    r.add_argument("-j", "--jobs", type=int, default=None, help="worker processes (default: all cores; 1 = serial)")
+    r.add_argument("--executor", choices=["local", "dask"], default="local", help="local process pool or Dask")
+    r.add_argument("--scheduler", default=None, metavar="ADDR", help="address of a running Dask scheduler")
+    r.add_argument("--plugin", action="append", default=[], metavar="PATH", help="load strategies from a .py file")
+    _spec_options(r)
+    r.set_defaults(func=_cmd_run)
 
 
 def _version():
