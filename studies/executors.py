@@ -70,33 +70,36 @@ class LocalExecutor:
 
     def map_unordered(self, fn, items, fallback=None):
         """Yield ``(item, fn(item))`` as the workers finish them (``fallback(item, status, message)`` if none can)."""
-        pending, suspects, running = list(items)[::-1], [], {}
-        while pending or suspects or running:
-            queue, limit = (suspects, 1) if suspects else (pending, self.workers)
-            while queue and len(running) < limit:
-                item = queue.pop()
-                running[self._pool.submit(fn, item)] = (item, time.monotonic())
-            done, _ = wait(running, timeout=0.5, return_when=FIRST_COMPLETED)
-            finished = [f for f in done if not isinstance(f.exception(), BrokenProcessPool)]
-            for f in finished:
-                item, _ = running.pop(f)
-                yield item, f.result()
-            if len(finished) < len(done):  # the pool broke: a worker died
-                broken = [running.pop(f)[0] for f in list(running)]
+        self._pending, self._suspects, self._running = list(items)[::-1], [], {}
+        while self._pending or self._suspects or self._running:
+            self._fill(fn)
+            done, _ = wait(self._running, timeout=0.5, return_when=FIRST_COMPLETED)
+            out = [(self._running.pop(f)[0], f.result()) for f in done if not _broke(f)]
+            if len(out) < len(done):  # the pool broke: a worker died
+                broken = [self._running.pop(f)[0] for f in list(self._running)]
                 self._replace_pool()
                 if len(broken) == 1:
-                    yield broken[0], _fallback(fallback, broken[0], "worker_died", WORKER_DIED)
+                    out.append((broken[0], _fallback(fallback, broken[0], "worker_died", WORKER_DIED)))
                 else:
-                    suspects.extend(broken[::-1])  # each rerun alone: the one that dies again is the cause
-                continue
-            late = [f for f, (_, t0) in running.items() if self._overdue(t0)]
+                    self._suspects.extend(broken[::-1])  # each rerun alone: the one that dies again is the cause
+            late = [f for f, (_, t0) in self._running.items() if self._overdue(t0)]
             if late:
-                for f in late:
-                    item, _ = running.pop(f)
-                    yield item, _fallback(fallback, item, "timeout", TIMED_OUT.format(t=self.timeout))
-                pending.extend(item for item, _ in running.values())  # innocent: handed out again
-                running.clear()
+                message = TIMED_OUT.format(grace=self.grace, t=self.timeout)
+                out += [
+                    (item, _fallback(fallback, item, "timeout", message)) for item, _ in map(self._running.pop, late)
+                ]
+                self._pending.extend(item for item, _ in self._running.values())  # innocent: handed out again
+                self._running.clear()
                 self._replace_pool()
+            self._fill(fn)  # the workers go on while the caller stores what came back
+            yield from out
+
+    def _fill(self, fn):
+        """Hand out runs up to one per worker (one at a time while suspects of a dead worker are rerun)."""
+        queue, limit = (self._suspects, 1) if self._suspects else (self._pending, self.workers)
+        while queue and len(self._running) < limit:
+            item = queue.pop()
+            self._running[self._pool.submit(fn, item)] = (item, time.monotonic())
 
     def _overdue(self, t0):
         return self.timeout is not None and time.monotonic() - t0 > self.timeout + self.grace
@@ -124,7 +127,13 @@ WORKER_DIED = (
     "the worker process running this run died (os._exit, a signal or out of memory) while no other run was "
     "in flight; no result"
 )
-TIMED_OUT = "the run was still going {t:g} s after its time limit and its worker was killed (resources.timeout)"
+TIMED_OUT = (
+    "the run was still going {grace:g} s after its time limit of {t:g} s (resources.timeout) and its worker was killed"
+)
+
+
+def _broke(future):
+    return isinstance(future.exception(), BrokenProcessPool)
 
 
 def _fallback(fallback, item, status, message):
