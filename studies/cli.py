@@ -87,7 +87,6 @@ def _cmd_run(args):
         raise SpecError(f"--timeout: expected seconds > 0 (inf: none), got {args.timeout}")
     if args.retry_failed and not args.resume:
         raise SpecError("--retry-failed: only with --resume (it reruns the stored runs that failed)")
-    _logging(logging.INFO if args.verbose else logging.WARNING)
     out, runs = run_study(
         args.spec,
         args.out,
@@ -135,7 +134,6 @@ def _cmd_bound(args):
         raise SpecError(f"--max-iter, --tol: expected numbers >= 0, got {args.max_iter}, {args.tol}")
     from .storage import folder_lock
 
-    _logging(logging.WARNING if args.quiet else logging.INFO)
     executor = make_executor("local", args.jobs)
     try:
         with folder_lock(args.dir, create=False):  # bound.parquet: not while a run writes the folder
@@ -278,6 +276,7 @@ def main(argv=None):
 
     args = parser().parse_args(argv)
     previous = signal.signal(signal.SIGINT, _interrupt)
+    _logging(_level(args))  # before the redirection below, which takes this handler over
     try:
         with logging_redirect_tqdm(loggers=[logging.getLogger("studies")]):
             return args.func(args)
@@ -301,6 +300,13 @@ def main(argv=None):
         if not interrupted():  # after a Ctrl-C the process ends: a second one must still end it at once
             signal.signal(signal.SIGINT, previous)
         mark_interrupted(False)
+
+
+def _level(args):
+    """Which messages a command shows: ``run`` one line per run with ``--verbose``, ``bound`` unless ``--quiet``."""
+    if args.func is _cmd_bound:
+        return logging.WARNING if args.quiet else logging.INFO
+    return logging.INFO if getattr(args, "verbose", False) else logging.WARNING
 
 
 def _interrupt(signum, frame):

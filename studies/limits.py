@@ -64,3 +64,24 @@ def _alarm(signum, frame):
 
 def _raise_in(ident):
     ctypes.pythonapi.PyThreadState_SetAsyncExc(ctypes.c_ulong(ident), ctypes.py_object(RunTimeout))
+
+
+def kernels_cached():
+    """Whether numba's cache holds every compiled kernel of the closed loop (False: the first run compiles them).
+
+    Reads the cache index path of each cached dispatcher in
+    :mod:`dynamics._kernels` (numba internals: if they change, the answer
+    is True and nothing is said).
+    """
+    import os
+
+    import numba
+
+    from dynamics import _kernels
+
+    for obj in vars(_kernels).values():
+        if isinstance(obj, numba.core.registry.CPUDispatcher):
+            index = getattr(getattr(getattr(obj, "_cache", None), "_cache_file", None), "_index_path", None)
+            if index is not None and not os.path.exists(index):
+                return False
+    return True

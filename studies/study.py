@@ -19,12 +19,16 @@ from tqdm import tqdm
 from .checks import check_runs
 from .executors import SerialExecutor
 from .filters import select
+from .limits import kernels_cached
 from .report import build_report
 from .runner import execute, failed_run, run_id, run_name, strategy_defaults
 from .spec import check_strategies, load_spec
 from .storage import STRATEGY_DEFAULTS, ResultStore, folder_lock
 
 logger = logging.getLogger(__name__)
+
+#: Said once when the kernels are not in numba's cache yet.
+COMPILING = "compiling the numeric kernels, once per install (about 30 s; later start-ups load them from the cache)"
 
 PACKAGES = (
     "numpy",
@@ -218,6 +222,8 @@ def _plugin_files(plugins):
 
 def _execute_all(executor, fn, todo, store, progress, log, skipped):
     """Run ``fn`` over ``todo`` on ``executor``, storing each run as it finishes, with a progress bar."""
+    if progress and todo and not kernels_cached():
+        logger.warning(COMPILING)  # the bar would sit at 0 meanwhile
     bar = tqdm(total=len(todo), disable=not progress, unit="run", dynamic_ncols=True)
     failed = 0
     bar.set_postfix(failed=failed, skipped=skipped)

@@ -147,3 +147,18 @@ def test_a_second_ctrl_c_ends_at_once(tmp_path):
     # 130 from the handler, or killed by the SIGINT itself if it came while Python was exiting (a shell: 130 too)
     assert proc.returncode in (130, -signal.SIGINT) and time.time() - t0 < 10
     assert "Traceback" not in proc.stderr.read()
+
+
+def test_a_cold_kernel_cache_is_detected_and_said_once(tmp_path):
+    """With an empty numba cache the first run says it compiles; with the project's warm cache it does not."""
+    probe = "from studies.limits import kernels_cached; print(kernels_cached())"
+    cold = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, cwd=ROOT,
+                          env={**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}, check=True)  # fmt: skip
+    assert cold.stdout.strip() == "False"
+    from studies.study import COMPILING
+
+    assert "once per install" in COMPILING
+    import studies._worker  # noqa: F401  (a 10-step run: compiles the kernels, or loads them, into the cache)
+    from studies.limits import kernels_cached
+
+    assert kernels_cached()
