@@ -37,10 +37,13 @@ from reduction.registry import get_strategy, load_plugin
 
 from .executors import SerialExecutor
 from .runner import build, cached_preview, flat_parameters, run_id, scenario_params
-from .spec import from_manifest, parse_spec
+from .spec import Scenario, from_manifest, parse_spec
 from .storage import MANIFEST, RUNS, _atomic_parquet
 
 logger = logging.getLogger(__name__)
+
+#: The parameter fields of a run (flat columns start with one of them), as :func:`_params_key` compares them.
+PARAMETER_KEYS = frozenset(Scenario.model_fields) - {"label"}
 
 BOUND = "bound.parquet"
 #: Scenario fields that tell the runs of one grid point apart.
@@ -171,17 +174,39 @@ def bound_point(item, max_iter=60, tol=1e-4, plugins=()):
 
 
 def grid_points(runs, scenarios):
-    """``[(key, [(run_id, scenario, status, ise)])]`` of the stored runs, by grid point."""
+    """``[(key, [(run_id, scenario, status, ise)])]`` of the stored runs, by grid point.
+
+    A scenario is matched to its stored run by id, else by its parameters
+    (a folder written before a strategy's code, and so its run ids, changed).
+    """
     stored = runs.set_index("run_id")
+    by_params = {_params_key(r): rid for rid, r in stored.iterrows()}
     has_ise = "ise" in stored.columns
     groups = {}
     for rid, sc in scenarios.items():
         if rid not in stored.index:
-            continue
+            rid = by_params.get(_params_key(flat_parameters(sc)))
+            if rid is None:
+                continue
         r = stored.loc[rid]
         value = float(r["ise"]) if has_ise and pd.notna(r["ise"]) else np.nan
         groups.setdefault(grid_key(sc), []).append((rid, sc, r["status"], value))
     return list(groups.items())
+
+
+def _params_key(row):
+    """A run's parameters (the columns ``flat_parameters`` writes) as comparable text."""
+    keys = [k for k in row.keys() if k == "label" or k.split(".")[0] in PARAMETER_KEYS]
+    plain = {k: _plain(row[k]) for k in keys}
+    return json.dumps({k: v for k, v in plain.items() if v is not None}, sort_keys=True, default=str)
+
+
+def _plain(v):
+    """Missing as None, every number as a float (a stored int column with gaps is float), the rest as is."""
+    v = v.item() if isinstance(v, np.generic) else v
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        return v
+    return None if np.isnan(v) else float(v)
 
 
 def compute_bound(root, *, max_iter=None, tol=None, executor=None, log=None):

@@ -157,3 +157,24 @@ def test_bound_spec_is_validated(tmp_path, capsys):
     spec = write_spec(tmp_path, bound="[bound]\nmax_iter = -3\n")
     assert main(["validate", str(spec)]) == 2
     assert "bound.max_iter" in capsys.readouterr().err
+
+
+def test_stored_runs_are_found_by_their_parameters_when_their_ids_changed(seed_study, tmp_path):
+    """A folder written before a strategy's code (so its run ids) changed: bound still finds every run."""
+    import shutil
+
+    import pandas as pd
+
+    from studies.bound import grid_points, study_scenarios
+
+    for name in ("runs.parquet", "manifest.json"):
+        shutil.copy(seed_study / name, tmp_path / name)
+    runs = pd.read_parquet(tmp_path / "runs.parquet")
+    runs["run_id"] = [f"old{k}" for k in range(len(runs))]
+    runs.to_parquet(tmp_path / "runs.parquet")
+    _, scenarios = study_scenarios(tmp_path)
+    assert not set(scenarios) & set(runs["run_id"])
+    found = {rid for _, point in grid_points(runs, scenarios) for rid, *_ in point}
+    assert found == set(runs["run_id"])
+    runs.loc[0, "limits"] = 0.07  # a run whose parameters are not the spec's: not matched
+    assert len({rid for _, point in grid_points(runs, scenarios) for rid, *_ in point}) == len(runs) - 1
