@@ -192,16 +192,32 @@ def repetition_spread(res, table, columns):
     n_s = count(res.runs, r"s(\d+)_rms")
     ok["_score"] = run_scores(ok, res.score, n_s) if n_s else np.nan
     sources = {SCORE: ("_score", 1.0)} | {c.header: (c.source, c.metric.scale) for c in columns if c.agg == "mean"}
-    point = [c for c in point_columns(ok) if c != res.repeat_key]
     out = pd.DataFrame(index=table.index, columns=list(sources), dtype=float)
-    for v, g in ok.groupby("variant"):
-        if v not in out.index:
-            continue
-        keys = g[point].map(str).agg("|".join, axis=1) if point else pd.Series("", index=g.index)
-        for header, (src, scale) in sources.items():
-            sd = (g[src].astype(float) * scale).groupby(keys).std(ddof=1)
-            out.loc[v, header] = sd.mean() if sd.notna().any() else np.nan
+    for header, (src, scale) in sources.items():
+        out[header] = seed_spread(ok, ok[src].astype(float) * scale, res.repeat_key).reindex(out.index)
     return out
+
+
+def seed_spread(runs, values, repeat_key):
+    """Per variant: the sd of ``values`` over the repetitions (``repeat_key``) at a grid point, mean over the points.
+
+    Parameters
+    ----------
+    runs : pandas.DataFrame
+        Rows of ``runs.parquet`` with ``variant`` (the points: :func:`point_columns`).
+    values : pandas.Series
+        One value per row of ``runs``.
+    repeat_key : str
+        The column the runs are repeated over (``measurement.seed``).
+
+    Returns
+    -------
+    pandas.Series
+        Index variant; NaN where no grid point has two values.
+    """
+    point = [c for c in point_columns(runs) if c not in (repeat_key, "variant")]
+    keys = runs[point].map(str).agg("|".join, axis=1) if point else pd.Series("", index=runs.index)
+    return values.groupby([runs["variant"], keys]).std(ddof=1).groupby(level=0).mean()
 
 
 def point_columns(runs):

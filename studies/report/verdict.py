@@ -11,10 +11,9 @@ from __future__ import annotations
 from types import SimpleNamespace
 
 import numpy as np
-import pandas as pd
 
 from .score import run_scores
-from .tables import count, point_columns
+from .tables import count, seed_spread
 from .values import fmt
 from .variants import without_label
 
@@ -131,9 +130,7 @@ def _spread(ok, column, repeat_key):
     """Per variant: sd of ``column`` over the repetitions at a grid point, mean over the points (None: no repeats)."""
     if not repeat_key or repeat_key not in ok or ok[repeat_key].nunique() < 2:
         return None
-    point = [c for c in point_columns(ok) if c not in (repeat_key, "variant")]
-    keys = ok[point].map(str).agg("|".join, axis=1) if point else pd.Series("", index=ok.index)
-    return ok.groupby(["variant", keys])[column].std(ddof=1).groupby(level=0).mean()
+    return seed_spread(ok, ok[column].astype(float), repeat_key)
 
 
 def _pm(sd, variant):
