@@ -71,7 +71,7 @@ def _sweep(tmp_path, names, timeout=4.0):
     return spec
 
 
-def test_every_kind_of_plugin_failure_is_a_status_in_a_two_worker_sweep(tmp_path, capsys):
+def test_every_kind_of_plugin_failure_is_a_status_in_a_two_worker_sweep(tmp_path, capsys, warm_kernels):
     names = ["seed", "exits", "interrupts", "kills", "sleeps", "spins", "none"]
     out = tmp_path / "out"
     assert main(["run", str(_sweep(tmp_path, names)), "--out", str(out), "-j", "2", "--quiet"]) == 1
@@ -93,7 +93,17 @@ def test_every_kind_of_plugin_failure_is_a_status_in_a_two_worker_sweep(tmp_path
     assert "7 runs, 5 failed" in capsys.readouterr().out
 
 
-def test_in_one_process_the_time_limit_and_exits_act_too(tmp_path):
+@pytest.fixture(scope="module")
+def warm_kernels(tmp_path_factory):
+    """A seed run without time limit first: in a fresh clone the first run in a process compiles the kernels."""
+    tmp = tmp_path_factory.mktemp("warm")
+    assert (
+        main(["run", str(_sweep(tmp, ["seed"])), "--out", str(tmp / "o"), "-j", "1", "--quiet", "--timeout", "inf"])
+        == 0
+    )
+
+
+def test_in_one_process_the_time_limit_and_exits_act_too(tmp_path, warm_kernels):
     out = tmp_path / "out"
     spec = _sweep(tmp_path, ["exits", "spins", "seed"], timeout=2.0)
     assert main(["run", str(spec), "--out", str(out), "-j", "1", "--quiet", "--timeout", "1.5"]) == 1
@@ -102,7 +112,7 @@ def test_in_one_process_the_time_limit_and_exits_act_too(tmp_path):
     assert "1.5 s" in runs.loc["spins", "message"]
 
 
-def test_retry_failed_reruns_only_the_failed_runs(tmp_path, capsys):
+def test_retry_failed_reruns_only_the_failed_runs(tmp_path, capsys, warm_kernels):
     out = tmp_path / "out"
     spec = _sweep(tmp_path, ["exits", "seed"])
     assert main(["run", str(spec), "--out", str(out), "-j", "1", "--quiet"]) == 1
