@@ -41,11 +41,14 @@ class SimulationResult:
         ``"ok"``, ``"newton_failed"``, ``"strategy_failed"`` or ``"plant_failed"``.
     message : str
     input_names, servo_names : tuple of str
+    engine : str
+        ``"compiled"`` or ``"python"``: the loop that ran (:mod:`reduction.engine`).
     strategy_info : dict
         Per key of the strategy's ``Reduction.info`` numbers:
         ``{"sum": ..., "max": ...}`` over the run.
     timings : dict
-        Wall time (s) of ``controller`` and ``plant``.
+        Wall time (s) of ``controller`` and ``plant`` (the compiled loop
+        counts its whole time as ``controller``, ``plant`` NaN).
     """
 
     t: np.ndarray
@@ -64,6 +67,7 @@ class SimulationResult:
     message: str
     input_names: tuple
     servo_names: tuple
+    engine: str = "python"
     strategy_info: dict = field(default_factory=dict)
     timings: dict = field(default_factory=dict)
 

@@ -12,6 +12,7 @@ from dynamics import ConstrainedModel, CTCStep, LinearServo, Measurement, Plant,
 
 from .base import ReductionStrategy, RunContext
 from .controller import Controller
+from .engine import choose, run_compiled
 from .preview import Preview, nominal_preview
 from .result import SimulationResult
 
@@ -38,6 +39,7 @@ def simulate(
     seed: int = 0,
     check_path: bool = True,
     preview: Preview | None = None,
+    engine: str = "auto",
 ) -> SimulationResult:
     """Run the closed loop of the seed (SEED_CASES.md, "Loop").
 
@@ -81,6 +83,10 @@ def simulate(
         The nominal linearization along the reference for a strategy with
         ``needs_preview``; computed here when not given (a study passes a
         cached one).
+    engine : {"auto", "compiled", "python"}
+        Which loop runs it (:mod:`reduction.engine`): ``auto`` the compiled
+        one where every part of the run has kernels, else the Python one;
+        the result's ``engine`` says which ran.
 
     Returns
     -------
@@ -92,18 +98,52 @@ def simulate(
     if check_path:
         servo.check(model, 0.0, n_steps * h)
     lower, upper = actuator_bounds(limits, model.l)
-    ctc = CTCStep(model, servo, P, D, h)
+    plant = Plant(plant_model or model, plant_substeps)
+    meas = measurement if isinstance(measurement, Measurement) else Measurement(measurement, noise, quantization, seed)
+    chosen = choose(engine, model, servo, plant.model, strategy, meas)
     if strategy is not None and strategy.needs_preview and preview is None:
         preview = nominal_preview(model, servo, q0, h=h, P=P, D=D, n_steps=n_steps)
-    controller = Controller(ctc, lower, upper, strategy, weights, priority, preview)
     if strategy is not None:
         strategy.reset(
             RunContext(h=float(h), P=float(P), D=float(D), lower=lower, upper=upper, n_steps=n_steps, preview=preview)
         )
-    plant = Plant(plant_model or model, plant_substeps)
-    meas = measurement if isinstance(measurement, Measurement) else Measurement(measurement, noise, quantization, seed)
-
     n, l = model.n, model.l
+    start = project(plant.model, np.asarray(q0, float), np.zeros(n) if y0 is None else np.asarray(y0, float))
+    weights = np.ones(l) if weights is None else np.asarray(weights, dtype=float)
+    priority = tuple(range(l)) if priority is None else tuple(int(p) for p in priority)
+    if chosen == "compiled":
+        out = run_compiled(
+            model,
+            servo,
+            plant.model,
+            strategy,
+            meas,
+            start,
+            h,
+            n_steps,
+            P,
+            D,
+            (lower, upper, weights, priority),
+            plant_substeps,
+        )
+    else:
+        controller = Controller(CTCStep(model, servo, P, D, h), lower, upper, strategy, weights, priority, preview)
+        out = _python_loop(controller, plant, meas, servo, start, h, n_steps, lower, upper)
+    return SimulationResult(
+        servo_error=servo.errors(out["q"], out["t"]),
+        u=np.clip(out["u_cmd"], lower, upper),
+        lower=lower,
+        upper=upper,
+        input_names=tuple(model.input_names),
+        servo_names=tuple(servo.names),
+        engine=chosen,
+        **out,
+    )
+
+
+def _python_loop(controller, plant, meas, servo, start, h, n_steps, lower, upper):
+    """The reference loop, step by step in Python; returns the fields of :func:`reduction.engine.run_compiled`."""
+    n, l = controller.step.n, controller.step.l
     T = n_steps + 1
     t = np.arange(T) * h
     if hasattr(servo, "tabulate"):
@@ -115,7 +155,7 @@ def simulate(
     iters = np.zeros(T, dtype=int)
     rounds = np.zeros(T, dtype=int)
     cost = np.zeros(T)
-    q[0], y[0] = project(plant.model, np.asarray(q0, float), np.zeros(n) if y0 is None else np.asarray(y0, float))
+    q[0], y[0] = start
     status, message = "ok", ""
     t_ctrl = t_plant = 0.0
     k_end = n_steps
@@ -136,24 +176,17 @@ def simulate(
             status, message, k_end = "plant_failed", f"non-finite plant state at t={t[k + 1]:.6g} s", k
             break
     keep = slice(0, k_end + 1)
-    u_cmd = u_cmd[keep]
-    return SimulationResult(
+    return dict(
         t=t[keep],
         q=q[keep],
         y=y[keep],
-        servo_error=servo.errors(q[keep], t[keep]),
-        u_cmd=u_cmd,
-        u=np.clip(u_cmd, lower, upper),
+        u_cmd=u_cmd[keep],
         held=held[keep],
         newton_iterations=iters[keep],
         reduction_rounds=rounds[keep],
         servo_cost=cost[keep],
-        lower=lower,
-        upper=upper,
         status=status,
         message=message,
-        input_names=tuple(model.input_names),
-        servo_names=tuple(servo.names),
         strategy_info={k: {"sum": v[0], "max": v[1]} for k, v in controller.info.items()},
         timings={
             "controller": t_ctrl,

@@ -78,9 +78,10 @@ def test_handles_l_c_zero(mid_run_state, name, params):
 
 def test_without_saturation_runs_equal_classical_ctc():
     """Limits never reached: every strategy's run is case A to the bit."""
-    ref = simulate(**seed_run("A", duration=6.0))
+    ref = simulate(**seed_run("A", duration=6.0), engine="python")
     for name, params in VARIANTS:
-        res = simulate(**{**seed_run("A", duration=6.0, limits=0.5), "strategy": make(name, params)})
+        kw = {**seed_run("A", duration=6.0, limits=0.5), "strategy": make(name, params), "engine": "python"}
+        res = simulate(**kw)
         np.testing.assert_array_equal(res.u_cmd, ref.u_cmd, err_msg=name)
 
 

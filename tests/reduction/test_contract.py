@@ -31,7 +31,7 @@ def test_every_step_strategy_sees_each_step_with_its_measured_error_and_commande
     kw = seed_run("A", duration=0.2)
     rec = Recorder()
     res = simulate(**kw, strategy=rec)
-    ref = simulate(**kw)
+    ref = simulate(**kw, engine="python")  # the plugin runs the Python loop: compared to the bit
     np.testing.assert_array_equal(res.u_cmd, ref.u_cmd)  # keep_all leaves u* exactly
     assert len(rec.resets) == 1 and rec.resets[0].n_steps == 100 and rec.resets[0].h == kw["h"]
     assert [t.step for t in rec.tasks] == list(range(100))

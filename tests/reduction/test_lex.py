@@ -175,7 +175,7 @@ def seed_arm():
 def test_seed_case_c_run_is_the_seeds_run(backend):
     model, servo, q0 = seed_arm()
     run = dict(h=0.002, duration=10, P=25, D=10, limits=0.04, priority=[0, 1])
-    seed = simulate(model, servo, q0, strategy=make_strategy("seed"), **run)
+    seed = simulate(model, servo, q0, strategy=make_strategy("seed"), engine="python", **run)  # lex: Python loop
     lex = simulate(model, servo, q0, strategy=make_strategy("lex", backend=backend), **run)
     assert seed.status == lex.status == "ok" and seed.held.any()
     np.testing.assert_array_equal(lex.u_cmd, seed.u_cmd)

@@ -37,7 +37,7 @@ def seed_arm(speed=3.0):
     return model, dynamics.PointTracking(model.n, model.point_names.index("end"), path)
 
 
-def seed_run(limit=np.inf, speed=3.0, strategy=None, duration=10.0, **params):
+def seed_run(limit=np.inf, speed=3.0, strategy=None, duration=10.0, engine="auto", **params):
     model, servo = seed_arm(speed)
     if isinstance(strategy, str):
         strategy = None if strategy == "none" else make_strategy(strategy, **params)
@@ -53,6 +53,7 @@ def seed_run(limit=np.inf, speed=3.0, strategy=None, duration=10.0, **params):
         strategy=strategy,
         priority=[0, 1],
         measurement="backward_difference",
+        engine=engine,
     )
 
 
@@ -314,7 +315,7 @@ def test_task_without_preview(active_step):
     ids=["no-limit", "weighted", "priority", "reduce"],
 )
 def test_gate_leaves_case_a_unchanged_bit_for_bit(limit, params):
-    ref = seed_run(strategy=None)
+    ref = seed_run(strategy=None, engine="python")  # mpc runs the Python loop: compared to the bit
     res = seed_run(limit, strategy="mpc", **params)
     np.testing.assert_array_equal(res.u_cmd, ref.u_cmd)
     np.testing.assert_array_equal(res.servo_error, ref.servo_error)

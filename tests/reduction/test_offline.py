@@ -25,10 +25,19 @@ def seed():
     return model, servo
 
 
-def closed_loop(seed, limit, strategy, duration=DURATION):
+def closed_loop(seed, limit, strategy, duration=DURATION, engine="auto"):
     model, servo = seed
     return reduction.simulate(
-        model, servo, Q0, h=H, duration=duration, P=P, D=D, limits=limit, strategy=make_strategy(strategy)
+        model,
+        servo,
+        Q0,
+        h=H,
+        duration=duration,
+        P=P,
+        D=D,
+        limits=limit,
+        strategy=make_strategy(strategy),
+        engine=engine,
     )
 
 
@@ -69,7 +78,7 @@ def test_bounds_exact_and_the_result_replays(saturated, seed):
 
 
 def test_replay_is_the_plant_of_the_closed_loop(seed):
-    run = closed_loop(seed, 0.03, "seed", duration=1.0)
+    run = closed_loop(seed, 0.03, "seed", duration=1.0, engine="python")  # the same plant kernel, to the bit
     model, _ = seed
     plant = dynamics.Plant(model)
     q, y = run.q[0], run.y[0]

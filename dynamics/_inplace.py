@@ -1,0 +1,297 @@
+"""Allocation-free compiled kernels of the closed loop (numba).
+
+The mathematics of :mod:`dynamics._kernels` (the CTC residual and Jacobian,
+forward dynamics, RK4 with projection) written into work arrays the caller
+allocates once per run, plus a small LU with partial pivoting (LAPACK
+``getrf``'s pivoting: the largest entry of the column, an exactly zero pivot
+is a singular matrix).  Used by the compiled closed loop
+(:mod:`reduction._loop`); ``tests/reduction/test_engines.py`` compares that
+loop with the Python one, and ``tests/dynamics/test_inplace.py`` each kernel
+with :mod:`dynamics._kernels`.
+
+Model data, as one tuple ``model = (M, M_inv, A, b, c, E, Q)``:
+``M``, ``M_inv`` (n, n); ``A`` (m, n, n), ``b`` (m, n), ``c`` (m,) of
+``phi_k = 1/2 q^T A_k q + b_k^T q + c_k``; ``E`` (l, n, n) with
+``H[:, j] = E_j q``; ``Q`` (n,) the constant generalized force (N).
+"""
+
+from __future__ import annotations
+
+from numba import njit
+
+
+@njit(cache=True)
+def phi_q(A, b, q, Phi):
+    """``Phi = A q + b`` (m, n) into ``Phi``."""
+    m, n = b.shape
+    for k in range(m):
+        for i in range(n):
+            s = 0.0
+            for j in range(n):
+                s += A[k, i, j] * q[j]
+            Phi[k, i] = b[k, i] + s
+
+
+@njit(cache=True)
+def input_matrix(E, q, H):
+    """``H[:, j] = E_j q`` (n, l) into ``H``."""
+    l, n = E.shape[0], E.shape[1]
+    for j in range(l):
+        for i in range(n):
+            s = 0.0
+            for k in range(n):
+                s += E[j, i, k] * q[k]
+            H[i, j] = s
+
+
+@njit(cache=True)
+def lu_factor(J, N, piv):
+    """LU of ``J[:N, :N]`` in place, row swaps in ``piv``; False if a pivot is exactly zero."""
+    for k in range(N):
+        p, big = k, abs(J[k, k])
+        for i in range(k + 1, N):
+            if abs(J[i, k]) > big:
+                p, big = i, abs(J[i, k])
+        piv[k] = p
+        if big == 0.0:
+            return False
+        if p != k:
+            for j in range(N):
+                J[k, j], J[p, j] = J[p, j], J[k, j]
+        inv = 1.0 / J[k, k]
+        for i in range(k + 1, N):
+            f = J[i, k] * inv
+            J[i, k] = f
+            if f != 0.0:
+                for j in range(k + 1, N):
+                    J[i, j] -= f * J[k, j]
+    return True
+
+
+@njit(cache=True)
+def lu_apply(J, N, piv, x):
+    """Solve with the factors of :func:`lu_factor`: ``x[:N]`` is overwritten by the solution."""
+    for k in range(N):
+        p = piv[k]
+        if p != k:
+            x[k], x[p] = x[p], x[k]
+    for i in range(N):
+        s = x[i]
+        for j in range(i):
+            s -= J[i, j] * x[j]
+        x[i] = s
+    for i in range(N - 1, -1, -1):
+        s = x[i]
+        for j in range(i + 1, N):
+            s -= J[i, j] * x[j]
+        x[i] = s / J[i, i]
+
+
+@njit(cache=True)
+def ctc_residual(q0, y0, y, lam, u, h, P, D, model, G, r, c_s, bias, R, q, dy, Phi, H):
+    """The residual ``[R5, R6, R7]`` (n + m + l,) of the CTC step into ``R`` (see :mod:`dynamics.ctc`).
+
+    Leaves ``q = q0 + h y``, ``dy = y - y0``, ``Phi_q(q)`` and ``H(q)`` in
+    the work arrays for :func:`ctc_jacobian`.
+    """
+    M, _, A, b, c, E, Q = model
+    n, m, l = q0.size, b.shape[0], u.size
+    for i in range(n):
+        q[i] = q0[i] + h * y[i]
+        dy[i] = y[i] - y0[i]
+    phi_q(A, b, q, Phi)
+    input_matrix(E, q, H)
+    for i in range(n):
+        s = 0.0
+        for j in range(n):
+            s += M[i, j] * dy[j]
+        s = s / h - Q[i]
+        for k in range(m):
+            s += Phi[k, i] * lam[k]
+        for j in range(l):
+            s -= H[i, j] * u[j]
+        R[i] = s
+    for k in range(m):
+        s = 0.0
+        for i in range(n):
+            s += (Phi[k, i] + b[k, i]) * q[i]
+        R[n + k] = (0.5 * s + c[k]) / (h * h)
+    for j in range(l):
+        g_dy = g_y = g_q = 0.0
+        for i in range(n):
+            g_dy += G[j, i] * dy[i]
+            g_y += G[j, i] * y[i]
+            g_q += G[j, i] * q[i]
+        R[n + m + j] = g_dy / h + bias[j] + D * (g_y + c_s[j]) + P * (g_q - r[j])
+
+
+@njit(cache=True)
+def ctc_jacobian(u, lam, h, P, D, model, G, Phi, H, J):
+    """The full Jacobian (N, N) of :func:`ctc_residual` with respect to ``[y, lam, u]`` into ``J``."""
+    M, _, A, b, _, E, _ = model
+    n, m, l = M.shape[0], b.shape[0], u.size
+    N = n + m + l
+    for i in range(N):
+        for j in range(N):
+            J[i, j] = 0.0
+    for i in range(n):
+        for j in range(n):
+            K = 0.0  # sum_k lam_k A_k - sum_j u_j E_j
+            for k in range(m):
+                K += lam[k] * A[k, i, j]
+            for k in range(l):
+                K -= u[k] * E[k, i, j]
+            J[i, j] = M[i, j] / h + h * K
+        for k in range(m):
+            J[i, n + k] = Phi[k, i]
+            J[n + k, i] = Phi[k, i] / h
+        for k in range(l):
+            J[i, n + m + k] = -H[i, k]
+    coef = 1.0 / h + D + P * h
+    for j in range(l):
+        for i in range(n):
+            J[n + m + j, i] = G[j, i] * coef
+
+
+@njit(cache=True)
+def accelerations(q, y, u, model, qdd, w):
+    """Forward dynamics ``qdd`` (n,) of ``M qdd + Phi_q^T lam = Q + H u``, ``Phi_q qdd = -Phi_q' y``.
+
+    ``w = (Phi (m, n), H (n, l), W (n, m), S (m, m), f (n,), rhs (m,), piv (m,))``
+    are work arrays.  Returns False if ``Phi_q M^-1 Phi_q^T`` is singular.
+    """
+    _, M_inv, A, b, _, E, Q = model
+    Phi, H, W, S, f, rhs, piv = w
+    n, m, l = q.size, b.shape[0], u.size
+    phi_q(A, b, q, Phi)
+    input_matrix(E, q, H)
+    for i in range(n):
+        s = Q[i]
+        for j in range(l):
+            s += H[i, j] * u[j]
+        f[i] = s
+    for i in range(n):  # a0 = M^-1 f into qdd, W = M^-1 Phi^T
+        s = 0.0
+        for j in range(n):
+            s += M_inv[i, j] * f[j]
+        qdd[i] = s
+        for k in range(m):
+            s = 0.0
+            for j in range(n):
+                s += M_inv[i, j] * Phi[k, j]
+            W[i, k] = s
+    for k in range(m):
+        s = 0.0  # Phi a0 + y^T A_k y
+        for i in range(n):
+            s += Phi[k, i] * qdd[i]
+            t = 0.0
+            for j in range(n):
+                t += A[k, i, j] * y[j]
+            s += y[i] * t
+        rhs[k] = s
+        for j in range(m):
+            t = 0.0
+            for i in range(n):
+                t += Phi[k, i] * W[i, j]
+            S[k, j] = t
+    if not lu_factor(S, m, piv):
+        return False
+    lu_apply(S, m, piv, rhs)
+    for i in range(n):
+        s = qdd[i]
+        for k in range(m):
+            s -= W[i, k] * rhs[k]
+        qdd[i] = s
+    return True
+
+
+@njit(cache=True)
+def project(q, y, model, iterations, w):
+    """Mass-weighted projection onto ``phi = 0``, ``Phi_q y = 0`` in place (:func:`dynamics.plant.project`)."""
+    _, M_inv, A, b, c, _, _ = model
+    Phi, _, W, S, _, rhs, piv = w
+    n, m = q.size, b.shape[0]
+    for it in range(iterations + 1):
+        phi_q(A, b, q, Phi)
+        if it == iterations:
+            break
+        big = 0.0
+        for k in range(m):
+            s = 0.0
+            for i in range(n):
+                s += (Phi[k, i] + b[k, i]) * q[i]
+            rhs[k] = 0.5 * s + c[k]
+            big = max(big, abs(rhs[k]))
+        if big < 1e-15:
+            break
+        if not _mass_weighted_solve(Phi, M_inv, W, S, rhs, piv):
+            return False
+        for i in range(n):
+            for k in range(m):
+                q[i] -= W[i, k] * rhs[k]
+    for k in range(m):
+        s = 0.0
+        for i in range(n):
+            s += Phi[k, i] * y[i]
+        rhs[k] = s
+    if not _mass_weighted_solve(Phi, M_inv, W, S, rhs, piv):
+        return False
+    for i in range(n):
+        for k in range(m):
+            y[i] -= W[i, k] * rhs[k]
+    return True
+
+
+@njit(cache=True)
+def _mass_weighted_solve(Phi, M_inv, W, S, rhs, piv):
+    """``W = M^-1 Phi^T`` and ``rhs <- (Phi W)^-1 rhs``; False if singular."""
+    m, n = Phi.shape
+    for i in range(n):
+        for k in range(m):
+            s = 0.0
+            for j in range(n):
+                s += M_inv[i, j] * Phi[k, j]
+            W[i, k] = s
+    for k in range(m):
+        for j in range(m):
+            s = 0.0
+            for i in range(n):
+                s += Phi[k, i] * W[i, j]
+            S[k, j] = s
+    if not lu_factor(S, m, piv):
+        return False
+    lu_apply(S, m, piv, rhs)
+    return True
+
+
+@njit(cache=True)
+def plant_step(q, y, u, dt, substeps, model, iterations, rk, w):
+    """RK4 substeps with projection, ``(q, y)`` advanced in place (see :class:`dynamics.plant.Plant`).
+
+    ``rk`` (9, n) holds the stages; ``w`` the work arrays of
+    :func:`accelerations`.  Returns False on a singular projection or
+    dynamics matrix.
+    """
+    n = q.size
+    dt = dt / substeps
+    a1, a2, a3, a4, q2, y2, q3, y3, q4 = rk[0], rk[1], rk[2], rk[3], rk[4], rk[5], rk[6], rk[7], rk[8]
+    ok = True
+    for _ in range(substeps):
+        ok &= accelerations(q, y, u, model, a1, w)
+        for i in range(n):
+            q2[i] = q[i] + 0.5 * dt * y[i]
+            y2[i] = y[i] + 0.5 * dt * a1[i]
+        ok &= accelerations(q2, y2, u, model, a2, w)
+        for i in range(n):
+            q3[i] = q[i] + 0.5 * dt * y2[i]
+            y3[i] = y[i] + 0.5 * dt * a2[i]
+        ok &= accelerations(q3, y3, u, model, a3, w)
+        for i in range(n):
+            q4[i] = q[i] + dt * y3[i]
+            q2[i] = y[i] + dt * a3[i]  # y4 (q2 is free again)
+        ok &= accelerations(q4, q2, u, model, a4, w)
+        for i in range(n):
+            q[i] = q[i] + dt / 6 * (y[i] + 2 * y2[i] + 2 * y3[i] + q2[i])
+            y[i] = y[i] + dt / 6 * (a1[i] + 2 * a2[i] + 2 * a3[i] + a4[i])
+        ok &= project(q, y, model, iterations, w)
+    return ok

@@ -1,0 +1,196 @@
+"""The closed loop compiled: one call per run, no Python per step (numba).
+
+The loop of :func:`reduction.simulate` with :class:`reduction.Controller`'s
+reduction rounds (the Python code stays the reference and the path for
+everything else; :mod:`reduction.engine` chooses).  Per step: measurement,
+the Newton CTC step (:func:`dynamics._newton.newton`), when a torque leaves
+the box the task linearization and the strategy's rounds
+(:mod:`reduction._strategy_kernels`) with their reduced Newton solves, the
+servo cost, actuator clipping and the plant step
+(:func:`dynamics._inplace.plant_step`).
+
+Outcome codes (``stage`` of :func:`run_loop`): 0 ok, :data:`FULL_FAILED`,
+:data:`REDUCED_FAILED`, :data:`STRATEGY_FAILED`, :data:`PLANT_FAILED`
+(non-finite state), :data:`SINGULAR_TASK`, :data:`SINGULAR_PLANT`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from dynamics._inplace import plant_step
+from dynamics._newton import CONVERGED, newton, sensitivity
+
+from ._strategy_kernels import QP, reduce_step
+from .base import BOUND_TOL
+
+FULL_FAILED, REDUCED_FAILED, STRATEGY_FAILED, PLANT_FAILED, SINGULAR_TASK, SINGULAR_PLANT = 1, 2, 3, 4, 5, 6
+
+
+@njit(cache=True)
+def _outside(u, lower, upper, held):
+    for j in range(u.size):
+        if not held[j] and (u[j] - upper[j] > BOUND_TOL or lower[j] - u[j] > BOUND_TOL):
+            return True
+    return False
+
+
+@njit(cache=True)
+def _same(held, values, S, l_c, p_held, p_values, p_S, p_lc):
+    """:meth:`Reduction.same_as`."""
+    if l_c != p_lc:
+        return False
+    for j in range(held.size):
+        if held[j] != p_held[j] or (held[j] and values[j] != p_values[j]):
+            return False
+    for i in range(l_c):
+        for j in range(held.size):
+            if S[i, j] != p_S[i, j]:
+                return False
+    return True
+
+
+@njit(cache=True)
+def _identity(held, S, l_c):
+    """:attr:`Reduction.is_identity`."""
+    l = held.size
+    if l_c != l or held.any():
+        return False
+    for i in range(l):
+        for j in range(l):
+            if S[i, j] != (1.0 if i == j else 0.0):
+                return False
+    return True
+
+
+@njit(cache=True)
+def _servo_cost(R, nm, weights):
+    s = 0.0
+    for j in range(weights.size):
+        s += weights[j] * R[nm + j] * R[nm + j]
+    return s
+
+
+@njit(cache=True)
+def _measure(q, y, qm, ym, q_last, k, h, noise, quantization, exact):
+    """:meth:`dynamics.plant.Measurement.read` with the step's noise row ``noise[k]`` drawn beforehand."""
+    for i in range(q.size):
+        v = q[i]
+        if noise.shape[0]:
+            v = v + noise[k, i]
+        if quantization:
+            v = np.round(v / quantization) * quantization
+        qm[i] = v
+        ym[i] = y[i] if (exact or k == 0) else (v - q_last[i]) / h
+        q_last[i] = v
+
+
+@njit(cache=True)
+def run_loop(model, plant_model, servo_tab, gains, bounds, strategy, meas, out, w):
+    """Run the closed loop; the trajectories are written into ``out``.
+
+    Parameters
+    ----------
+    model, plant_model : tuple ``(M, M_inv, A, b, c, E, Q)``
+        The controller's and the plant's model data (:mod:`dynamics._inplace`).
+    servo_tab : tuple ``(G (l, n), r, c_s, bias (K, l))``
+        Servo terms of every step, row k at ``t_{k+1}``.
+    gains : tuple ``(h, P, D, tol, max_iter, substeps, projection_iter)``
+    bounds : tuple ``(lower, upper, weights (l,), priority (l,) int)``
+    strategy : tuple ``(code, order (l,) int, rho)``; code 0: no strategy.
+    meas : tuple ``(noise (K, n) or (0, n), quantization, exact)``
+    out : tuple ``(q, y (K+1, n), u_cmd, held (K+1, l), iters, rounds (K+1,) int, cost (K+1,))``
+        ``q[0]``, ``y[0]`` hold the (projected) initial state.
+    w : tuple
+        Work arrays (:func:`reduction.engine.loop_work`).
+
+    Returns
+    -------
+    stage : int
+        0 or the failure's code (module docstring).
+    k_end : int
+        Index of the last sample.
+    newton : ``(code, iterations, residual)`` of a failed Newton solve
+    counts : ``(strategy_calls, qp_solves)``
+    """
+    G, R_tab, C_tab, BIAS_tab = servo_tab
+    h, P, D, tol, max_iter, substeps, proj_iter = gains
+    lower, upper, weights, priority = bounds
+    code, order, rho = strategy
+    noise, quantization, exact = meas
+    q, y, u_cmd, held_out, iters, rounds_out, cost = out
+    nw, rk, pw, qm, ym, q_last, fy, flam, fu, ry, rlam, ru, B, u_prev, u_clip, red, prev = w
+    hr, vr, Sr = red
+    p_held, p_values, p_S = prev
+    n, l, K = q.shape[1], lower.size, R_tab.shape[0]
+    nm = n + model[2].shape[0]
+    free_all = np.ones(l, dtype=np.bool_)
+    calls = qp = 0
+    guess = False
+    for k in range(K):
+        servo = (G, R_tab[k], C_tab[k], BIAS_tab[k])
+        _measure(q[k], y[k], qm, ym, q_last, k, h, noise, quantization, exact)
+        if not guess:
+            fy[:] = ym
+            flam[:] = 0.0
+            fu[:] = 0.0
+        status, it, res = newton(qm, ym, fy, flam, fu, free_all, Sr, l, False, h, P, D, model, servo, tol, max_iter, nw)
+        held_out[k, :] = False
+        iters[k] = it
+        if status != CONVERGED:
+            return FULL_FAILED, k, (status, it, res), (calls, qp)
+        guess = True
+        u_out = fu
+        n_rounds = 0
+        if code and _outside(fu, lower, upper, held_out[k]):
+            if not sensitivity(qm, ym, fy, flam, fu, h, P, D, model, servo, nw, B):
+                return SINGULAR_TASK, k, (0, 0, 0.0), (calls, qp)
+            has_prev, p_lc = False, -1
+            trial = fu
+            for n_rounds in range(1, l + 1):
+                task = (B, fu, trial, lower, upper, weights, priority, u_prev, held_out[k], trial, n_rounds - 1)
+                calls += 1
+                l_c = reduce_step(code, order, rho, task, hr, vr, Sr)
+                if l_c < 0:
+                    rounds_out[k], cost[k] = n_rounds, 0.0
+                    return STRATEGY_FAILED, k, (0, iters[k], 0.0), (calls, qp)
+                qp += int(code == QP)
+                if (has_prev and _same(hr, vr, Sr, l_c, p_held, p_values, p_S, p_lc)) or (
+                    not has_prev and _identity(hr, Sr, l_c)
+                ):
+                    break
+                ry[:] = fy
+                rlam[:] = flam
+                ru[:] = np.where(hr, vr, fu)
+                free = ~hr
+                status, it, res = newton(
+                    qm, ym, ry, rlam, ru, free, Sr, l_c, True, h, P, D, model, servo, tol, max_iter, nw
+                )
+                iters[k] += it
+                if status != CONVERGED:
+                    held_out[k, :] = hr
+                    rounds_out[k], cost[k] = n_rounds, 0.0
+                    return REDUCED_FAILED, k, (status, it, res), (calls, qp)
+                held_out[k, :] = hr
+                p_held[:] = hr
+                p_values[:] = vr
+                p_S[:l_c] = Sr[:l_c]
+                has_prev, p_lc = True, l_c
+                u_out = ru
+                trial = ru
+                cost[k] = _servo_cost(nw[0], nm, weights)
+                if not _outside(ru, lower, upper, hr):
+                    break
+            rounds_out[k] = n_rounds
+        u_cmd[k] = u_out
+        for j in range(l):
+            u_clip[j] = min(max(u_out[j], lower[j]), upper[j])
+        u_prev[:] = u_clip
+        q[k + 1] = q[k]
+        y[k + 1] = y[k]
+        if not plant_step(q[k + 1], y[k + 1], u_clip, h, substeps, plant_model, proj_iter, rk, pw):
+            return SINGULAR_PLANT, k, (0, 0, 0.0), (calls, qp)
+        if not (np.all(np.isfinite(q[k + 1])) and np.all(np.isfinite(y[k + 1]))):
+            return PLANT_FAILED, k, (0, 0, 0.0), (calls, qp)
+    return 0, K, (0, 0, 0.0), (calls, qp)

@@ -1,0 +1,330 @@
+"""The built-in per-step strategies compiled (numba), for the compiled closed loop.
+
+Each kernel is the algorithm of its Python strategy, which stays the
+reference (``tests/reduction/test_engines.py`` runs both):
+
+========  =================================================  ==================
+code      strategy                                           Python reference
+========  =================================================  ==================
+SEED      clamp, keep rows by priority                       :mod:`reduction.seed`
+ROW_PRIO  ``row-drop`` with ``mode = "priority"``            :mod:`reduction.rowdrop`
+ROW_BEST  ``row-drop`` with ``mode = "best"``                :mod:`reduction.rowdrop`
+WLS_AS    ``wls`` with ``form = "active-set"``               :mod:`reduction.wls`
+WLS_RED   ``wls`` with ``form = "redistributed"``            :mod:`reduction.wls`
+QP        ``qp``: the box QP by a primal active-set method   :mod:`reduction.qp`
+========  =================================================  ==================
+
+A kernel writes the reduction into ``held`` (l,), ``values`` (l,) and the
+first ``l_c`` rows of ``S`` (l, l), and returns ``l_c`` (or -1 when the QP
+method does not converge).  ``task`` is the tuple
+``(B, u_star, u_trial, lower, upper, weights, priority, u_prev, held0,
+held_values, round)`` of :class:`reduction.base.ServoTask`'s fields.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from dynamics._inplace import lu_apply, lu_factor
+
+from .base import BOUND_TOL
+
+SEED, ROW_PRIO, ROW_BEST, WLS_AS, WLS_RED, QP = 1, 2, 3, 4, 5, 6
+#: Distance (N m) within which a QP solution counts as at its bound (as :data:`reduction.qp.ACTIVE_TOL`).
+ACTIVE_TOL = 1e-7
+#: Iteration limit of the active-set loops (as :data:`reduction.wls.MAX_ACTIVE_SET_ITER`).
+MAX_ACTIVE_SET_ITER = 100
+EPS = np.finfo(np.float64).eps
+
+
+@njit(cache=True)
+def reduce_step(code, order, rho, task, held, values, S):
+    """Dispatch to the kernel of strategy ``code``; ``order`` (l,) rows for ``ROW_PRIO``, ``rho`` for ``QP``."""
+    B, _, u_trial, _, _, weights, priority, _, _, _, _ = task
+    if code == SEED or code == ROW_PRIO or code == ROW_BEST:
+        _clamped(task, u_trial, held, values)
+        l_c = _count_free(held)
+        rows = priority if code == SEED else order
+        if code == ROW_BEST:
+            rows = _best_rows(task, held, values, l_c)
+        return _keep_rows(rows, l_c, S)
+    if code == WLS_RED:
+        _redistributed(task, held, values)
+    elif code == WLS_AS:
+        _active_set(task, held, values)
+    else:
+        if not _qp(task, rho, held, values):
+            return -1
+    return _wls_S(B, weights, held, S)
+
+
+@njit(cache=True)
+def _count_free(held):
+    c = 0
+    for j in range(held.size):
+        if not held[j]:
+            c += 1
+    return c
+
+
+@njit(cache=True)
+def _violating(u, held, lower, upper, j):
+    return not held[j] and (u[j] > upper[j] + BOUND_TOL or u[j] < lower[j] - BOUND_TOL)
+
+
+@njit(cache=True)
+def _clamped(task, u, held, values):
+    """:meth:`ServoTask.clamped`: hold besides ``held0`` every free input of ``u`` violating its bounds."""
+    _, _, _, lower, upper, _, _, _, held0, held_values, _ = task
+    for j in range(u.size):
+        held[j] = held0[j] or _violating(u, held0, lower, upper, j)
+        values[j] = held_values[j] if held0[j] else min(max(u[j], lower[j]), upper[j])
+
+
+@njit(cache=True)
+def _keep_rows(rows, l_c, S):
+    """``S = I[rows[:l_c]]``."""
+    l = S.shape[1]
+    for i in range(l_c):
+        for j in range(l):
+            S[i, j] = 0.0
+        S[i, rows[i]] = 1.0
+    return l_c
+
+
+@njit(cache=True)
+def _wls_S(B, weights, held, S):
+    """``S = B_F^T W`` for the free inputs F (:func:`reduction.wls.wls_reduction`)."""
+    l = held.size
+    i = 0
+    for f in range(l):
+        if held[f]:
+            continue
+        for j in range(l):
+            S[i, j] = B[j, f] * weights[j]
+        i += 1
+    return i
+
+
+@njit(cache=True)
+def _best_rows(task, held, values, l_c):
+    """``row-drop`` ``mode = "best"``: the l_c rows whose linearized step leaves the least weighted error."""
+    B, u_star, _, _, _, weights, priority, _, _, _, _ = task
+    l = held.size
+    free_idx = np.nonzero(~held)[0]
+    held_idx = np.nonzero(held)[0]
+    du_H = values[held_idx] - u_star[held_idx]
+    best, best_cost = priority[:l_c].copy(), np.inf
+    rows = np.arange(l_c)
+    while True:
+        du = np.zeros(l)
+        du[held_idx] = du_H
+        ok = True
+        if l_c:
+            B_RF = B[rows][:, free_idx]
+            sv = np.linalg.svd(B_RF)[1]
+            if not (sv[-1] > 0 and sv[0] / sv[-1] <= 1e12):  # np.linalg.cond, inf for a singular matrix
+                ok = False
+            else:
+                du[free_idx] = np.linalg.solve(B_RF, -(B[rows][:, held_idx] @ du_H))
+        if ok:
+            r = B @ du
+            cost = 0.0
+            for d in range(l):
+                if not np.any(rows == d):
+                    cost += weights[d] * r[d] ** 2
+            if cost < best_cost - 1e-15:
+                best, best_cost = rows.copy(), cost
+        if not _next_combination(rows, l):
+            break
+    return best
+
+
+@njit(cache=True)
+def _next_combination(rows, l):
+    """Advance ``rows`` to the next l-choose-k combination in :func:`itertools.combinations` order."""
+    k = rows.size
+    i = k - 1
+    while i >= 0 and rows[i] == l - k + i:
+        i -= 1
+    if i < 0:
+        return False
+    rows[i] += 1
+    for j in range(i + 1, k):
+        rows[j] = rows[j - 1] + 1
+    return True
+
+
+@njit(cache=True)
+def _predicted(task, held, values):
+    """:meth:`ServoTask.predicted`: least-squares torque (l,) of the linearized task with ``held`` fixed."""
+    B, u_star, _, _, _, weights, _, _, _, _, _ = task
+    u = np.where(held, values, u_star)
+    if held.any() and not held.all():
+        free_idx, held_idx = np.nonzero(~held)[0], np.nonzero(held)[0]
+        w = np.sqrt(weights)
+        WB = B * w.reshape(-1, 1)
+        rhs = -(WB[:, held_idx] @ (values[held_idx] - u_star[held_idx]))
+        A = np.ascontiguousarray(WB[:, free_idx])
+        x = np.linalg.lstsq(A, rhs, rcond=EPS * max(A.shape[0], A.shape[1]))[0]
+        u[free_idx] += x
+    return u
+
+
+@njit(cache=True)
+def _redistributed(task, held, values):
+    """``wls`` ``form = "redistributed"``: clamp, re-solve the least squares for the others, repeat."""
+    _, _, u_trial, lower, upper, _, _, _, _, _, _ = task
+    _clamped(task, u_trial, held, values)
+    for _ in range(held.size):
+        u = _predicted(task, held, values)
+        new = False
+        for j in range(held.size):
+            if _violating(u, held, lower, upper, j):
+                values[j] = min(max(u[j], lower[j]), upper[j])
+                held[j] = new = True
+        if not new:
+            break
+
+
+@njit(cache=True)
+def _active_set(task, held, values):
+    """``wls`` ``form = "active-set"`` (Haerkegaard): see :meth:`reduction.wls.WeightedLeastSquares._active_set`."""
+    B, u_star, u_trial, lo, up, weights, _, _, held0, held_values, _ = task
+    l = held.size
+    u = np.where(held0, held_values, np.minimum(np.maximum(u_trial, lo), up))
+    for j in range(l):
+        held[j] = held0[j] or u[j] != u_trial[j]
+    BWB = B.T @ (weights.reshape(-1, 1) * B)
+    for _ in range(MAX_ACTIVE_SET_ITER):
+        p = _predicted(task, held, u) - u
+        alpha, block = 1.0, -1
+        for j in range(l):
+            if not held[j] and abs(p[j]) > 0:
+                a = ((up[j] if p[j] > 0 else lo[j]) - u[j]) / p[j]
+                if a < alpha:
+                    alpha, block = a, j
+        u = u + alpha * p
+        if block >= 0:
+            u[block] = up[block] if p[block] > 0 else lo[block]
+            held[block] = True
+            continue
+        g = BWB @ (u - u_star)
+        j_min, lam_min = -1, np.inf
+        for j in range(l):
+            if held[j] and not held0[j]:
+                lam = -(1.0 if u[j] >= up[j] else -1.0) * g[j]
+                if lam < lam_min:
+                    j_min, lam_min = j, lam
+        if j_min < 0 or lam_min >= -1e-12 * (1 + np.abs(g).max()):
+            break
+        held[j_min] = False
+    values[:] = u
+
+
+@njit(cache=True)
+def _qp(task, rho, held, values):
+    """``qp``: solve the box QP exactly, hold the inputs at a bound, ``S = B_F^T W`` (:class:`reduction.qp.BoxQP`)."""
+    B, u_star, u_trial, lower, upper, weights, _, u_prev, held0, held_values, rnd = task
+    l = held.size
+    BWB = B.T @ (weights.reshape(-1, 1) * B)
+    P = 2 * (BWB + rho * np.eye(l))
+    q = -2 * (BWB @ u_star + rho * u_prev)
+    fixed, fixed_values = held0.copy(), held_values.copy()
+    if rnd:
+        _clamped(task, u_trial, fixed, fixed_values)
+    lb = np.where(fixed, fixed_values, lower)
+    ub = np.where(fixed, fixed_values, upper)
+    x = box_qp(P, q, lb, ub)
+    if x.size == 0:
+        return False
+    for j in range(l):
+        u = min(max(x[j], lower[j]), upper[j])
+        at_upper, at_lower = u >= upper[j] - ACTIVE_TOL, u <= lower[j] + ACTIVE_TOL
+        held[j] = fixed[j] or at_upper or at_lower
+        values[j] = fixed_values[j] if fixed[j] else (upper[j] if at_upper else lower[j])
+    return True
+
+
+@njit(cache=True)
+def box_qp(P, q, lb, ub):
+    """``argmin 1/2 x^T P x + q^T x`` s.t. ``lb <= x <= ub`` for positive definite ``P`` (k, k).
+
+    Primal active set from the clipped unconstrained minimiser: each
+    iteration solves the equality-constrained problem on the free entries; a
+    step that leaves the box stops at the first bound and adds it; at a
+    feasible point the bound multipliers (``g_j`` at a lower bound, ``-g_j``
+    at an upper one, ``g = P x + q``) release the most negative one, or the
+    KKT point is reached.  Entries with ``lb = ub`` are never released.
+    Returns an empty array if the iteration limit or a singular ``P_FF``
+    stops it.
+    """
+    k = q.size
+    work, piv = np.empty((k, k)), np.empty(k, dtype=np.int64)
+    at = lb >= ub
+    x = _free_minimiser(P, q, at, lb, work, piv)
+    if x.size == 0:
+        x = np.zeros(k)
+    for j in range(k):
+        if x[j] <= lb[j] or x[j] >= ub[j]:
+            x[j] = min(max(x[j], lb[j]), ub[j])
+            at[j] = True
+    pinned = lb >= ub
+    for _ in range(10 * k + 20):
+        target = _free_minimiser(P, q, at, x, work, piv)
+        if target.size == 0:
+            return target
+        alpha, block, bound = 1.0, -1, 0.0
+        for j in range(k):
+            p = target[j] - x[j]
+            if not at[j] and (target[j] > ub[j] or target[j] < lb[j]):
+                a = ((ub[j] if p > 0 else lb[j]) - x[j]) / p
+                if a < alpha:
+                    alpha, block, bound = a, j, (ub[j] if p > 0 else lb[j])
+        if block >= 0:
+            for j in range(k):
+                if not at[j]:
+                    x[j] = min(max(x[j] + alpha * (target[j] - x[j]), lb[j]), ub[j])
+            x[block] = bound
+            at[block] = True
+            continue
+        x = target
+        g = P @ x + q
+        j_min, mu_min = -1, np.inf
+        for j in range(k):
+            if at[j] and not pinned[j]:
+                mu = g[j] if x[j] <= lb[j] else -g[j]
+                if mu < mu_min:
+                    j_min, mu_min = j, mu
+        if j_min < 0 or mu_min >= -1e-12 * (1.0 + np.abs(g).max()):
+            return x
+        at[j_min] = False
+    return np.empty(0)
+
+
+@njit(cache=True)
+def _free_minimiser(P, q, at, x, work, piv):
+    """``x`` with its free entries (not ``at``) minimising the QP, the others kept; empty if ``P_FF`` is singular."""
+    k = q.size
+    free = np.nonzero(~at)[0]
+    f = free.size
+    out = x.copy()
+    if f == 0:
+        return out
+    rhs = np.empty(f)
+    for a in range(f):
+        i = free[a]
+        s = -q[i]
+        for j in range(k):
+            if at[j]:
+                s -= P[i, j] * x[j]
+        rhs[a] = s
+        for b in range(f):
+            work[a, b] = P[i, free[b]]
+    if not lu_factor(work, f, piv):
+        return np.empty(0)
+    lu_apply(work, f, piv, rhs)
+    for a in range(f):
+        out[free[a]] = rhs[a]
+    return out
