@@ -13,6 +13,7 @@ import numpy as np
 from numba import njit
 
 from ._inplace import ctc_jacobian, ctc_residual, lu_apply, lu_factor
+from .ctc import no_convergence_message
 
 #: Outcome codes of :func:`newton` (messages in :func:`newton_message`).
 CONVERGED, NON_FINITE, NO_CONVERGENCE, SINGULAR = 0, 1, 2, 3
@@ -39,7 +40,7 @@ def newton_message(code, iterations, residual, t, max_iter):
     if code == NON_FINITE:
         return f"non-finite residual at t={t:.6g} s"
     if code == NO_CONVERGENCE:
-        return f"Newton did not converge in {max_iter} iterations at t={t:.6g} s (residual {residual:.3g})"
+        return no_convergence_message(max_iter, t, residual)
     return f"singular Newton Jacobian at t={t:.6g} s"
 
 
@@ -71,8 +72,8 @@ def newton(q0, y0, y, lam, u, free, S, l_c, reduced, h, P, D, model, servo, tol,
         :data:`CONVERGED`, :data:`NON_FINITE`, :data:`NO_CONVERGENCE` or :data:`SINGULAR`.
     iterations : int
     residual : float
-        Last residual infinity norm.  ``w[0]`` holds the full residual at the
-        last iterate.
+        The residual infinity norm at the start (what a failure's message
+        names).  ``w[0]`` holds the full residual at the last iterate.
     """
     R, J, Jr, Rr, q, dy, Phi, H = w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7]
     piv = w[8]
@@ -80,21 +81,23 @@ def newton(q0, y0, y, lam, u, free, S, l_c, reduced, h, P, D, model, servo, tol,
     n, m, l = y.size, lam.size, u.size
     nm = n + m
     N = nm + l_c if reduced else nm + l
-    norm = 0.0
+    start = 0.0
     for it in range(max_iter + 1):
         ctc_residual(q0, y0, y, lam, u, h, P, D, model, G, r, c_s, bias, R, q, dy, Phi, H)
         _reduce_residual(R, S, nm, l, l_c, reduced, Rr)
         norm, finite = _inf_norm(Rr, N)
+        if it == 0:
+            start = norm
         if not finite:
-            return NON_FINITE, it, norm
+            return NON_FINITE, it, start
         if norm <= tol:
-            return CONVERGED, it, norm
+            return CONVERGED, it, start
         if it == max_iter:
-            return NO_CONVERGENCE, it, norm
+            return NO_CONVERGENCE, it, start
         ctc_jacobian(u, lam, h, P, D, model, G, Phi, H, J)
         _reduce_jacobian(J, S, free, nm, l, l_c, reduced, Jr)
         if not lu_factor(Jr, N, piv):
-            return SINGULAR, it, norm
+            return SINGULAR, it, start
         lu_apply(Jr, N, piv, Rr)
         for i in range(n):
             y[i] -= Rr[i]
@@ -105,7 +108,7 @@ def newton(q0, y0, y, lam, u, free, S, l_c, reduced, h, P, D, model, servo, tol,
             if free[j]:
                 u[j] -= Rr[c]
                 c += 1
-    return NO_CONVERGENCE, max_iter, norm
+    return NO_CONVERGENCE, max_iter, start
 
 
 @njit(cache=True)

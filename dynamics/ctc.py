@@ -28,6 +28,16 @@ TOL = 1e-9
 MAX_ITER = 25
 
 
+def no_convergence_message(max_iter, t, start):
+    """What a step that did not converge says: where, and its residual at the start.
+
+    The start residual, not the last one: after iterations that do not
+    converge the last is chaotic (the same step solved in another order of
+    operations ends elsewhere), the first is the step's own.
+    """
+    return f"Newton did not converge in {max_iter} iterations at t={t:.6g} s (start residual {start:.3g})"
+
+
 @dataclass(frozen=True)
 class StepResult:
     """Outcome of one CTC step.
@@ -228,7 +238,7 @@ class CTCStep:
                 converged = True
                 break
             if it == self.max_iter:
-                message = f"Newton did not converge in {self.max_iter} iterations at t={t:.6g} s (residual {norm:.3g})"
+                message = no_convergence_message(self.max_iter, t, history[0])
                 break
             try:
                 dx = solve(J, R)

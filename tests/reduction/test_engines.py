@@ -1,0 +1,161 @@
+"""The compiled closed loop against the Python one, its reference (reduction/engine.py).
+
+For every system and every built-in per-step strategy both engines run the
+same saturated scenario; trajectories agree to 1e-9 (m, m/s, N m) and held
+flags, reduction rounds, statuses and messages are the same, on failing
+runs too.  The scenarios are the bundled studies' with the arctan centred
+at t = 1.5 s, so 3 s hold the whole saturated episode.
+"""
+
+import numpy as np
+import pytest
+from bundled import scenario
+
+from dynamics import Measurement, make_path
+from dynamics.errors import ParameterError
+from dynamics.systems import assemble, get_system
+from reduction import simulate
+from reduction.registry import get_strategy
+
+#: (study, torque limit (N m)): one per system, every limit reached
+SYSTEMS = [
+    ("seed_cases", 0.03),
+    ("sns_oblique", 0.03),
+    ("five_bar", 0.015),
+    ("three_link", 0.04),
+    ("passive_elbow", 0.2),
+]
+STRATEGIES = [
+    ("none", {}),
+    ("seed", {}),
+    ("row-drop", {}),
+    ("row-drop", {"mode": "priority", "priority": []}),
+    ("wls", {}),
+    ("wls", {"form": "redistributed"}),
+    ("qp", {}),
+]
+TOL = 1e-9
+
+
+def study_kwargs(study, limits, t_center=1.5, duration=3.0, **over):
+    """``simulate`` keyword arguments of a bundled study's scenario (its first grid point), path re-centred."""
+    sc = scenario(study)
+    system = get_system(sc.get("system", "two_link"))
+    params = {k.split(".", 1)[1]: v for k, v in sc.items() if k.startswith("system_params.")}
+    model = system.build(**{**sc.get("system_params", {}), **params})
+    traj = {**sc["trajectory"], "t_center": t_center}
+    servo = system.servo(model, make_path(traj.pop("kind"), **traj))
+    init = sc["initial_state"]
+    q0 = np.asarray(init["q"], float) if "q" in init else assemble(model, servo, system.guess, init["offset"])
+    kw = dict(model=model, servo=servo, q0=q0, h=0.002, duration=duration, limits=limits, priority=sc.get("priority"))
+    kw.update(P=sc["gains"]["P"], D=sc["gains"]["D"])
+    return {**kw, **over}
+
+
+def both(kw, strategy=None, params=None, measurement=None):
+    """The run by each engine (a fresh strategy and measurement each)."""
+    runs = []
+    for engine in ("python", "compiled"):
+        extra = {} if measurement is None else {"measurement": Measurement(**measurement)}
+        s = None if strategy is None else get_strategy(strategy)(**(params or {}))
+        runs.append(simulate(**kw, **extra, strategy=s, engine=engine))
+    return runs
+
+
+def assert_same_run(py, cc):
+    assert (py.engine, cc.engine) == ("python", "compiled")
+    assert (cc.status, cc.message) == (py.status, py.message)
+    assert cc.t.size == py.t.size
+    for name in ("q", "y", "u_cmd", "u", "servo_error"):
+        a, b = getattr(py, name), getattr(cc, name)
+        np.testing.assert_array_equal(np.isnan(a), np.isnan(b), err_msg=name)
+        np.testing.assert_allclose(b, a, rtol=0, atol=TOL, equal_nan=True, err_msg=name)
+    np.testing.assert_array_equal(cc.held, py.held)
+    np.testing.assert_array_equal(cc.reduction_rounds, py.reduction_rounds)
+    np.testing.assert_allclose(cc.servo_cost, py.servo_cost, rtol=1e-6, atol=1e-12)
+    assert cc.strategy_info == py.strategy_info
+    assert cc.timings["strategy_calls"] == py.timings["strategy_calls"]
+
+
+@pytest.mark.parametrize("study, limits", SYSTEMS, ids=[s for s, _ in SYSTEMS])
+def test_every_builtin_strategy_runs_the_same_in_both_engines(study, limits):
+    kw = study_kwargs(study, limits)
+    for name, params in STRATEGIES:
+        py, cc = both(kw, name, params)
+        assert py.status == "ok", (name, py.message)
+        assert_same_run(py, cc)
+        if name != "none":  # a run the reduction shaped, not a trivially equal one
+            assert py.held.sum() >= 50, name
+            assert np.abs(py.servo_cost).max() > 0, name
+
+
+def test_newton_iterations_agree_but_where_a_residual_sits_at_the_tolerance():
+    """Iteration counts may differ by one where a residual lands within round-off of TOL; almost nowhere."""
+    py, cc = both(study_kwargs("seed_cases", 0.03), "qp")
+    differ = cc.newton_iterations != py.newton_iterations
+    assert differ.mean() < 0.01
+    assert np.abs(cc.newton_iterations - py.newton_iterations).max() <= 1
+
+
+@pytest.mark.parametrize(
+    "measurement",
+    [
+        {"kind": "exact"},
+        {"noise": 3e-5, "seed": 4},
+        {"noise": 1e-6, "quantization": 1e-5, "seed": 2},
+    ],
+    ids=["exact", "noise", "noise+quantization"],
+)
+def test_measurements_run_the_same(measurement):
+    py, cc = both(study_kwargs("seed_cases", 0.03, duration=2.0), "seed", measurement=measurement)
+    assert_same_run(py, cc)
+    assert py.held.any()
+
+
+def test_plant_mismatch_substeps_and_weights_run_the_same():
+    kw = study_kwargs("seed_cases", [0.03, 0.05], duration=2.0, weights=[1.0, 4.0], plant_substeps=3)
+    kw["plant_model"] = get_system("two_link").build(m2=0.24)
+    py, cc = both(kw, "qp", {"regularization": 1e-4})
+    assert_same_run(py, cc)
+    assert py.held.any()
+
+
+@pytest.fixture(scope="module")
+def limits_study():
+    from studies.runner import build
+    from studies.spec import load_spec
+
+    _, scenarios = load_spec(bundled_study("limits"))
+    return scenarios, build
+
+
+def bundled_study(name):
+    from bundled import STUDIES
+
+    return STUDIES / f"{name}.toml"
+
+
+@pytest.mark.parametrize("speed, stage", [(1.0, "reduced step (seed): "), (3.0, "Newton did not")])
+def test_failing_runs_fail_alike(limits_study, speed, stage):
+    """Measurement noise 10 um at |u| <= 0.02 N m: the seed's run ends with Newton failing, in either engine."""
+    scenarios, build = limits_study
+    (sc,) = [
+        s for s in scenarios if s.strategy == "seed" and s.limits == 0.02 and s.trajectory["speed"] == speed
+    ]
+    sc = sc.model_copy(update={"measurement": sc.measurement.model_copy(update={"noise": 1e-5})})
+    py = simulate(**build(sc), engine="python")
+    cc = simulate(**build(sc), engine="compiled")
+    assert py.status == "newton_failed" and py.message.startswith(stage)
+    assert_same_run(py, cc)
+    np.testing.assert_array_equal(cc.newton_iterations, py.newton_iterations)  # the failing step's count too
+
+
+def test_auto_falls_back_to_python_and_compiled_says_why():
+    kw = study_kwargs("seed_cases", 0.03, duration=0.1)
+    assert simulate(**kw).engine == "compiled"
+    assert simulate(**kw, strategy=get_strategy("seed")()).engine == "compiled"
+    assert simulate(**kw, strategy=get_strategy("lex")()).engine == "python"
+    with pytest.raises(ParameterError, match="engine: .*strategy 'lex'"):
+        simulate(**kw, strategy=get_strategy("lex")(), engine="compiled")
+    with pytest.raises(ParameterError, match=r"engine: expected one of \['auto', 'compiled', 'python'\]"):
+        simulate(**kw, engine="numba")
