@@ -60,6 +60,40 @@ def reduce_step(code, order, rho, task, held, values, S):
 
 
 @njit(cache=True)
+def _gram(B, w):
+    """``B^T W B`` (l, l)."""
+    k, l = B.shape
+    out = np.zeros((l, l))
+    for i in range(l):
+        for j in range(l):
+            s = 0.0
+            for r in range(k):
+                s += B[r, i] * w[r] * B[r, j]
+            out[i, j] = s
+    return out
+
+
+@njit(cache=True)
+def _matvec(A, x, x0):
+    """``A (x - x0)``."""
+    out = np.zeros(A.shape[0])
+    for i in range(A.shape[0]):
+        s = 0.0
+        for j in range(x.size):
+            s += A[i, j] * (x[j] - x0[j])
+        out[i] = s
+    return out
+
+
+@njit(cache=True)
+def _absmax(x):
+    m = 0.0
+    for v in x:
+        m = max(m, abs(v))
+    return m
+
+
+@njit(cache=True)
 def _count_free(held):
     c = 0
     for j in range(held.size):
@@ -112,28 +146,44 @@ def _best_rows(task, held, values, l_c):
     """``row-drop`` ``mode = "best"``: the l_c rows whose linearized step leaves the least weighted error."""
     B, u_star, _, _, _, weights, priority, _, _, _, _ = task
     l = held.size
-    free_idx = np.nonzero(~held)[0]
-    held_idx = np.nonzero(held)[0]
-    du_H = values[held_idx] - u_star[held_idx]
     best, best_cost = priority[:l_c].copy(), np.inf
-    rows = np.arange(l_c)
+    rows, kept = np.arange(l_c), np.zeros(l, dtype=np.bool_)
+    B_RF, du, r = np.empty((l_c, l_c)), np.empty(l), np.empty(l)
+    piv = np.empty(l_c, dtype=np.int64)
     while True:
-        du = np.zeros(l)
-        du[held_idx] = du_H
+        for j in range(l):
+            du[j] = values[j] - u_star[j] if held[j] else 0.0
         ok = True
         if l_c:
-            B_RF = B[rows][:, free_idx]
-            sv = np.linalg.svd(B_RF)[1]
-            if not (sv[-1] > 0 and sv[0] / sv[-1] <= 1e12):  # np.linalg.cond, inf for a singular matrix
-                ok = False
-            else:
-                du[free_idx] = np.linalg.solve(B_RF, -(B[rows][:, held_idx] @ du_H))
+            for a in range(l_c):  # B_RF du_F = -B_RH du_H
+                c, s = 0, 0.0
+                for j in range(l):
+                    if held[j]:
+                        s += B[rows[a], j] * du[j]
+                    else:
+                        B_RF[a, c] = B[rows[a], j]
+                        c += 1
+                r[a] = -s
+            sv = singular_values(B_RF)
+            ok = sv.min() > 0 and sv.max() / sv.min() <= 1e12  # np.linalg.cond, inf for a singular matrix
+            if ok and lu_factor(B_RF, l_c, piv):
+                lu_apply(B_RF, l_c, piv, r)
+                c = 0
+                for j in range(l):
+                    if not held[j]:
+                        du[j] = r[c]
+                        c += 1
         if ok:
-            r = B @ du
+            kept[:] = False
+            for a in range(l_c):
+                kept[rows[a]] = True
             cost = 0.0
             for d in range(l):
-                if not np.any(rows == d):
-                    cost += weights[d] * r[d] ** 2
+                if not kept[d]:
+                    e = 0.0
+                    for j in range(l):
+                        e += B[d, j] * du[j]
+                    cost += weights[d] * e * e
             if cost < best_cost - 1e-15:
                 best, best_cost = rows.copy(), cost
         if not _next_combination(rows, l):
@@ -160,16 +210,99 @@ def _next_combination(rows, l):
 def _predicted(task, held, values):
     """:meth:`ServoTask.predicted`: least-squares torque (l,) of the linearized task with ``held`` fixed."""
     B, u_star, _, _, _, weights, _, _, _, _, _ = task
-    u = np.where(held, values, u_star)
-    if held.any() and not held.all():
-        free_idx, held_idx = np.nonzero(~held)[0], np.nonzero(held)[0]
-        w = np.sqrt(weights)
-        WB = B * w.reshape(-1, 1)
-        rhs = -(WB[:, held_idx] @ (values[held_idx] - u_star[held_idx]))
-        A = np.ascontiguousarray(WB[:, free_idx])
-        x = np.linalg.lstsq(A, rhs, rcond=EPS * max(A.shape[0], A.shape[1]))[0]
-        u[free_idx] += x
+    l = held.size
+    u, f = np.empty(l), 0
+    for j in range(l):
+        u[j] = values[j] if held[j] else u_star[j]
+        f += not held[j]
+    if 0 < f < l:
+        A, rhs = np.empty((l, f)), np.empty(l)
+        for i in range(l):
+            w, s, c = np.sqrt(weights[i]), 0.0, 0
+            for j in range(l):
+                if held[j]:
+                    s += w * B[i, j] * (values[j] - u_star[j])
+                else:
+                    A[i, c] = w * B[i, j]
+                    c += 1
+            rhs[i] = -s
+        x = min_norm_lstsq(A, rhs, EPS * l)
+        c = 0
+        for j in range(l):
+            if not held[j]:
+                u[j] += x[c]
+                c += 1
     return u
+
+
+@njit(cache=True)
+def _jacobi(A):
+    """One-sided Jacobi SVD of ``A`` (k, f): ``(U Sigma (k, f), V (f, f))`` with orthogonal columns of ``U Sigma``."""
+    k, f = A.shape
+    U, V = A.copy(), np.eye(f)
+    for _ in range(60):
+        rotated = False
+        for i in range(f - 1):
+            for j in range(i + 1, f):
+                a = b = g = 0.0
+                for r in range(k):
+                    a += U[r, i] * U[r, i]
+                    b += U[r, j] * U[r, j]
+                    g += U[r, i] * U[r, j]
+                if g == 0.0 or abs(g) <= 1e-15 * np.sqrt(a * b):
+                    continue
+                rotated = True
+                zeta = (b - a) / (2.0 * g)
+                t = (1.0 if zeta >= 0 else -1.0) / (abs(zeta) + np.sqrt(1.0 + zeta * zeta))
+                c = 1.0 / np.sqrt(1.0 + t * t)
+                s = c * t
+                for r in range(k):
+                    x, y = U[r, i], U[r, j]
+                    U[r, i], U[r, j] = c * x - s * y, s * x + c * y
+                for r in range(f):
+                    x, y = V[r, i], V[r, j]
+                    V[r, i], V[r, j] = c * x - s * y, s * x + c * y
+        if not rotated:
+            break
+    return U, V
+
+
+@njit(cache=True)
+def singular_values(A):
+    """Singular values (f,) of ``A`` (k, f), unsorted."""
+    return np.sqrt(_column_norms2(_jacobi(A)[0]))
+
+
+@njit(cache=True)
+def _column_norms2(U):
+    k, f = U.shape
+    out = np.zeros(f)
+    for i in range(f):
+        for r in range(k):
+            out[i] += U[r, i] * U[r, i]
+    return out
+
+
+@njit(cache=True)
+def min_norm_lstsq(A, b, rcond):
+    """Minimum-norm least-squares solution (f,) of ``A x = b``, as :func:`numpy.linalg.lstsq`.
+
+    Singular values below ``rcond`` times the largest count as zero.
+    """
+    U, V = _jacobi(A)
+    k, f = A.shape
+    sigma2 = _column_norms2(U)
+    cut = rcond * rcond * sigma2.max()
+    x = np.zeros(f)
+    for i in range(f):
+        if sigma2[i] > cut and sigma2[i] > 0:
+            coef = 0.0
+            for r in range(k):
+                coef += U[r, i] * b[r]
+            coef /= sigma2[i]
+            for r in range(f):
+                x[r] += coef * V[r, i]
+    return x
 
 
 @njit(cache=True)
@@ -193,31 +326,35 @@ def _active_set(task, held, values):
     """``wls`` ``form = "active-set"`` (Haerkegaard): see :meth:`reduction.wls.WeightedLeastSquares._active_set`."""
     B, u_star, u_trial, lo, up, weights, _, _, held0, held_values, _ = task
     l = held.size
-    u = np.where(held0, held_values, np.minimum(np.maximum(u_trial, lo), up))
+    u = np.empty(l)
     for j in range(l):
+        u[j] = held_values[j] if held0[j] else min(max(u_trial[j], lo[j]), up[j])
         held[j] = held0[j] or u[j] != u_trial[j]
-    BWB = B.T @ (weights.reshape(-1, 1) * B)
+    BWB = _gram(B, weights)
     for _ in range(MAX_ACTIVE_SET_ITER):
-        p = _predicted(task, held, u) - u
+        p = _predicted(task, held, u)
+        for j in range(l):
+            p[j] -= u[j]
         alpha, block = 1.0, -1
         for j in range(l):
             if not held[j] and abs(p[j]) > 0:
                 a = ((up[j] if p[j] > 0 else lo[j]) - u[j]) / p[j]
                 if a < alpha:
                     alpha, block = a, j
-        u = u + alpha * p
+        for j in range(l):
+            u[j] += alpha * p[j]
         if block >= 0:
             u[block] = up[block] if p[block] > 0 else lo[block]
             held[block] = True
             continue
-        g = BWB @ (u - u_star)
+        g = _matvec(BWB, u, u_star)
         j_min, lam_min = -1, np.inf
         for j in range(l):
             if held[j] and not held0[j]:
                 lam = -(1.0 if u[j] >= up[j] else -1.0) * g[j]
                 if lam < lam_min:
                     j_min, lam_min = j, lam
-        if j_min < 0 or lam_min >= -1e-12 * (1 + np.abs(g).max()):
+        if j_min < 0 or lam_min >= -1e-12 * (1 + _absmax(g)):
             break
         held[j_min] = False
     values[:] = u
@@ -228,14 +365,18 @@ def _qp(task, rho, held, values):
     """``qp``: solve the box QP exactly, hold the inputs at a bound, ``S = B_F^T W`` (:class:`reduction.qp.BoxQP`)."""
     B, u_star, u_trial, lower, upper, weights, _, u_prev, held0, held_values, rnd = task
     l = held.size
-    BWB = B.T @ (weights.reshape(-1, 1) * B)
-    P = 2 * (BWB + rho * np.eye(l))
-    q = -2 * (BWB @ u_star + rho * u_prev)
+    P = _gram(B, weights)  # 2 (B^T W B + rho I), q = -2 (B^T W B u* + rho u_prev)
+    q = _matvec(P, u_star, np.zeros(l))
     fixed, fixed_values = held0.copy(), held_values.copy()
     if rnd:
         _clamped(task, u_trial, fixed, fixed_values)
-    lb = np.where(fixed, fixed_values, lower)
-    ub = np.where(fixed, fixed_values, upper)
+    lb, ub = np.empty(l), np.empty(l)
+    for i in range(l):
+        q[i] = -2 * (q[i] + rho * u_prev[i])
+        for j in range(l):
+            P[i, j] = 2 * (P[i, j] + (rho if i == j else 0.0))
+        lb[i] = fixed_values[i] if fixed[i] else lower[i]
+        ub[i] = fixed_values[i] if fixed[i] else upper[i]
     x = box_qp(P, q, lb, ub)
     if x.size == 0:
         return False
@@ -262,7 +403,9 @@ def box_qp(P, q, lb, ub):
     """
     k = q.size
     work, piv = np.empty((k, k)), np.empty(k, dtype=np.int64)
-    at = lb >= ub
+    at, pinned = np.empty(k, dtype=np.bool_), np.empty(k, dtype=np.bool_)
+    for j in range(k):
+        at[j] = pinned[j] = lb[j] >= ub[j]
     x = _free_minimiser(P, q, at, lb, work, piv)
     if x.size == 0:
         x = np.zeros(k)
@@ -270,7 +413,6 @@ def box_qp(P, q, lb, ub):
         if x[j] <= lb[j] or x[j] >= ub[j]:
             x[j] = min(max(x[j], lb[j]), ub[j])
             at[j] = True
-    pinned = lb >= ub
     for _ in range(10 * k + 20):
         target = _free_minimiser(P, q, at, x, work, piv)
         if target.size == 0:
@@ -290,14 +432,16 @@ def box_qp(P, q, lb, ub):
             at[block] = True
             continue
         x = target
-        g = P @ x + q
+        g = _matvec(P, x, np.zeros(k))
+        for j in range(k):
+            g[j] += q[j]
         j_min, mu_min = -1, np.inf
         for j in range(k):
             if at[j] and not pinned[j]:
                 mu = g[j] if x[j] <= lb[j] else -g[j]
                 if mu < mu_min:
                     j_min, mu_min = j, mu
-        if j_min < 0 or mu_min >= -1e-12 * (1.0 + np.abs(g).max()):
+        if j_min < 0 or mu_min >= -1e-12 * (1.0 + _absmax(g)):
             return x
         at[j_min] = False
     return np.empty(0)
@@ -307,8 +451,11 @@ def box_qp(P, q, lb, ub):
 def _free_minimiser(P, q, at, x, work, piv):
     """``x`` with its free entries (not ``at``) minimising the QP, the others kept; empty if ``P_FF`` is singular."""
     k = q.size
-    free = np.nonzero(~at)[0]
-    f = free.size
+    free, f = np.empty(k, dtype=np.int64), 0
+    for j in range(k):
+        if not at[j]:
+            free[f] = j
+            f += 1
     out = x.copy()
     if f == 0:
         return out

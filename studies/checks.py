@@ -42,24 +42,33 @@ def check_runs(spec, scenarios, every=None):
     from .runner import build, run_id
 
     _check_signals(spec.storage.signals)
-    seen = set()
+    seen = {}
     for k, sc in enumerate(scenarios):
         key = json.dumps(sc.model_dump(mode="json", exclude={"label", "strategy", "strategy_params"}), sort_keys=True)
         where = f"run {k} ({sc.label + ': ' if sc.label else ''}{sc.strategy})"
         try:
             _check_finite(sc.model_dump(exclude={"strategy", "strategy_params", "label"}))
             _check_size(sc, spec)
-            if key in seen:
-                continue
-            seen.add(key)
-            kw = build(sc)
-            _check_lengths(sc, kw)
+            if key not in seen:
+                seen[key] = build(sc)
+                _check_lengths(sc, seen[key])
+            if spec.engine == "compiled":
+                _check_compiled(sc, seen[key])
         except SpecError as exc:
             raise SpecError(f"{where}: {exc}") from None
         except ServoreduceError as exc:  # raised by the layers below for a value they cannot use
             raise SpecError(f"{where}: {exc}") from None
     every = scenarios if every is None else every
     _check_report(spec, every, [run_id(sc) for sc in every])
+
+
+def _check_compiled(sc, kw):
+    """``engine = "compiled"``: every run must have kernels (:func:`reduction.engine.choose`)."""
+    from reduction.engine import choose
+    from reduction.registry import get_strategy
+
+    strategy = get_strategy(sc.strategy)(**sc.strategy_params)
+    choose("compiled", kw["model"], kw["servo"], kw["plant_model"] or kw["model"], strategy, kw["measurement"])
 
 
 def _check_finite(data, path=""):

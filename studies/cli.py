@@ -55,7 +55,10 @@ def _overrides(args):
     """The ``--set`` items, ``--repeat N`` last as ``repeat=N``."""
     if args.repeat is not None and args.repeat < 1:
         raise SpecError(f"--repeat: expected a number of repetitions >= 1, got {args.repeat}")
-    return [*args.set, *([f"repeat={args.repeat}"] if args.repeat is not None else [])]
+    extra = [f"repeat={args.repeat}"] if args.repeat is not None else []
+    if getattr(args, "engine", None) is not None:
+        extra.append(f"engine={args.engine}")
+    return [*args.set, *extra]
 
 
 def _spec_options(p):
@@ -250,6 +253,12 @@ def _run_parser(sub):
     r.add_argument("--retry-failed", action="store_true", help="with --resume: rerun the stored runs that failed")
     r.add_argument(
         "--timeout", type=float, default=None, metavar="SECONDS", help="time limit of one run (default [resources])"
+    )
+    r.add_argument(
+        "--engine",
+        choices=["auto", "compiled", "python"],
+        default=None,
+        help="closed loop: compiled where it applies (auto, the spec's default), compiled, or the Python reference",
     )
     chatter = r.add_mutually_exclusive_group()
     chatter.add_argument("--quiet", action="store_true", help="no progress bar or output but the summary")

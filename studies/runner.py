@@ -163,14 +163,16 @@ def flat_parameters(scenario):
     return flat
 
 
-def execute(scenario, storage=None, plugins=(), timeout=None, override=()):
+def execute(scenario, storage=None, plugins=(), timeout=None, override=(), engine="auto"):
     """Run one scenario; never raises for a failing run.
 
     ``storage`` (:class:`~studies.spec.StorageSpec`) selects and decimates
     the stored signals; ``plugins`` are loose strategy files to load first
     (a worker process starts without them; ``override``: the built-ins
     they may replace); ``timeout`` (s) ends the run as
-    status ``timeout`` (:func:`studies.limits.time_limit`).  A plugin's
+    status ``timeout`` (:func:`studies.limits.time_limit`); ``engine``: the
+    closed loop (:mod:`reduction.engine`), recorded as column ``engine``
+    (not part of the run id: both give the same run).  A plugin's
     ``sys.exit`` or ``KeyboardInterrupt`` is its run's ``error``, not the
     sweep's end (unless this process was interrupted: see
     :func:`studies.limits.interrupted`).
@@ -193,7 +195,7 @@ def execute(scenario, storage=None, plugins=(), timeout=None, override=()):
             kw = build(scenario)
             if kw["strategy"].needs_preview:
                 kw["preview"] = cached_preview(scenario, kw)
-            res = simulate(**kw)
+            res = simulate(**kw, engine=engine)
     except ServoreduceError as exc:
         return _failed(record, "invalid", str(exc), wall0)
     except RunTimeout:
@@ -206,7 +208,7 @@ def execute(scenario, storage=None, plugins=(), timeout=None, override=()):
         return _failed(record, "error", msg, wall0)
     except Exception as exc:  # a bug or a plugin's failure must not stop the sweep
         return _failed(record, "error", f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=3)}", wall0)
-    record.update(status=res.status, message=res.message)
+    record.update(status=res.status, message=res.message, engine=res.engine)
     record.update(run_metrics(res, weights=scenario.weights))
     servo = kw["servo"]
     if tuple(getattr(servo, "path_axes", ())) == (0, 1) and res.t.size > 2:

@@ -170,6 +170,9 @@ class StudySpec(_Frozen):
     bound: BoundSpec = BoundSpec()
     resources: ResourceSpec = ResourceSpec()
     repeat: int = Field(1, ge=1, le=1000, description="repetitions over measurement-noise seeds 0..repeat-1")
+    engine: Literal["auto", "compiled", "python"] = Field(
+        "auto", description="closed loop: compiled where it applies (auto), always compiled, or the Python reference"
+    )
 
 
 def _format_errors(exc: ValidationError, prefix=""):

@@ -153,7 +153,12 @@ def run_study(
             timings = {"expand": time.perf_counter() - clock}
             clock = time.perf_counter()
             fn = partial(
-                execute, storage=spec.storage, plugins=plugins, timeout=timeout, override=tuple(spec.override_builtins)
+                execute,
+                storage=spec.storage,
+                plugins=plugins,
+                timeout=timeout,
+                override=tuple(spec.override_builtins),
+                engine=spec.engine,
             )
             try:
                 _execute_all(executor, fn, todo, store, progress, log, skipped=len(scenarios) - len(todo))

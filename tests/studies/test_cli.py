@@ -98,3 +98,23 @@ def test_systems_and_strategies_list(capsys):
     assert main(["strategies"]) == 0
     out = capsys.readouterr().out
     assert "seed" in out and "none" in out
+
+
+def test_engine_is_recorded_and_the_python_reference_gives_the_same_runs(seed_out, tmp_path):
+    """``--engine python``: same run ids (the engine is not part of a run), same metrics, ``engine`` column says which ran."""
+    out = tmp_path / "python"
+    assert main(["run", SEED, "--out", str(out), "--quiet", "-j", "1", "--engine", "python"]) == 0
+    auto = pd.read_parquet(seed_out / "runs.parquet").set_index("run_id").sort_index()
+    ref = pd.read_parquet(out / "runs.parquet").set_index("run_id").sort_index()
+    assert list(auto.index) == list(ref.index)
+    assert set(auto["engine"]) == {"compiled"} and set(ref["engine"]) == {"python"}
+    for col in ("s1_rms", "s2_rms", "s1_max", "s2_max", "u1_time_at_limit", "ise"):
+        np.testing.assert_allclose(auto[col], ref[col], rtol=1e-7, atol=1e-12, err_msg=col)
+    assert json.loads((out / "manifest.json").read_text())["overrides"] == ["engine=python"]
+
+
+def test_engine_compiled_refuses_a_strategy_without_kernels(capsys):
+    args = ["validate", SEED, "--set", "engine=compiled", "--set", 'strategies=[{name = "lex"}]']
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "engine: the compiled loop has no kernels for the strategy 'lex'" in err
