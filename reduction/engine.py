@@ -22,10 +22,11 @@ import time
 
 import numpy as np
 
-from dynamics import LinearServo, Measurement, NaturalCoordinateModel
+from dynamics import LinearServo, Measurement, NaturalCoordinateModel, _inplace, _newton
 from dynamics._newton import newton_message, newton_work
 from dynamics.ctc import MAX_ITER, TOL
 from dynamics.errors import ParameterError
+from dynamics.kernel_cache import forget_stale
 from dynamics.plant import PROJECTION_ITER
 
 from . import _loop
@@ -36,6 +37,9 @@ from .seed import IgnoreLimits, SeedClampPriority
 from .wls import WeightedLeastSquares
 
 ENGINES = ("auto", "compiled", "python")
+#: The modules of the compiled loop's kernels, which call into one another.
+KERNEL_MODULES = (_inplace, _newton, sk, _loop)
+forget_stale(KERNEL_MODULES)  # before any kernel's first call: a cached one built from older sources compiles anew
 
 
 def strategy_code(strategy, l):

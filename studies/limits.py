@@ -69,19 +69,15 @@ def _raise_in(ident):
 def kernels_cached():
     """Whether numba's cache holds every compiled kernel of the closed loop (False: the first run compiles them).
 
-    Reads the cache index path of each cached dispatcher in
-    :mod:`dynamics._kernels` (numba internals: if they change, the answer
-    is True and nothing is said).
+    Reads the cache index path of each cached kernel of :mod:`dynamics._kernels`
+    and the compiled loop (:data:`reduction.engine.KERNEL_MODULES`) (numba
+    internals: if they change, the answer is True and nothing is said).
     """
     import os
 
-    import numba
-
     from dynamics import _kernels
+    from dynamics.kernel_cache import dispatchers, index_path
+    from reduction.engine import KERNEL_MODULES
 
-    for obj in vars(_kernels).values():
-        if isinstance(obj, numba.core.registry.CPUDispatcher):
-            index = getattr(getattr(getattr(obj, "_cache", None), "_cache_file", None), "_index_path", None)
-            if index is not None and not os.path.exists(index):
-                return False
-    return True
+    paths = [index_path(k) for k in dispatchers(_kernels, *KERNEL_MODULES)]
+    return all(p is None or os.path.exists(p) for p in paths)

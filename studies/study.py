@@ -28,7 +28,7 @@ from .storage import STRATEGY_DEFAULTS, ResultStore, folder_lock
 logger = logging.getLogger(__name__)
 
 #: Said once when the kernels are not in numba's cache yet.
-COMPILING = "compiling the numeric kernels, once per install (about 30 s; later start-ups load them from the cache)"
+COMPILING = "compiling the numeric kernels, once per install (about a minute; later start-ups load them from the cache)"
 
 PACKAGES = (
     "numpy",

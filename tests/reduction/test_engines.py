@@ -139,9 +139,7 @@ def bundled_study(name):
 def test_failing_runs_fail_alike(limits_study, speed, stage):
     """Measurement noise 10 um at |u| <= 0.02 N m: the seed's run ends with Newton failing, in either engine."""
     scenarios, build = limits_study
-    (sc,) = [
-        s for s in scenarios if s.strategy == "seed" and s.limits == 0.02 and s.trajectory["speed"] == speed
-    ]
+    (sc,) = [s for s in scenarios if s.strategy == "seed" and s.limits == 0.02 and s.trajectory["speed"] == speed]
     sc = sc.model_copy(update={"measurement": sc.measurement.model_copy(update={"noise": 1e-5})})
     py = simulate(**build(sc), engine="python")
     cc = simulate(**build(sc), engine="compiled")
