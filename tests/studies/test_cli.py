@@ -101,7 +101,7 @@ def test_systems_and_strategies_list(capsys):
 
 
 def test_engine_is_recorded_and_the_python_reference_gives_the_same_runs(seed_out, tmp_path):
-    """``--engine python``: the same run ids (the engine is not part of a run) and metrics; ``engine`` says which ran."""
+    """``--engine python``: the same run ids (the engine is not in a run id) and metrics; ``engine`` says which ran."""
     out = tmp_path / "python"
     assert main(["run", SEED, "--out", str(out), "--quiet", "-j", "1", "--engine", "python"]) == 0
     auto = pd.read_parquet(seed_out / "runs.parquet").set_index("run_id").sort_index()
