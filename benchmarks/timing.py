@@ -1,0 +1,83 @@
+"""Helpers the benchmarks share: best-of-N timing and the engines ``simulate`` offers.
+
+``reduction.simulate`` may take ``engine="auto" | "compiled" | "python"`` (and its
+result then carries ``result.engine``); :func:`engines` detects the argument,
+so a benchmark times both engines where it exists and the current one otherwise.
+"""
+
+from __future__ import annotations
+
+import inspect
+import time
+
+#: The engines timed side by side when ``simulate`` takes an ``engine`` argument.
+ENGINES = ("compiled", "python")
+
+
+def best(fn, repeat):
+    """Smallest wall time (s) of ``repeat`` calls of ``fn()`` (the minimum is the least noisy)."""
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
+def engines():
+    """``ENGINES`` if ``reduction.simulate`` has an ``engine`` parameter, else ``(None,)`` (the current one)."""
+    from reduction import simulate
+
+    return ENGINES if "engine" in inspect.signature(simulate).parameters else (None,)
+
+
+def engine_label(engine):
+    """Column title of an engine: its name, or ``current`` without an ``engine`` argument."""
+    return engine or "current"
+
+
+def timed_run(kw, engine, repeat):
+    """Best wall time (s) of ``simulate(**kw)`` with ``engine`` and the last result.
+
+    Parameters
+    ----------
+    kw : dict
+        Keyword arguments of :func:`reduction.simulate` (``studies.runner.build``).
+    engine : str or None
+        ``None``: no ``engine`` argument.
+    repeat : int
+
+    Returns
+    -------
+    wall : float
+        Seconds of the fastest run (``nan`` if the engine refused the run).
+    result : SimulationResult or None
+    error : str
+        Why the engine refused (empty if it ran).
+    """
+    from reduction import simulate
+
+    args = dict(kw) if engine is None else {**kw, "engine": engine}
+    out = {}
+    try:
+        simulate(**args)  # warm up: compile or load the kernels, fill caches
+        wall = best(lambda: out.update(r=simulate(**args)), repeat)
+    except Exception as exc:  # a benchmark reports an engine that cannot run a case, and goes on
+        return float("nan"), None, f"{type(exc).__name__}: {exc}"
+    return wall, out["r"], ""
+
+
+def steps_of(result):
+    """Closed-loop steps of a result (samples minus one)."""
+    return result.t.size - 1
+
+
+def per_step_us(kw, engine, repeat):
+    """``(us_per_step, result, error)`` of a whole run of ``simulate(**kw)`` with ``engine``."""
+    wall, res, err = timed_run(kw, engine, repeat)
+    return (1e6 * wall / steps_of(res) if res is not None else float("nan")), res, err
+
+
+def fmt_us(value, width=8, digits=1):
+    """``value`` µs right-aligned, ``n/a`` for NaN."""
+    return f"{value:{width}.{digits}f}" if value == value else f"{'n/a':>{width}}"
