@@ -1,0 +1,110 @@
+"""Cost per closed-loop step against system size: ``python benchmarks/systems.py [--repeat 3] [--duration 10]``.
+
+For ``two_link`` (seed case A), ``three_link`` and ``five_bar`` (the scenarios of
+``studies/three_link.toml`` and ``studies/five_bar.toml``) and a 10-link serial
+chain (:func:`chain.chain`), all without torque limits (strategy ``none``):
+the whole ``simulate`` run divided by its steps, best of ``--repeat`` runs
+after a warm-up run (numba cache warm), per engine when ``simulate`` takes an
+``engine`` argument.  Prints n, m, l and µs per step.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+from chain import chain
+from timing import engine_label, engines, fmt_us, per_step_us
+
+STUDIES = Path(__file__).resolve().parents[1] / "studies"
+#: System -> (bundled study, label of its case; None for the first scenario).
+STUDY_OF = {
+    "two_link": ("seed_cases.toml", "A"),
+    "three_link": ("three_link.toml", None),
+    "five_bar": ("five_bar.toml", None),
+}
+
+
+def study_case(system):
+    """``simulate`` keyword arguments of the bundled scenario of ``system``, without limits.
+
+    Raises
+    ------
+    KeyError
+        If ``system`` has no entry in :data:`STUDY_OF`.
+    """
+    from studies.runner import build
+    from studies.spec import load_spec
+
+    spec, label = STUDY_OF[system]
+    _, scenarios = load_spec(STUDIES / spec)
+    scenario = next(s for s in scenarios if label is None or s.label == label)
+    if scenario.system != system:
+        raise ValueError(f"{spec}: expected a {system} scenario, got {scenario.system}")
+    return {**build(scenario), "limits": np.inf, "strategy": None}
+
+
+def cases(links=10, duration=None):
+    """``(name, simulate kwargs)`` of the benchmarked systems, smallest first."""
+    out = [(name, study_case(name)) for name in STUDY_OF]
+    out.append((f"chain{links}", chain(links)))
+    if duration is not None:
+        out = [(name, {**kw, "duration": duration}) for name, kw in out]
+    return out
+
+
+def bench_systems(repeat=3, duration=None, figures=None):
+    """Print n, m, l and µs per closed-loop step per system and engine.
+
+    Parameters
+    ----------
+    repeat : int
+        Best of this many whole runs (after one warm-up run).
+    duration : float or None
+        Simulated time (s) of each run; None for the scenario's (10 s).
+    figures : list or None
+        ``(figure, value)`` rows for the README are appended here.
+
+    Returns
+    -------
+    dict
+        ``{system: {"nml": (n, m, l), engine: us_per_step}}``.
+    """
+    cols = [engine_label(e) for e in engines()]
+    print(f"{'system':<12} {'n':>3} {'m':>3} {'l':>3} {'steps':>6} " + " ".join(f"{c + ' us/step':>18}" for c in cols))
+    table = {}
+    for name, kw in cases(duration=duration):
+        model = kw["model"]
+        row = {"nml": (model.n, model.m, model.l)}
+        errors, steps = [], 0
+        for engine, col in zip(engines(), cols):
+            row[col], res, err = per_step_us(kw, engine, repeat)
+            steps = steps or (res.t.size - 1 if res is not None else 0)
+            errors += [f"{col}: {err}"] if err else []
+        table[name] = row
+        figs = " ".join(f"{fmt_us(row[c], 18)}" for c in cols)
+        print(f"{name:<12} {model.n:>3} {model.m:>3} {model.l:>3} {steps:>6} {figs}  {'; '.join(errors)}")
+    if figures is not None:
+        figures.append(
+            (
+                "µs per closed-loop step ("
+                + " / ".join(cols)
+                + "), no limits: "
+                + ", ".join(f"{k} (n={v['nml'][0]})" for k, v in table.items()),
+                " · ".join(" / ".join(f"{v[c]:.1f}" for c in cols) for v in table.values()),
+            )
+        )
+    return table
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__)
+    p.add_argument("--repeat", type=int, default=3)
+    p.add_argument("--duration", type=float, default=None, help="simulated time per run (s); default the scenario's")
+    args = p.parse_args(argv)
+    bench_systems(args.repeat, args.duration)
+
+
+if __name__ == "__main__":
+    main()
