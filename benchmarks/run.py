@@ -1,7 +1,13 @@
 """Benchmarks: ``python benchmarks/run.py`` prints the figures the issues ask for.
 
 * microseconds per CTC step (unconstrained and reduced) and per plant step;
-* seconds per seed case A, B, C (5,000 steps each), on one core;
+* seconds per seed case A, B, C (5,000 steps each), on one core, and the issue-11
+  targets: case A <= 10 us/step, case C <= 12 us/step, a saturated ``qp`` step
+  <= 2x an unsaturated one (``targets.py``);
+* the naive baseline (finite-difference Newton, ``solve_ivp`` plant) against the
+  framework on case A, target >= 500x (``naive.py``);
+* us per closed-loop step against system size: two_link, three_link, five_bar
+  and a 10-link chain (``systems.py``);
 * per strategy variant: cost of ``reduce()``, of the whole saturated step
   (strategy + reduced Newton solves + servo cost) and what it adds over the
   unconstrained CTC step, and seconds for the seed case C run;
@@ -11,6 +17,9 @@
 * the offline optimum of one grid point (seed case C, started from the
   ``qp`` run) on one core, as in ``bound.py``.
 Timings are the best of several repeats (the minimum is the least noisy).
+Where ``reduction.simulate`` takes an ``engine`` argument, whole runs are timed
+with ``engine="compiled"`` and ``engine="python"`` side by side.
+``--only NAME [NAME ...]`` runs some parts alone (see ``--help``).
 """
 
 from __future__ import annotations
@@ -35,20 +44,12 @@ from studies.spec import load_spec  # noqa: E402
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "scripts"))
 sys.path.insert(0, os.path.dirname(__file__))
 from readme_figures import write_block  # noqa: E402
+from timing import best  # noqa: E402
 
 #: (figure, value) rows for the README's table, filled by the benchmarks as they run.
 FIGURES = []
 
 SEED = os.path.join(os.path.dirname(__file__), "..", "studies", "seed_cases.toml")
-
-
-def best(fn, repeat):
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
 
 
 def bench_kernels(repeat):
@@ -151,30 +152,24 @@ def bench_strategies(repeat):
 
 
 def bench_seed_cases(repeat):
-    _, scenarios = load_spec(SEED)
-    walls = {}
-    for sc in scenarios:
-        kw = build(sc)
-        res = {}
+    """Seconds and µs per step of the seed cases per engine, against the issue-11 targets (``targets.py``)."""
+    from targets import bench_targets
 
-        def go():
-            res["r"] = simulate(**kw)
+    bench_targets(repeat, FIGURES)
 
-        wall = best(go, repeat)
-        r = res["r"]
-        steps = r.t.size - 1
-        print(
-            f"seed case {sc.label} ({sc.strategy:>4}): {wall:6.3f} s for {steps} steps "
-            f"({1e6 * wall / steps:6.1f} us/step; controller {r.timings['controller']:.3f} s, "
-            f"plant {r.timings['plant']:.3f} s)"
-        )
-        walls[sc.label] = (wall, steps)
-    FIGURES.append(
-        (
-            "seed case " + " / ".join(walls) + f", {steps:,} steps each",
-            " / ".join(f"{w:.3f} s" for w, _ in walls.values()),
-        )
-    )
+
+def bench_naive(repeat):
+    """The naive baseline against the framework on case A (``naive.py``)."""
+    from naive import bench_naive as run
+
+    run(steps=300, repeat=repeat, figures=FIGURES)
+
+
+def bench_systems(repeat):
+    """µs per closed-loop step of two_link, three_link, five_bar and a 10-link chain (``systems.py``)."""
+    from systems import bench_systems as run
+
+    run(repeat, figures=FIGURES)
 
 
 def bench_mpc(repeat):
@@ -218,16 +213,30 @@ def bench_bound():
     FIGURES.append(("offline optimum, one grid point (seed case C, 5,000 steps), one core", f"{wall:.0f} s"))
 
 
+#: The parts of the benchmark, in the order they run.
+PARTS = {
+    "kernels": bench_kernels,
+    "seed": bench_seed_cases,
+    "naive": bench_naive,
+    "systems": bench_systems,
+    "strategies": bench_strategies,
+    "mpc": bench_mpc,
+    "bound": lambda repeat: bench_bound(),
+}
+
+
 def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__)
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--repeat", type=int, default=3)
+    p.add_argument("--only", nargs="+", choices=list(PARTS), metavar="PART", help=f"run only these: {', '.join(PARTS)}")
     p.add_argument("--readme", action="store_true", help="write the figures into the README's table")
     args = p.parse_args(argv)
-    bench_kernels(args.repeat)
-    bench_seed_cases(args.repeat)
-    bench_strategies(args.repeat)
-    bench_mpc(args.repeat)
-    bench_bound()
+    if args.readme and args.only:
+        p.error("--readme writes the whole table: run every part (drop --only)")
+    for name, part in PARTS.items():
+        if args.only is None or name in args.only:
+            print(f"--- {name}")
+            part(args.repeat)
     if args.readme:
         table = [f"Measured by `benchmarks/run.py --readme` on {datetime.date.today()} ({os.cpu_count()} cores):", ""]
         table += ["| figure | value |", "|---|---|"] + [f"| {a} | {b} |" for a, b in FIGURES]

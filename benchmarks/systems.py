@@ -3,8 +3,8 @@
 For ``two_link`` (seed case A), ``three_link`` and ``five_bar`` (the scenarios of
 ``studies/three_link.toml`` and ``studies/five_bar.toml``) and a 10-link serial
 chain (:func:`chain.chain`), all without torque limits (strategy ``none``):
-the whole ``simulate`` run divided by its steps, best of ``--repeat`` runs
-after a warm-up run (numba cache warm), per engine when ``simulate`` takes an
+the whole ``simulate`` run divided by its steps, best of ``--repeat`` rounds
+(the systems timed in turns) after a warm-up round (numba cache warm), per engine when ``simulate`` takes an
 ``engine`` argument.  Prints n, m, l and µs per step.
 """
 
@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 from chain import chain
-from timing import engine_label, engines, fmt_us, per_step_us
+from timing import engine_label, engines, fmt_us, interleaved_runs, steps_of
 
 STUDIES = Path(__file__).resolve().parents[1] / "studies"
 #: System -> (bundled study, label of its case; None for the first scenario).
@@ -60,7 +60,7 @@ def bench_systems(repeat=3, duration=None, figures=None):
     Parameters
     ----------
     repeat : int
-        Best of this many whole runs (after one warm-up run).
+        Best of this many rounds of whole runs (after a warm-up round).
     duration : float or None
         Simulated time (s) of each run; None for the scenario's (10 s).
     figures : list or None
@@ -72,29 +72,27 @@ def bench_systems(repeat=3, duration=None, figures=None):
         ``{system: {"nml": (n, m, l), engine: us_per_step}}``.
     """
     cols = [engine_label(e) for e in engines()]
+    kws = dict(cases(duration=duration))
+    runs = {col: interleaved_runs(kws, engine, repeat) for engine, col in zip(engines(), cols)}
     print(f"{'system':<12} {'n':>3} {'m':>3} {'l':>3} {'steps':>6} " + " ".join(f"{c + ' us/step':>18}" for c in cols))
     table = {}
-    for name, kw in cases(duration=duration):
+    for name, kw in kws.items():
         model = kw["model"]
         row = {"nml": (model.n, model.m, model.l)}
-        errors, steps = [], 0
-        for engine, col in zip(engines(), cols):
-            row[col], res, err = per_step_us(kw, engine, repeat)
-            steps = steps or (res.t.size - 1 if res is not None else 0)
-            errors += [f"{col}: {err}"] if err else []
+        done = [runs[c][name][1] for c in cols if runs[c][name][1] is not None]
+        steps = steps_of(done[0]) if done else 0
+        for col in cols:
+            wall, res, _ = runs[col][name]
+            row[col] = 1e6 * wall / steps_of(res) if res is not None else float("nan")
         table[name] = row
+        errors = "; ".join(f"{c}: {runs[c][name][2]}" for c in cols if runs[c][name][2])
         figs = " ".join(f"{fmt_us(row[c], 18)}" for c in cols)
-        print(f"{name:<12} {model.n:>3} {model.m:>3} {model.l:>3} {steps:>6} {figs}  {'; '.join(errors)}")
+        print(f"{name:<12} {model.n:>3} {model.m:>3} {model.l:>3} {steps:>6} {figs}  {errors}")
     if figures is not None:
-        figures.append(
-            (
-                "µs per closed-loop step ("
-                + " / ".join(cols)
-                + "), no limits: "
-                + ", ".join(f"{k} (n={v['nml'][0]})" for k, v in table.items()),
-                " · ".join(" / ".join(f"{v[c]:.1f}" for c in cols) for v in table.values()),
-            )
-        )
+        for name, v in table.items():
+            n, m, l = v["nml"]
+            title = f"closed-loop step, {name} (n={n}, m={m}, l={l}), no limits ({' / '.join(cols)})"
+            figures.append((title, " / ".join(f"{v[c]:.1f}" for c in cols) + " µs"))
     return table
 
 

@@ -67,6 +67,40 @@ def timed_run(kw, engine, repeat):
     return wall, out["r"], ""
 
 
+def interleaved_runs(kws, engine, repeat):
+    """Best wall time of each of several runs, timed in turns so slow drifts of load hit all alike.
+
+    Parameters
+    ----------
+    kws : dict
+        ``{name: simulate kwargs}``.
+    engine : str or None
+    repeat : int
+        Rounds; in each, every run once (after one warm-up round).
+
+    Returns
+    -------
+    dict
+        ``{name: (wall, result, error)}`` as :func:`timed_run`.
+    """
+    from reduction import simulate
+
+    out = {}
+    args = {k: (dict(kw) if engine is None else {**kw, "engine": engine}) for k, kw in kws.items()}
+    for name, a in args.items():
+        try:
+            out[name] = [float("inf"), simulate(**a), ""]  # warm up: compile or load the kernels
+        except Exception as exc:  # a benchmark reports an engine that cannot run a case, and goes on
+            out[name] = [float("nan"), None, f"{type(exc).__name__}: {exc}"]
+    for _ in range(repeat):
+        for name, a in args.items():
+            if out[name][1] is not None:
+                t0 = time.perf_counter()
+                out[name][1] = simulate(**a)
+                out[name][0] = min(out[name][0], time.perf_counter() - t0)
+    return {k: tuple(v) for k, v in out.items()}
+
+
 def steps_of(result):
     """Closed-loop steps of a result (samples minus one)."""
     return result.t.size - 1
