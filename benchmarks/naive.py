@@ -20,6 +20,7 @@ against the framework's whole case-A run and prints the ratio.
 from __future__ import annotations
 
 import argparse
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -192,15 +193,59 @@ def seed_case(label="A"):
     return build(next(s for s in scenarios if s.label == label))
 
 
+def timed_rounds(kw, steps, repeat):
+    """Best wall times of the naive run (``steps``) and of whole framework runs, timed in turns.
+
+    Returns
+    -------
+    walls : dict
+        Seconds by ``"naive"`` and engine label (``nan`` where an engine refused).
+    results : dict
+        The framework's last result by engine label.
+    errors : dict
+        Why an engine refused, by label.
+    """
+    from timing import engine_label, engines
+
+    from reduction import simulate
+
+    fw = {engine_label(e): (kw if e is None else {**kw, "engine": e}) for e in engines()}
+    args = (kw["model"], kw["servo"], kw["q0"], kw["y0"])
+
+    def naive():
+        naive_simulate(*args, h=kw["h"], n_steps=steps, P=kw["P"], D=kw["D"])
+
+    walls, results, errors = {"naive": float("inf")}, {}, {}
+    for col, a in fw.items():
+        walls[col] = float("inf")
+        try:
+            simulate(**a)  # warm up: compile or load the kernels
+        except Exception as exc:  # a benchmark reports an engine that cannot run the case, and goes on
+            walls[col], errors[col] = float("nan"), f"{type(exc).__name__}: {exc}"
+    for _ in range(repeat):
+        for col in ["naive", *fw]:
+            if col in errors:
+                continue
+            t0 = time.perf_counter()
+            if col == "naive":
+                naive()
+            else:
+                results[col] = simulate(**fw[col])
+            walls[col] = min(walls[col], time.perf_counter() - t0)
+    return walls, results, errors
+
+
 def bench_naive(steps=300, repeat=3, figures=None):
     """Naive µs per closed-loop step of case A against the framework's whole case-A run, per engine.
+
+    The naive run and the framework's runs are timed in turns, best of ``repeat``.
 
     Parameters
     ----------
     steps : int
         Steps of the naive run (its cost per step does not depend on the run's length).
     repeat : int
-        Best of this many runs, naive and framework alike.
+        Rounds; the best of them counts, naive and framework alike.
     figures : list or None
         ``(figure, value)`` rows for the README are appended here.
 
@@ -209,31 +254,29 @@ def bench_naive(steps=300, repeat=3, figures=None):
     dict
         ``{"naive": us, engine: (us, ratio), ...}``.
     """
-    from timing import best, engine_label, engines, fmt_us, per_step_us, steps_of
+    from timing import fmt_us, steps_of
 
     kw = seed_case("A")
-    args = (kw["model"], kw["servo"], kw["q0"], kw["y0"])
-    naive_simulate(*args, h=kw["h"], n_steps=5, P=kw["P"], D=kw["D"])  # warm the servo tables, scipy imports
-    naive_us = 1e6 * best(lambda: naive_simulate(*args, h=kw["h"], n_steps=steps, P=kw["P"], D=kw["D"]), repeat) / steps
+    walls, results, errors = timed_rounds(kw, steps, repeat)
+    naive_us = 1e6 * walls.pop("naive") / steps
     print(f"naive loop, case A ({steps} steps; FD-Jacobian Newton, RK45 plant): {naive_us:9.1f} us/step")
     out = {"naive": naive_us}
-    for engine in engines():
-        us, res, err = per_step_us(kw, engine, repeat)
-        ratio = naive_us / us
-        ran = f", ran {res.engine}" if hasattr(res, "engine") else ""
+    for col, wall in walls.items():
+        res = results.get(col)
         n = steps_of(res) if res is not None else 0
+        us = 1e6 * wall / n if n else float("nan")
+        ran = f", ran {res.engine}" if hasattr(res, "engine") else ""
         print(
-            f"framework, case A, {n} steps ({engine_label(engine)}{ran}): {fmt_us(us)} us/step "
-            f"-> naive / framework = {ratio:7.1f}x   (target >= 500x) {err}"
+            f"framework, case A, {n} steps ({col}{ran}): {fmt_us(us)} us/step "
+            f"-> naive / framework = {naive_us / us:7.1f}x   (target >= 500x) {errors.get(col, '')}"
         )
-        out[engine_label(engine)] = (us, ratio)
+        out[col] = (us, naive_us / us)
     if figures is not None:
-        cols = [k for k in out if k != "naive"]
+        cols = list(walls)
         figures.append(
             (
-                "naive baseline (FD Newton, RK45 plant) vs framework, case A, µs/step ("
-                + " / ".join(cols)
-                + "); target ≥ 500×",
+                f"naive baseline (FD Newton, RK45 plant) vs framework, case A, µs/step ({' / '.join(cols)}); "
+                "target ≥ 500×",
                 f"{naive_us:.0f} vs " + " / ".join(f"{out[c][0]:.1f} ({out[c][1]:.0f}×)" for c in cols),
             )
         )

@@ -97,6 +97,7 @@ def bench_systems(repeat=3, duration=None, figures=None):
 
 
 def main(argv=None):
+    """Print the table (``--repeat``, ``--duration``)."""
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--repeat", type=int, default=3)
     p.add_argument("--duration", type=float, default=None, help="simulated time per run (s); default the scenario's")

@@ -135,6 +135,7 @@ def bench_targets(repeat=3, figures=None):
 
 
 def main(argv=None):
+    """Print the table of the targets (``--repeat``)."""
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--repeat", type=int, default=3)
     bench_targets(p.parse_args(argv).repeat)

@@ -36,37 +36,6 @@ def engine_label(engine):
     return engine or "current"
 
 
-def timed_run(kw, engine, repeat):
-    """Best wall time (s) of ``simulate(**kw)`` with ``engine`` and the last result.
-
-    Parameters
-    ----------
-    kw : dict
-        Keyword arguments of :func:`reduction.simulate` (``studies.runner.build``).
-    engine : str or None
-        ``None``: no ``engine`` argument.
-    repeat : int
-
-    Returns
-    -------
-    wall : float
-        Seconds of the fastest run (``nan`` if the engine refused the run).
-    result : SimulationResult or None
-    error : str
-        Why the engine refused (empty if it ran).
-    """
-    from reduction import simulate
-
-    args = dict(kw) if engine is None else {**kw, "engine": engine}
-    out = {}
-    try:
-        simulate(**args)  # warm up: compile or load the kernels, fill caches
-        wall = best(lambda: out.update(r=simulate(**args)), repeat)
-    except Exception as exc:  # a benchmark reports an engine that cannot run a case, and goes on
-        return float("nan"), None, f"{type(exc).__name__}: {exc}"
-    return wall, out["r"], ""
-
-
 def interleaved_runs(kws, engine, repeat):
     """Best wall time of each of several runs, timed in turns so slow drifts of load hit all alike.
 
@@ -81,7 +50,9 @@ def interleaved_runs(kws, engine, repeat):
     Returns
     -------
     dict
-        ``{name: (wall, result, error)}`` as :func:`timed_run`.
+        ``{name: (wall, result, error)}``: the best seconds, the last result
+        and why the engine refused the run (``nan``, ``None`` and the
+        exception's text), or an empty string.
     """
     from reduction import simulate
 
@@ -104,12 +75,6 @@ def interleaved_runs(kws, engine, repeat):
 def steps_of(result):
     """Closed-loop steps of a result (samples minus one)."""
     return result.t.size - 1
-
-
-def per_step_us(kw, engine, repeat):
-    """``(us_per_step, result, error)`` of a whole run of ``simulate(**kw)`` with ``engine``."""
-    wall, res, err = timed_run(kw, engine, repeat)
-    return (1e6 * wall / steps_of(res) if res is not None else float("nan")), res, err
 
 
 def fmt_us(value, width=8, digits=1):
