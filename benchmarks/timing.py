@@ -50,7 +50,7 @@ def interleaved_runs(kws, engine, repeat):
     Returns
     -------
     dict
-        ``{name: (wall, result, error)}``: the best seconds, the last result
+        ``{name: (wall, result, error)}``: the best seconds, that run's result
         and why the engine refused the run (``nan``, ``None`` and the
         exception's text), or an empty string.
     """
@@ -67,8 +67,10 @@ def interleaved_runs(kws, engine, repeat):
         for name, a in args.items():
             if out[name][1] is not None:
                 t0 = time.perf_counter()
-                out[name][1] = simulate(**a)
-                out[name][0] = min(out[name][0], time.perf_counter() - t0)
+                res = simulate(**a)
+                wall = time.perf_counter() - t0
+                if wall < out[name][0]:
+                    out[name][:2] = wall, res
     return {k: tuple(v) for k, v in out.items()}
 
 
