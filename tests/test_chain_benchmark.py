@@ -29,9 +29,11 @@ def test_sizes_and_a_consistent_start(chain10):
     assert np.linalg.cond(J) < 1e6
 
 
-def test_fifty_steps_track(chain10):
-    res = simulate(**{**chain10, "duration": 50 * chain10["h"]})
+@pytest.mark.parametrize("engine", ["compiled", "python"])
+def test_fifty_steps_track(chain10, engine):
+    res = simulate(**{**chain10, "duration": 50 * chain10["h"], "engine": engine})
     assert res.status == "ok", res.message
+    assert res.engine == engine
     assert res.t.size == 51
     assert np.all(np.isfinite(res.u_cmd[:-1]))
     s = np.abs(res.servo_error)

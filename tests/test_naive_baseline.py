@@ -2,7 +2,7 @@
 
 Case A of the seed, 0.5 s (250 steps): the naive loop (finite-difference Newton,
 RK45 plant by ``solve_ivp``) against :func:`reduction.simulate` (analytic Newton,
-RK4 plant).  Tolerances: servo errors and positions within 1e-8 m, torques within
+RK4 plant), with either engine.  Tolerances: servo errors and positions within 1e-8 m, torques within
 1e-7 N m.  Why these:
 
 * the plants differ: ``solve_ivp`` may err by up to ``atol + rtol |z|`` ~ 6e-10 m
@@ -46,10 +46,15 @@ def case_a():
 
 
 @pytest.fixture(scope="module")
-def runs(case_a):
+def naive(case_a):
     kw = case_a
-    naive = naive_simulate(kw["model"], kw["servo"], kw["q0"], kw["y0"], h=kw["h"], n_steps=STEPS, P=kw["P"], D=kw["D"])
-    framework = simulate(**{**kw, "duration": STEPS * kw["h"]})
+    return naive_simulate(kw["model"], kw["servo"], kw["q0"], kw["y0"], h=kw["h"], n_steps=STEPS, P=kw["P"], D=kw["D"])
+
+
+@pytest.fixture(scope="module", params=["compiled", "python"])
+def runs(request, case_a, naive):
+    framework = simulate(**{**case_a, "duration": STEPS * case_a["h"], "engine": request.param})
+    assert framework.engine == request.param
     return naive, framework
 
 
@@ -73,10 +78,9 @@ def test_torques_agree(runs):
     np.testing.assert_allclose(naive.u[:-1], fw.u_cmd[:-1], rtol=0, atol=TORQUE_TOL)
 
 
-def test_residual_and_fd_jacobian_match_the_ctc_step(case_a, runs):
+def test_residual_and_fd_jacobian_match_the_ctc_step(case_a, naive):
     """Same residual as ``CTCStep.residual_jacobian`` to round-off; forward differences close to its Jacobian."""
-    kw = case_a
-    _, fw = runs
+    kw, fw = case_a, naive
     model, servo = kw["model"], kw["servo"]
     ctc = CTCStep(model, servo, kw["P"], kw["D"], kw["h"])
     k = 100
