@@ -196,6 +196,9 @@ def seed_case(label="A"):
 def timed_rounds(kw, steps, repeat):
     """Best wall times of the naive run (``steps``) and of whole framework runs, timed in turns.
 
+    In each of ``repeat`` rounds the naive run once, then each engine's run
+    once, or as often as fits in about 0.25 s for a fast engine.
+
     Returns
     -------
     walls : dict
@@ -215,23 +218,24 @@ def timed_rounds(kw, steps, repeat):
     def naive():
         naive_simulate(*args, h=kw["h"], n_steps=steps, P=kw["P"], D=kw["D"])
 
-    walls, results, errors = {"naive": float("inf")}, {}, {}
+    walls, results, errors, inner = {"naive": float("inf")}, {}, {}, {"naive": 1}
     for col, a in fw.items():
         walls[col] = float("inf")
         try:
+            t0 = time.perf_counter()
             simulate(**a)  # warm up: compile or load the kernels
+            inner[col] = min(20, max(1, int(0.25 / (time.perf_counter() - t0))))  # fast runs: more samples per round
         except Exception as exc:  # a benchmark reports an engine that cannot run the case, and goes on
             walls[col], errors[col] = float("nan"), f"{type(exc).__name__}: {exc}"
     for _ in range(repeat):
-        for col in ["naive", *fw]:
-            if col in errors:
-                continue
-            t0 = time.perf_counter()
-            if col == "naive":
-                naive()
-            else:
-                results[col] = simulate(**fw[col])
-            walls[col] = min(walls[col], time.perf_counter() - t0)
+        for col in [c for c in walls if c not in errors]:
+            for _ in range(inner[col]):
+                t0 = time.perf_counter()
+                if col == "naive":
+                    naive()
+                else:
+                    results[col] = simulate(**fw[col])
+                walls[col] = min(walls[col], time.perf_counter() - t0)
     return walls, results, errors
 
 

@@ -1,7 +1,8 @@
 """The speed targets of the seed cases (issue 11): ``python benchmarks/targets.py [--repeat 3]``.
 
 Whole ``simulate`` runs of ``studies/seed_cases.toml`` (10 s, 5,000 steps), best
-of ``--repeat`` rounds (the runs timed in turns) after a warm-up round, per engine when ``simulate`` takes an
+of ``--repeat`` rounds or more (the runs timed in turns, rounds for 1 s at least;
+:func:`timing.interleaved_runs`) after a warm-up round, per engine when ``simulate`` takes an
 ``engine`` argument:
 
 * case A (no limit) and case C (``seed``) in µs per closed-loop step, against
@@ -81,7 +82,9 @@ def report(results):
     for case in ("A", "B", "C", "C_qp"):
         print(f"{'  ' + case + ' seconds':<46}" + "".join(f"{r['wall'][case]:12.3f}" for r in results.values()))
         split = [r["split"].get(case, (float("nan"),) * 2) for r in results.values()]
-        print(f"{'    controller + plant (s)':<46}" + "".join(f"{f'{c:.3f}+{p:.3f}':>12}" for c, p in split))
+        # the compiled loop times itself as a whole (plant nan)
+        texts = [f"{c:.3f}+{p:.3f}" if p == p else f"{c:.3f} loop" for c, p in split]
+        print(f"{'    controller + plant (s)':<46}" + "".join(f"{t:>12}" for t in texts))
 
     def row(title, values, target="", digits=1):
         print(f"{title:<46}" + "".join(fmt_us(v, 12, digits) for v in values) + f"   {target}")

@@ -36,6 +36,10 @@ def engine_label(engine):
     return engine or "current"
 
 
+#: Fast runs get more rounds: at least this many seconds of timed rounds (at most MAX_ROUNDS).
+MIN_SECONDS, MAX_ROUNDS = 1.0, 50
+
+
 def interleaved_runs(kws, engine, repeat):
     """Best wall time of each of several runs, timed in turns so slow drifts of load hit all alike.
 
@@ -45,7 +49,10 @@ def interleaved_runs(kws, engine, repeat):
         ``{name: simulate kwargs}``.
     engine : str or None
     repeat : int
-        Rounds; in each, every run once (after one warm-up round).
+        Rounds; in each, every run once (after one warm-up round).  Rounds
+        continue past ``repeat`` until they took ``MIN_SECONDS`` (up to
+        ``MAX_ROUNDS``), so that runs of a few ms get as many chances at an
+        undisturbed time as the longer ones.
 
     Returns
     -------
@@ -63,7 +70,9 @@ def interleaved_runs(kws, engine, repeat):
             out[name] = [float("inf"), simulate(**a), ""]  # warm up: compile or load the kernels
         except Exception as exc:  # a benchmark reports an engine that cannot run a case, and goes on
             out[name] = [float("nan"), None, f"{type(exc).__name__}: {exc}"]
-    for _ in range(repeat):
+    start, rounds = time.perf_counter(), 0
+    while rounds < repeat or (time.perf_counter() - start < MIN_SECONDS and rounds < MAX_ROUNDS):
+        rounds += 1
         for name, a in args.items():
             if out[name][1] is not None:
                 t0 = time.perf_counter()
