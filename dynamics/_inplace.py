@@ -9,39 +9,56 @@ is a singular matrix).  Used by the compiled closed loop
 loop with the Python one, and ``tests/dynamics/test_inplace.py`` each kernel
 with :mod:`dynamics._kernels`.
 
-Model data, as one tuple ``model = (M, M_inv, A, b, c, E, Q)``:
-``M``, ``M_inv`` (n, n); ``A`` (m, n, n), ``b`` (m, n), ``c`` (m,) of
-``phi_k = 1/2 q^T A_k q + b_k^T q + c_k``; ``E`` (l, n, n) with
-``H[:, j] = E_j q``; ``Q`` (n,) the constant generalized force (N).
+Model data, as one tuple ``model = (M, M_inv, A_at, A_v, b, c, E_at, E_v, Q)``
+(:func:`model_data`): ``M``, ``M_inv`` (n, n); the constraint Hessians
+``A`` (m, n, n) of ``phi_k = 1/2 q^T A_k q + b_k^T q + c_k`` as their
+nonzero entries, ``A[k, i, j] = A_v[z]`` at ``A_at[z] = (k, i, j)``;
+``b`` (m, n), ``c`` (m,); the input tensors ``E`` (l, n, n) with
+``H[:, j] = E_j q`` likewise; ``Q`` (n,) the constant generalized force (N).
+A bar's constraint or torque touches four coordinates, so the sparse form
+costs a few dozen products where the dense one costs m n^2.
 """
 
 from __future__ import annotations
 
+import numpy as np
 from numba import njit
 
 
+def sparse(T):
+    """Nonzero entries of a tensor (r, n, n): indices (nnz, 3) and values (nnz,)."""
+    at = np.argwhere(T != 0).astype(np.int64).reshape(-1, 3)
+    return at, np.ascontiguousarray(T[tuple(at.T)], dtype=float)
+
+
+def model_data(model):
+    """The tuple ``(M, M_inv, A_at, A_v, b, c, E_at, E_v, Q)`` of a natural-coordinate model."""
+    M, A, b, c, E, Q = model.kernel_data()
+    f = np.ascontiguousarray
+    dense = [f(a, dtype=float) for a in (M, model._mass_inverse(), b, c, Q)]
+    return (*dense[:2], *sparse(A), *dense[2:4], *sparse(E), dense[4])
+
+
 @njit(cache=True)
-def phi_q(A, b, q, Phi):
+def phi_q(A_at, A_v, b, q, Phi):
     """``Phi = A q + b`` (m, n) into ``Phi``."""
     m, n = b.shape
     for k in range(m):
         for i in range(n):
-            s = 0.0
-            for j in range(n):
-                s += A[k, i, j] * q[j]
-            Phi[k, i] = b[k, i] + s
+            Phi[k, i] = b[k, i]
+    for z in range(A_v.size):
+        Phi[A_at[z, 0], A_at[z, 1]] += A_v[z] * q[A_at[z, 2]]
 
 
 @njit(cache=True)
-def input_matrix(E, q, H):
+def input_matrix(E_at, E_v, q, H):
     """``H[:, j] = E_j q`` (n, l) into ``H``."""
-    l, n = E.shape[0], E.shape[1]
-    for j in range(l):
-        for i in range(n):
-            s = 0.0
-            for k in range(n):
-                s += E[j, i, k] * q[k]
-            H[i, j] = s
+    n, l = H.shape
+    for i in range(n):
+        for j in range(l):
+            H[i, j] = 0.0
+    for z in range(E_v.size):
+        H[E_at[z, 1], E_at[z, 0]] += E_v[z] * q[E_at[z, 2]]
 
 
 @njit(cache=True)
@@ -94,13 +111,13 @@ def ctc_residual(q0, y0, y, lam, u, h, P, D, model, G, r, c_s, bias, R, q, dy, P
     Leaves ``q = q0 + h y``, ``dy = y - y0``, ``Phi_q(q)`` and ``H(q)`` in
     the work arrays for :func:`ctc_jacobian`.
     """
-    M, _, A, b, c, E, Q = model
+    M, _, A_at, A_v, b, c, E_at, E_v, Q = model
     n, m, l = q0.size, b.shape[0], u.size
     for i in range(n):
         q[i] = q0[i] + h * y[i]
         dy[i] = y[i] - y0[i]
-    phi_q(A, b, q, Phi)
-    input_matrix(E, q, H)
+    phi_q(A_at, A_v, b, q, Phi)
+    input_matrix(E_at, E_v, q, H)
     for i in range(n):
         s = 0.0
         for j in range(n):
@@ -128,7 +145,7 @@ def ctc_residual(q0, y0, y, lam, u, h, P, D, model, G, r, c_s, bias, R, q, dy, P
 @njit(cache=True)
 def ctc_jacobian(u, lam, h, P, D, model, G, Phi, H, J):
     """The full Jacobian (N, N) of :func:`ctc_residual` with respect to ``[y, lam, u]`` into ``J``."""
-    M, _, A, b, _, E, _ = model
+    M, _, A_at, A_v, b, _, E_at, E_v, _ = model
     n, m, l = M.shape[0], b.shape[0], u.size
     N = n + m + l
     for i in range(N):
@@ -136,12 +153,12 @@ def ctc_jacobian(u, lam, h, P, D, model, G, Phi, H, J):
             J[i, j] = 0.0
     for i in range(n):
         for j in range(n):
-            K = 0.0  # sum_k lam_k A_k - sum_j u_j E_j
-            for k in range(m):
-                K += lam[k] * A[k, i, j]
-            for k in range(l):
-                K -= u[k] * E[k, i, j]
-            J[i, j] = M[i, j] / h + h * K
+            J[i, j] = M[i, j] / h
+    for z in range(A_v.size):  # + h (sum_k lam_k A_k - sum_j u_j E_j)
+        J[A_at[z, 1], A_at[z, 2]] += h * lam[A_at[z, 0]] * A_v[z]
+    for z in range(E_v.size):
+        J[E_at[z, 1], E_at[z, 2]] -= h * u[E_at[z, 0]] * E_v[z]
+    for i in range(n):
         for k in range(m):
             J[i, n + k] = Phi[k, i]
             J[n + k, i] = Phi[k, i] / h
@@ -160,11 +177,11 @@ def accelerations(q, y, u, model, qdd, w):
     ``w = (Phi (m, n), H (n, l), W (n, m), S (m, m), f (n,), rhs (m,), piv (m,))``
     are work arrays.  Returns False if ``Phi_q M^-1 Phi_q^T`` is singular.
     """
-    _, M_inv, A, b, _, E, Q = model
+    _, M_inv, A_at, A_v, b, _, E_at, E_v, Q = model
     Phi, H, W, S, f, rhs, piv = w
     n, m, l = q.size, b.shape[0], u.size
-    phi_q(A, b, q, Phi)
-    input_matrix(E, q, H)
+    phi_q(A_at, A_v, b, q, Phi)
+    input_matrix(E_at, E_v, q, H)
     for i in range(n):
         s = Q[i]
         for j in range(l):
@@ -181,14 +198,13 @@ def accelerations(q, y, u, model, qdd, w):
                 s += M_inv[i, j] * Phi[k, j]
             W[i, k] = s
     for k in range(m):
-        s = 0.0  # Phi a0 + y^T A_k y
+        s = 0.0  # Phi a0 (+ y^T A_k y below)
         for i in range(n):
             s += Phi[k, i] * qdd[i]
-            t = 0.0
-            for j in range(n):
-                t += A[k, i, j] * y[j]
-            s += y[i] * t
         rhs[k] = s
+    for z in range(A_v.size):
+        rhs[A_at[z, 0]] += y[A_at[z, 1]] * A_v[z] * y[A_at[z, 2]]
+    for k in range(m):
         for j in range(m):
             t = 0.0
             for i in range(n):
@@ -208,11 +224,11 @@ def accelerations(q, y, u, model, qdd, w):
 @njit(cache=True)
 def project(q, y, model, iterations, w):
     """Mass-weighted projection onto ``phi = 0``, ``Phi_q y = 0`` in place (:func:`dynamics.plant.project`)."""
-    _, M_inv, A, b, c, _, _ = model
+    _, M_inv, A_at, A_v, b, c, _, _, _ = model
     Phi, _, W, S, _, rhs, piv = w
     n, m = q.size, b.shape[0]
     for it in range(iterations + 1):
-        phi_q(A, b, q, Phi)
+        phi_q(A_at, A_v, b, q, Phi)
         if it == iterations:
             break
         big = 0.0

@@ -92,8 +92,8 @@ def run_loop(model, plant_model, servo_tab, gains, bounds, strategy, meas, out, 
 
     Parameters
     ----------
-    model, plant_model : tuple ``(M, M_inv, A, b, c, E, Q)``
-        The controller's and the plant's model data (:mod:`dynamics._inplace`).
+    model, plant_model : tuple
+        The controller's and the plant's model data (:func:`dynamics._inplace.model_data`).
     servo_tab : tuple ``(G (l, n), r, c_s, bias (K, l))``
         Servo terms of every step, row k at ``t_{k+1}``.
     gains : tuple ``(h, P, D, tol, max_iter, substeps, projection_iter)``
@@ -124,7 +124,7 @@ def run_loop(model, plant_model, servo_tab, gains, bounds, strategy, meas, out, 
     hr, vr, Sr = red
     p_held, p_values, p_S = prev
     n, l, K = q.shape[1], lower.size, R_tab.shape[0]
-    nm = n + model[2].shape[0]
+    nm = n + model[4].shape[0]
     free_all = np.ones(l, dtype=np.bool_)
     calls = qp = 0
     guess = False

@@ -23,6 +23,7 @@ import time
 import numpy as np
 
 from dynamics import LinearServo, Measurement, NaturalCoordinateModel, _inplace, _newton
+from dynamics._inplace import model_data
 from dynamics._newton import newton_message, newton_work
 from dynamics.ctc import MAX_ITER, TOL
 from dynamics.errors import ParameterError
@@ -100,12 +101,6 @@ def choose(engine, model, servo, plant_model, strategy, measurement):
     return "python"
 
 
-def _model_data(model):
-    M, A, b, c, E, Q = model.kernel_data()
-    arrays = (M, model._mass_inverse(), A, b, c, E, Q)
-    return tuple(np.ascontiguousarray(a, dtype=float) for a in arrays)
-
-
 def loop_work(n, m, l, m_plant):
     """Work arrays of :func:`reduction._loop.run_loop` (allocated once per run)."""
     plant = (
@@ -166,8 +161,8 @@ def run_compiled(model, servo, plant_model, strategy, measurement, start, h, n_s
     w = loop_work(n, m, l, plant_model.m)
     clock = time.perf_counter()
     stage, k_end, newton_out, (calls, qp) = _loop.run_loop(
-        _model_data(model),
-        _model_data(plant_model),
+        model_data(model),
+        model_data(plant_model),
         servo_tab,
         gains,
         bounds,
