@@ -1,7 +1,12 @@
-"""Small dense solves with low call overhead (LAPACK ``gesv`` directly)."""
+"""Small dense solves with low call overhead (LAPACK ``gesv`` directly).
+
+SciPy loads at the first solve, not with this module: ``servoreduce
+validate`` builds models and runs without solving anything here.
+"""
 
 import numpy as np
-from scipy.linalg import lapack
+
+_gesv = None  # scipy.linalg.lapack.dgesv, bound at the first solve
 
 
 def solve(A, b):
@@ -10,7 +15,10 @@ def solve(A, b):
     Raises ``numpy.linalg.LinAlgError`` when ``A`` is exactly singular.
     About four times less overhead than ``numpy.linalg.solve`` at k ~ 10.
     """
-    _, _, x, info = lapack.dgesv(A, b)
+    global _gesv
+    if _gesv is None:
+        from scipy.linalg.lapack import dgesv as _gesv
+    _, _, x, info = _gesv(A, b)
     if info != 0:
         raise np.linalg.LinAlgError(f"singular matrix (gesv info={info})")
     return x

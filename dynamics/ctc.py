@@ -19,7 +19,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import _kernels
 from ._linalg import solve
 
 #: Newton tolerance on the residual's infinity norm (N and m/s^2 rows).
@@ -88,6 +87,10 @@ class CTCStep:
         fused = hasattr(model, "kernel_data") and hasattr(servo, "linear_terms")
         self._residual = self._fused_residual if fused else self.residual_jacobian
         self._data = model.kernel_data() if fused else None
+        if fused:  # numba loads with the kernels, here (not when the model is built, as ``validate`` does)
+            from ._kernels import ctc_residual
+
+            self._ctc_residual = ctc_residual
 
     # -- residual and Jacobian ----------------------------------------------
 
@@ -151,7 +154,7 @@ class CTCStep:
     def _fused_residual(self, q0, y0, t, y, lam, u, jacobian=True):
         """:meth:`residual_jacobian` by the compiled kernel (natural coordinates, linear servo)."""
         G, r, c_s, bias = self.servo.linear_terms(t)
-        R, J = _kernels.ctc_residual(q0, y0, y, lam, u, self.h, self.P, self.D, *self._data, G, r, c_s, bias, jacobian)
+        R, J = self._ctc_residual(q0, y0, y, lam, u, self.h, self.P, self.D, *self._data, G, r, c_s, bias, jacobian)
         return R, (J if jacobian else None)
 
     # -- solve -----------------------------------------------------------------

@@ -23,7 +23,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import _kernels
 from ._linalg import solve
 from .errors import ParameterError
 
@@ -158,8 +157,11 @@ class NaturalCoordinateModel(ConstrainedModel):
         return self.mass, self.A, self.b, self.c, self.E, self.gravity_force
 
     def accelerations(self, q, y, u):
-        # the generic ConstrainedModel.accelerations, fused and compiled
-        return _kernels.accelerations(q, y, u, self._mass_inverse(), self.A, self.b, self.E, self.gravity_force)
+        # the generic ConstrainedModel.accelerations, fused and compiled; numba loads at the first call,
+        # not when the model is built (``servoreduce validate`` builds models and never steps them)
+        from ._kernels import accelerations
+
+        return accelerations(q, y, u, self._mass_inverse(), self.A, self.b, self.E, self.gravity_force)
 
     accelerations.__doc__ = ConstrainedModel.accelerations.__doc__
 

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import _kernels
 from ._linalg import solve
 from .errors import ParameterError
 
@@ -41,6 +40,9 @@ class Plant:
         if self._compiled:
             _, A, b, c, E, Q = model.kernel_data()
             self._data = (model._mass_inverse(), A, b, c, E, Q, PROJECTION_ITER)
+            from ._kernels import plant_step  # numba loads with the kernels, here
+
+            self._plant_step = plant_step
 
     def step(self, q, y, u, dt):
         """Advance ``(q, y)`` (n,) by ``dt`` (s) with input ``u`` (l,) held.
@@ -49,7 +51,7 @@ class Plant:
         (:func:`dynamics._kernels.plant_step`) unless ``compiled=False``.
         """
         if self._compiled:
-            return _kernels.plant_step(q, y, u, dt, self.substeps, *self._data)
+            return self._plant_step(q, y, u, dt, self.substeps, *self._data)
         acc = self.model.accelerations
         dt = dt / self.substeps
         for _ in range(self.substeps):

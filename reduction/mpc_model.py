@@ -33,7 +33,6 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
-from scipy.linalg import cho_factor, cho_solve, expm
 
 
 @dataclass(frozen=True, eq=False)
@@ -78,6 +77,8 @@ class BlockModel:
 @lru_cache(maxsize=16)
 def zoh(delta):
     """``(Ad (2, 2), Bd (2,))`` of the double integrator over ``delta`` (s), by ``expm``."""
+    from scipy.linalg import expm  # SciPy at the first plan, not when the registry loads the strategies
+
     aug = np.zeros((3, 3))
     aug[0, 1] = aug[1, 2] = 1.0
     E = expm(aug * float(delta))
@@ -276,6 +277,8 @@ def unconstrained_torques(model: BlockModel, P, D, u_star):
 @lru_cache(maxsize=16)
 def closed_loop(P, D, delta, K):
     """``expm(Acl k Delta)`` (K, 2, 2), k = 0..K-1, of ``edd = -(P e + D edot)``."""
+    from scipy.linalg import expm
+
     step = expm(np.array([[0.0, 1.0], [-P, -D]]) * delta)
     out = np.empty((K, 2, 2))
     out[0] = np.eye(2)
@@ -340,6 +343,8 @@ def box_qp_active_set(P, q, lb, ub, x0, max_iter=60):
     previous step as warm start the working set is almost right, and it takes
     a few linear solves; past ``max_iter`` the caller asks a QP backend.
     """
+    from scipy.linalg import cho_factor, cho_solve
+
     x = np.clip(x0, lb, ub)
     at_up = x >= ub
     held = at_up | (x <= lb)

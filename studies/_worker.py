@@ -5,6 +5,7 @@ numba's kernels are loaded once in the server instead of in every worker.
 """
 
 import numpy as np
+import pandas  # noqa: F401  (the runner imports it at the first stored run, not at its own import)
 
 from dynamics import ArctanPath, PointTracking, two_link_arm
 from reduction import simulate

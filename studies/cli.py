@@ -9,6 +9,7 @@ Errors are one line; ``--debug`` adds the traceback.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
 import os
 import signal
@@ -146,22 +147,20 @@ def _cmd_bound(args):
 
 
 def _cmd_validate(args):
-    import pandas as pd
-
+    # builds and checks the runs without pandas, SciPy or numba (README: what validate imports)
     from .checks import check_runs
     from .filters import select
     from .runner import flat_parameters, run_id
     from .spec import check_strategies, load_spec
+    from .table import run_matrix, varying_columns
 
     spec, every = load_spec(args.spec, _overrides(args))
     scenarios = select(every, args.filter)
     check_strategies(scenarios, [*spec.plugins, *args.plugin], spec.override_builtins)
     check_runs(spec, scenarios, every)
     rows = [{"run_id": run_id(s), **flat_parameters(s)} for s in scenarios]
-    frame = pd.DataFrame(rows)
-    print(f"{spec.name}: {len(frame)} runs")
-    varying = [c for c in frame.columns if frame[c].astype(str).nunique() > 1 or c in ("run_id", "label")]
-    print(frame[varying].head(args.rows).to_string(index=False))
+    print(f"{spec.name}: {len(rows)} runs")
+    print(run_matrix(rows, varying_columns(rows), args.rows))
     return 0
 
 
@@ -272,13 +271,11 @@ def _version():
 
 
 def main(argv=None):
-    from tqdm.contrib.logging import logging_redirect_tqdm
-
     args = parser().parse_args(argv)
     previous = signal.signal(signal.SIGINT, _interrupt)
     _logging(_level(args))  # before the redirection below, which takes this handler over
     try:
-        with logging_redirect_tqdm(loggers=[logging.getLogger("studies")]):
+        with _above_the_bar(args):
             return args.func(args)
     except KeyboardInterrupt as exc:
         signal.signal(signal.SIGINT, _at_once)  # a second Ctrl-C ends at once
@@ -300,6 +297,15 @@ def main(argv=None):
         if not interrupted():  # after a Ctrl-C the process ends: a second one must still end it at once
             signal.signal(signal.SIGINT, previous)
         mark_interrupted(False)
+
+
+def _above_the_bar(args):
+    """Messages routed above the progress bar: only ``run`` shows one (tqdm.contrib.logging takes ~70 ms to import)."""
+    if args.func is not _cmd_run:
+        return contextlib.nullcontext()
+    from tqdm.contrib.logging import logging_redirect_tqdm
+
+    return logging_redirect_tqdm(loggers=[logging.getLogger("studies")])
 
 
 def _level(args):

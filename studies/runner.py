@@ -8,7 +8,6 @@ import time
 import traceback
 
 import numpy as np
-import pandas as pd
 
 from dynamics import Measurement, make_path
 from dynamics.errors import ServoreduceError, SpecError
@@ -231,6 +230,8 @@ def failed_run(scenario, status, message):
 
 
 def empty_timeseries():
+    import pandas as pd  # here, not at the top: ``validate`` builds runs with this module and never stores one
+
     return pd.DataFrame(
         {
             "run_id": pd.Series(dtype=str),
