@@ -12,7 +12,6 @@ from dynamics import ConstrainedModel, CTCStep, LinearServo, Measurement, Plant,
 
 from .base import ReductionStrategy, RunContext
 from .controller import Controller
-from .engine import choose, run_compiled
 from .preview import Preview, nominal_preview
 from .result import SimulationResult
 
@@ -94,6 +93,8 @@ def simulate(
         A numerical failure ends the run early with its status and message;
         the arrays hold the samples up to it.
     """
+    from .engine import choose, run_compiled  # numba: imported by the first run, not by `validate`
+
     n_steps = int(round(duration / h))
     if check_path:
         servo.check(model, 0.0, n_steps * h)
