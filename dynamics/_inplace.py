@@ -2,9 +2,7 @@
 
 The mathematics of :mod:`dynamics._kernels` (the CTC residual and Jacobian,
 forward dynamics, RK4 with projection) written into work arrays the caller
-allocates once per run, plus a small LU with partial pivoting (LAPACK
-``getrf``'s pivoting: the largest entry of the column, an exactly zero pivot
-is a singular matrix).  Used by the compiled closed loop
+allocates once per run, with the small LU of :mod:`dynamics._lu`.  Used by the compiled closed loop
 (:mod:`reduction._loop`); ``tests/reduction/test_engines.py`` compares that
 loop with the Python one, and ``tests/dynamics/test_inplace.py`` each kernel
 with :mod:`dynamics._kernels`.
@@ -23,6 +21,8 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
+
+from ._lu import lu_apply, lu_factor
 
 
 def sparse(T):
@@ -59,49 +59,6 @@ def input_matrix(E_at, E_v, q, H):
             H[i, j] = 0.0
     for z in range(E_v.size):
         H[E_at[z, 1], E_at[z, 0]] += E_v[z] * q[E_at[z, 2]]
-
-
-@njit(cache=True)
-def lu_factor(J, N, piv):
-    """LU of ``J[:N, :N]`` in place, row swaps in ``piv``; False if a pivot is exactly zero."""
-    for k in range(N):
-        p, big = k, abs(J[k, k])
-        for i in range(k + 1, N):
-            if abs(J[i, k]) > big:
-                p, big = i, abs(J[i, k])
-        piv[k] = p
-        if big == 0.0:
-            return False
-        if p != k:
-            for j in range(N):
-                J[k, j], J[p, j] = J[p, j], J[k, j]
-        inv = 1.0 / J[k, k]
-        for i in range(k + 1, N):
-            f = J[i, k] * inv
-            J[i, k] = f
-            if f != 0.0:
-                for j in range(k + 1, N):
-                    J[i, j] -= f * J[k, j]
-    return True
-
-
-@njit(cache=True)
-def lu_apply(J, N, piv, x):
-    """Solve with the factors of :func:`lu_factor`: ``x[:N]`` is overwritten by the solution."""
-    for k in range(N):
-        p = piv[k]
-        if p != k:
-            x[k], x[p] = x[p], x[k]
-    for i in range(N):
-        s = x[i]
-        for j in range(i):
-            s -= J[i, j] * x[j]
-        x[i] = s
-    for i in range(N - 1, -1, -1):
-        s = x[i]
-        for j in range(i + 1, N):
-            s -= J[i, j] * x[j]
-        x[i] = s / J[i, i]
 
 
 @njit(cache=True)

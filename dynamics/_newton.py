@@ -12,7 +12,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ._inplace import ctc_jacobian, ctc_residual, lu_apply, lu_factor
+from ._inplace import ctc_jacobian, ctc_residual
+from ._lu import lu_apply, lu_factor
 from .ctc import no_convergence_message
 
 #: Outcome codes of :func:`newton` (messages in :func:`newton_message`).

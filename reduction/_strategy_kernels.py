@@ -26,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from dynamics._inplace import lu_apply, lu_factor
+from dynamics._lu import lu_apply, lu_factor
 
 from .base import BOUND_TOL
 

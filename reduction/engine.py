@@ -22,7 +22,7 @@ import time
 
 import numpy as np
 
-from dynamics import LinearServo, Measurement, NaturalCoordinateModel, _inplace, _newton
+from dynamics import LinearServo, Measurement, NaturalCoordinateModel, _inplace, _lu, _newton
 from dynamics._inplace import model_data
 from dynamics._newton import newton_message, newton_work
 from dynamics.ctc import MAX_ITER, TOL
@@ -39,7 +39,7 @@ from .wls import WeightedLeastSquares
 
 ENGINES = ("auto", "compiled", "python")
 #: The modules of the compiled loop's kernels, which call into one another.
-KERNEL_MODULES = (_inplace, _newton, sk, _loop)
+KERNEL_MODULES = (_lu, _inplace, _newton, sk, _loop)
 forget_stale(KERNEL_MODULES)  # before any kernel's first call: a cached one built from older sources compiles anew
 
 

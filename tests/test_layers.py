@@ -8,7 +8,10 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 RANK = {"dynamics": 0, "reduction": 1, "studies": 2, "servoreduce": 3}
 #: Modules of ``reduction`` that form the closed loop and may import ``dynamics``.
-CLOSED_LOOP = {"controller", "simulate", "result", "preview", "audit", "offline", "_offline_kernels", "__init__"}
+CLOSED_LOOP = {
+    *("controller", "simulate", "result", "preview", "audit", "offline", "_offline_kernels", "__init__"),
+    *("engine", "_loop"),  # the compiled closed loop
+}
 
 
 def imports(path):
@@ -50,7 +53,8 @@ def test_strategies_see_only_the_task(path):
     """Strategy modules are algebra on ServoTask: no dynamics, no closed loop."""
     if path.stem in CLOSED_LOOP:
         pytest.skip("closed-loop module")
-    bad = [m for m in imports(path) if m.split(".")[0] == "dynamics" and m != "dynamics.errors"]
+    shared = ("dynamics.errors", "dynamics._lu")  # the exceptions, and a compiled LU (linear algebra, no physics)
+    bad = [m for m in imports(path) if m.split(".")[0] == "dynamics" and m not in shared]
     bad += [m for m in imports(path) if m.split(".")[-1] in CLOSED_LOOP - {"__init__"} and m.startswith("reduction")]
     assert not bad, f"{path.relative_to(ROOT)} imports {bad}"
 

@@ -37,13 +37,13 @@ STRATEGIES = [
 TOL = 1e-9
 
 
-def study_kwargs(study, limits, t_center=1.5, duration=3.0, **over):
+def study_kwargs(study, limits, t_center=1.5, duration=3.0, speed=None, **over):
     """``simulate`` keyword arguments of a bundled study's scenario (its first grid point), path re-centred."""
     sc = scenario(study)
     system = get_system(sc.get("system", "two_link"))
     params = {k.split(".", 1)[1]: v for k, v in sc.items() if k.startswith("system_params.")}
     model = system.build(**{**sc.get("system_params", {}), **params})
-    traj = {**sc["trajectory"], "t_center": t_center}
+    traj = {**sc["trajectory"], "t_center": t_center, **({} if speed is None else {"speed": speed})}
     servo = system.servo(model, make_path(traj.pop("kind"), **traj))
     init = sc["initial_state"]
     q0 = np.asarray(init["q"], float) if "q" in init else assemble(model, servo, system.guess, init["offset"])
@@ -120,29 +120,11 @@ def test_plant_mismatch_substeps_and_weights_run_the_same():
     assert py.held.any()
 
 
-@pytest.fixture(scope="module")
-def limits_study():
-    from studies.runner import build
-    from studies.spec import load_spec
-
-    _, scenarios = load_spec(bundled_study("limits"))
-    return scenarios, build
-
-
-def bundled_study(name):
-    from bundled import STUDIES
-
-    return STUDIES / f"{name}.toml"
-
-
 @pytest.mark.parametrize("speed, stage", [(1.0, "reduced step (seed): "), (3.0, "Newton did not")])
-def test_failing_runs_fail_alike(limits_study, speed, stage):
-    """Measurement noise 10 um at |u| <= 0.02 N m: the seed's run ends with Newton failing, in either engine."""
-    scenarios, build = limits_study
-    (sc,) = [s for s in scenarios if s.strategy == "seed" and s.limits == 0.02 and s.trajectory["speed"] == speed]
-    sc = sc.model_copy(update={"measurement": sc.measurement.model_copy(update={"noise": 1e-5})})
-    py = simulate(**build(sc), engine="python")
-    cc = simulate(**build(sc), engine="compiled")
+def test_failing_runs_fail_alike(speed, stage):
+    """The limits study at |u| <= 0.02 N m with 10 um of noise: the seed's run ends with Newton failing."""
+    kw = study_kwargs("limits", 0.02, t_center=5.0, duration=10.0, speed=speed)
+    py, cc = both(kw, "seed", measurement={"noise": 1e-5})
     assert py.status == "newton_failed" and py.message.startswith(stage)
     assert_same_run(py, cc)
     np.testing.assert_array_equal(cc.newton_iterations, py.newton_iterations)  # the failing step's count too
