@@ -137,6 +137,22 @@ def path_metrics(res, reference, transient=TRANSIENT, window=LAG_WINDOW):
     late = np.nonzero(t >= transient)[0]
     if not late.size:
         return {k: np.nan for k in ("contour_max_late", "contour_rms_late", "lag_max_late", "lag_mean_late")}
+    from ._path_kernels import nearest_on_path  # numba: imported by the first run, not by `validate`
+
+    contour, lag = nearest_on_path(np.ascontiguousarray(r), np.ascontiguousarray(p), t, late, back, ahead, LAG_TIE)
+    return {
+        "contour_max_late": float(contour.max()),
+        "contour_rms_late": float(np.sqrt(np.mean(contour**2))),
+        "lag_max_late": float(lag[np.argmax(np.abs(lag))]),
+        "lag_mean_late": float(lag.mean()),
+    }
+
+
+def nearest_on_path_reference(r, p, t, late, back, ahead, tie=LAG_TIE):
+    """The NumPy reference of :func:`studies._path_kernels.nearest_on_path`: ``(contour, lag)`` (K,) each.
+
+    Every segment of the window of each late sample, in blocks of 200 samples.
+    """
     contour, lag = np.full(late.size, np.nan), np.full(late.size, np.nan)
     for c0 in range(0, late.size, 200):
         ks = late[c0 : c0 + 200]
@@ -147,14 +163,9 @@ def path_metrics(res, reference, transient=TRANSIENT, window=LAG_WINDOW):
         dist = np.linalg.norm(a + lam[..., None] * d - p[ks, None], axis=2)
         tau = t[idx[:, :-1]] + lam * (t[idx[:, 1:]] - t[idx[:, :-1]])  # path time of each segment's point
         dmin = dist.min(axis=1)
-        near = dist <= dmin[:, None] + LAG_TIE
+        near = dist <= dmin[:, None] + tie
         j = np.argmin(np.where(near, np.abs(t[ks, None] - tau), np.inf), axis=1)
         rows = np.arange(ks.size)
         contour[c0 : c0 + ks.size] = dmin
         lag[c0 : c0 + ks.size] = t[ks] - tau[rows, j]
-    return {
-        "contour_max_late": float(contour.max()),
-        "contour_rms_late": float(np.sqrt(np.mean(contour**2))),
-        "lag_max_late": float(lag[np.argmax(np.abs(lag))]),
-        "lag_mean_late": float(lag.mean()),
-    }
+    return contour, lag

@@ -61,3 +61,25 @@ def test_a_point_resting_on_a_resting_reference_has_no_lag():
 
     m = path_metrics(result(np.zeros((T.size, 2))), still)
     assert m["lag_max_late"] == 0.0 and m["lag_mean_late"] == 0.0 and m["contour_max_late"] == 0.0
+
+
+@pytest.mark.parametrize("case", ["C", "B"])
+def test_compiled_nearest_point_search_is_the_numpy_reference(case):
+    """On a seed run (the arctan's rests and its fast middle): contour and lag per sample as the reference."""
+    from bundled import simulate_kwargs
+
+    from reduction import simulate
+    from reduction.registry import get_strategy
+    from studies._path_kernels import nearest_on_path
+    from studies.metrics import LAG_TIE, nearest_on_path_reference
+
+    kw = simulate_kwargs("seed_cases", case, duration=8.0)
+    res = simulate(**kw, strategy=get_strategy("seed" if case == "C" else "none")())
+    r = kw["servo"].reference(res.t)[0][:, :2]
+    p = r + res.servo_error[:, :2]
+    late = np.nonzero(res.t >= 2.0)[0]
+    got = nearest_on_path(r, np.ascontiguousarray(p), res.t, late, 1000, 500, LAG_TIE)
+    ref = nearest_on_path_reference(r, p, res.t, late, 1000, 500)
+    np.testing.assert_allclose(got[0], ref[0], rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(got[1], ref[1], rtol=0, atol=1e-9)
+    assert np.abs(ref[1]).max() > 1e-3 and ref[0].max() > 1e-4  # lags and contour errors to reproduce
