@@ -123,6 +123,8 @@ def _check_lengths(sc, kw):
 def _check_signals(signals):
     """Each ``[storage] signals`` item a prefix of a stored signal (``s``, ``u1``, ``held``, ``q3``, ``servo_cost``)."""
     for s in signals or ():
+        if s == "all":  # every signal
+            continue
         if not (any(p.startswith(s) for p in SIGNALS if s) or re.fullmatch(r"(s|u|held|q|y)\d+(_cmd)?", s)):
             raise SpecError(f"storage.signals: unknown signal {s!r}; expected prefixes of {list(SIGNALS)}")
 

@@ -18,7 +18,7 @@ from reduction.registry import get_strategy, load_plugin, strategy_identity
 
 from .limits import RunTimeout, interrupted, time_limit
 from .metrics import path_metrics, run_metrics
-from .spec import spec_field
+from .spec import StorageSpec, spec_field
 
 
 def scenario_params(scenario):
@@ -182,7 +182,8 @@ def execute(scenario, storage=None, plugins=(), timeout=None, override=(), engin
         One row of ``runs.parquet``: id, parameters, status, message,
         metrics, timings.
     timeseries : pandas.DataFrame
-        Tidy ``run_id, t, signal, value`` rows (empty if nothing ran).
+        The stored signals, wide: column ``t``, then one column per signal
+        (:func:`wide_timeseries`; only ``t`` and no row if nothing ran).
     """
     wall0 = time.perf_counter()
     for p in plugins:
@@ -217,7 +218,7 @@ def execute(scenario, storage=None, plugins=(), timeout=None, override=(), engin
         controller_time=res.timings["controller"],
         plant_time=res.timings["plant"],
     )
-    return record, tidy_timeseries(rid, res, storage)
+    return record, wide_timeseries(res, storage)
 
 
 def _failed(record, status, message, wall0):
@@ -232,30 +233,20 @@ def failed_run(scenario, status, message):
 
 
 def empty_timeseries():
+    """The stored signals of a run that computed nothing: column ``t``, no row."""
     import pandas as pd  # here, not at the top: ``validate`` builds runs with this module and never stores one
 
-    return pd.DataFrame(
-        {
-            "run_id": pd.Series(dtype=str),
-            "t": pd.Series(dtype=float),
-            "signal": pd.Series(dtype=str),
-            "value": pd.Series(dtype=float),
-        }
-    )
+    return pd.DataFrame({"t": pd.Series(dtype=float)})
 
 
-def tidy_timeseries(rid, res, storage=None):
-    """Tidy rows of a result: signals s*, u*, u*_cmd, held*, q*, y*, newton_iterations, servo_cost.
+def wide_timeseries(res, storage=None):
+    """The stored signals of a result, wide: column ``t``, then the signals ``storage`` keeps, as float64.
 
-    ``storage.signals`` keeps the signals starting with one of its prefixes
-    (``"s"`` keeps s1, s2, servo_cost); ``storage.every`` keeps every k-th sample.
+    ``storage`` (:class:`~studies.spec.StorageSpec`, its defaults if None)
+    picks the signals (:meth:`~studies.spec.StorageSpec.keeps`; by default
+    what the report draws: s*, u*, held*) and keeps every ``every``-th sample.
     """
+    storage = storage or StorageSpec()
     wide = res.to_frame()
-    if storage is not None:
-        if storage.signals is not None:
-            wide = wide[[c for c in wide.columns if any(c.startswith(p) for p in storage.signals)]]
-        wide = wide.iloc[:: storage.every]
-    long = wide.reset_index().melt(id_vars="t", var_name="signal", value_name="value")
-    long["value"] = long["value"].astype(float)
-    long.insert(0, "run_id", rid)
-    return long
+    wide = wide[[c for c in wide.columns if storage.keeps(c)]].iloc[:: storage.every].astype(float)
+    return wide.reset_index()

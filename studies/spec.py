@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import copy
 import itertools
+import re
 import tomllib
 from contextlib import contextmanager
 from pathlib import Path
@@ -113,9 +114,30 @@ class Axes(_Frozen):
     zip: dict[str, list] = Field(default_factory=dict)
 
 
+#: The signals stored when ``[storage] signals`` is omitted: what the report draws (s1.., u1.., held1..).
+REPORT_SIGNALS = re.compile(r"(s|u|held)\d+")
+
+
 class StorageSpec(_Frozen):
-    signals: list[str] | None = Field(None, description="time-series signal prefixes to store; all if omitted")
+    signals: list[str] | None = Field(
+        None,
+        description="time-series signal prefixes to store; if omitted, what the report draws (servo errors s1.., "
+        'applied torques u1.., held flags held1..); ["all"]: every signal',
+    )
     every: int = Field(1, ge=1, description="store every k-th sample")
+
+    @field_validator("signals")
+    @classmethod
+    def _all_alone(cls, v):
+        if v is not None and "all" in v and len(v) > 1:
+            raise ValueError(f'"all" stores every signal and comes alone, got {v}')
+        return v
+
+    def keeps(self, name):
+        """Whether the signal ``name`` is stored: it starts with one of ``signals``, or the default set has it."""
+        if self.signals is None:
+            return REPORT_SIGNALS.fullmatch(name) is not None
+        return self.signals == ["all"] or any(name.startswith(p) for p in self.signals)
 
 
 class ReportSpec(_Frozen):

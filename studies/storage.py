@@ -1,9 +1,21 @@
 """Results of a study on disk: ``runs.parquet``, ``timeseries.parquet``, ``manifest.json``.
 
-Each finished run is written at once as two part files under ``parts/``
-(time series first, then the run row, each by an atomic rename), so an
-interrupted sweep keeps every finished run.  :meth:`ResultStore.consolidate`
-merges the parts into the two study files and removes them.
+Each finished run is written at once as ONE part file under ``parts/``
+(:mod:`studies.parts`: its time series wide, its run record in the file's
+metadata) by one atomic rename, so an interrupted sweep keeps every finished
+run and a part is there whole or not at all.  :meth:`ResultStore.consolidate`
+merges the parts into the two study files and then deletes them.
+
+The merge streams: ``timeseries.parquet`` is written through a
+``pyarrow.parquet.ParquetWriter`` a bounded batch of rows at a time (the
+rows of the old file read by batches, those of runs being replaced or not
+kept dropped; each part melted into the tidy layout ``run_id, t, signal,
+value``), so its memory does not grow with the number of runs.  Only the run
+records (about 1 kB a run) are held whole.  Crash safety: both study files
+are written under temporary names and renamed, then the parts are deleted;
+a crash before the last deletion leaves parts whose runs the next merge puts
+in again in place of their earlier copies, so no step loses or doubles a run
+(``tests/studies/test_folder_faults.py`` crashes the merge at every step).
 """
 
 from __future__ import annotations
@@ -11,7 +23,6 @@ from __future__ import annotations
 import json
 import logging
 import os
-import uuid
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -22,16 +33,17 @@ import pyarrow.parquet as pq
 
 from dynamics.errors import ServoreduceError
 
+from .parts import TIDY, find_parts, orphans, records_frame, set_aside, tmp_name, write_part
+
 RUNS = "runs.parquet"
 TIMESERIES = "timeseries.parquet"
 MANIFEST = "manifest.json"
 #: Key of ``manifest.json``: ``{strategy: its default parameters}`` when the study ran (null for a plugin file).
 STRATEGY_DEFAULTS = "strategy_defaults"
+#: Rows of ``timeseries.parquet`` gathered before they are written as one row group (bounds the merge's memory).
+BATCH_ROWS = 1 << 16
 
-
-def _tmp(path):
-    """A temporary name beside ``path`` that no other process or call uses (pid and a random part)."""
-    return path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
+_tmp = tmp_name
 
 
 def atomic_write_text(path, text):
@@ -65,20 +77,26 @@ def _readable(path):
         return False
 
 
-def _set_aside(path, folder):
-    """Move an unreadable file into ``folder`` (never delete what a user may want), with a warning; False."""
-    folder.mkdir(parents=True, exist_ok=True)
-    target = folder / f"{path.name}.{os.getpid()}.{uuid.uuid4().hex[:6]}"
-    os.replace(path, target)
-    logger.warning(f"warning: {path} is not a readable Parquet file; set aside as {target}")
-    return False
-
-
-def _ts_part(run_part):
-    return run_part.with_name(run_part.name.replace(".run.", ".ts."))
-
-
 logger = logging.getLogger(__name__)
+
+
+class _Batches:
+    """Tidy tables gathered and written to ``writer`` as row groups of about :data:`BATCH_ROWS` rows."""
+
+    def __init__(self, writer):
+        self.writer, self.tables, self.rows = writer, [], 0
+
+    def add(self, table):
+        if table.num_rows:
+            self.tables.append(table)
+            self.rows += table.num_rows
+        if self.rows >= BATCH_ROWS:
+            self.flush()
+
+    def flush(self):
+        if self.tables:
+            self.writer.write_table(pa.concat_tables(self.tables))
+        self.tables, self.rows = [], 0
 
 
 class ResultStore:
@@ -96,88 +114,78 @@ class ResultStore:
         self.root.mkdir(parents=True, exist_ok=True)
 
     def save_run(self, record, timeseries):
-        """Persist one finished run atomically."""
-        self.parts.mkdir(exist_ok=True)
-        rid = record["run_id"]
-        _atomic_parquet(timeseries, self.parts / f"{rid}.ts.parquet", "snappy")
-        _atomic_parquet(pa.Table.from_pylist([record]), self.parts / f"{rid}.run.parquet", "snappy")
+        """Persist one finished run atomically (``timeseries``: wide, ``t`` then one column per signal)."""
+        write_part(self.parts, record, timeseries)
 
     def finished_ids(self, ok_only=False):
         """Ids of runs stored, consolidated or as parts (``ok_only``: those whose status is ``ok``)."""
-        frames = [pd.read_parquet(p, columns=["run_id", "status"]) for p in self._run_parts()]
+        status = {}
         if self._study_file(RUNS):
-            frames.insert(0, pd.read_parquet(self.root / RUNS, columns=["run_id", "status"]))
-        if not frames:
-            return set()
-        runs = pd.concat(frames).drop_duplicates("run_id", keep="last")  # a part is newer than the merged file
-        return set(runs.loc[runs["status"] == "ok", "run_id"] if ok_only else runs["run_id"])
-
-    def _run_parts(self):
-        """Run parts whose time-series part is there too (a run part is written last, so it has one).
-
-        A part that is not a readable Parquet file (truncated, foreign) is
-        set aside under ``parts/corrupt/`` with a warning naming it.
-        """
-        if not self.parts.exists():
-            return []
-        out = []
-        for p in sorted(self.parts.glob("*.run.parquet")):
-            if _ts_part(p).exists() and all(
-                _readable(f) or _set_aside(f, self.parts / "corrupt") for f in (p, _ts_part(p))
-            ):
-                out.append(p)
-        return out
+            old = pd.read_parquet(self.root / RUNS, columns=["run_id", "status"])
+            status.update(zip(old["run_id"], old["status"]))
+        status.update((p.run_id, p.record.get("status")) for p in find_parts(self.parts))  # a part is newer
+        return {rid for rid, s in status.items() if s == "ok" or not ok_only}
 
     def consolidate(self, keep=None):
-        """Merge part files into ``runs.parquet`` and ``timeseries.parquet``.
+        """Merge part files into ``runs.parquet`` and ``timeseries.parquet``, streaming the time series.
 
         ``keep`` (set of run ids): drop stored runs not in it, e.g. runs of an
         earlier version of the spec.
         """
-        run_parts = self._run_parts()
-        if not run_parts:
-            if keep is not None and (self.root / RUNS).exists():
-                self._drop_stale(keep)
-            return
-        runs = [pd.read_parquet(p) for p in run_parts]
-        ts = [pq.read_table(_ts_part(p)) for p in run_parts]
-        if self._study_file(RUNS):
-            old = pd.read_parquet(self.root / RUNS)
-            new_ids = pa.array(sorted(set(pd.concat(runs)["run_id"])))
-            runs.insert(0, old[~old["run_id"].isin(new_ids.to_pylist())])
-            if self._study_file(TIMESERIES):
-                old_ts = pq.read_table(self.root / TIMESERIES)
-                ts.insert(0, old_ts.filter(pc.invert(pc.is_in(old_ts["run_id"], value_set=new_ids))))
-        runs = pd.concat(runs, ignore_index=True)
-        ts = pa.concat_tables([t for t in ts if t.num_rows] or ts[:1], promote_options="default")
-        if keep is not None:
-            runs = runs[runs["run_id"].isin(keep)]
-            ts = ts.filter(pc.is_in(ts["run_id"], value_set=pa.array(sorted(keep))))
-        _atomic_parquet(runs, self.root / RUNS)
-        _atomic_parquet(ts, self.root / TIMESERIES)
-        for p in run_parts:  # the run part first: a crash between the two leaves a time series no run claims
-            p.unlink()
-            _ts_part(p).unlink(missing_ok=True)
-        for p in self.parts.glob("*.ts.parquet"):
-            if not p.with_name(p.name.replace(".ts.", ".run.")).exists():
-                p.unlink()  # a time series whose run part was merged (or never written)
-        if not any(self.parts.iterdir()):
-            self.parts.rmdir()
+        parts = find_parts(self.parts)
+        old = pd.read_parquet(self.root / RUNS) if self._study_file(RUNS) else None
+        stale = old is not None and keep is not None and not old["run_id"].isin(keep).all()
+        if parts or stale:
+            merged = list({p.run_id: p for p in reversed(parts)}.values())[::-1]  # a run id twice: the first part
+            new_ids = {p.run_id for p in merged}
+            frames = [records_frame([p.record for p in merged])]
+            if old is not None:
+                frames.insert(0, old[~old["run_id"].isin(new_ids)])
+            runs = pd.concat([f for f in frames if len(f)] or frames[-1:], ignore_index=True)
+            if keep is not None:
+                runs = runs[runs["run_id"].isin(keep)]
+            self._write_timeseries(merged, set(runs["run_id"]), new_ids, old is not None)
+            _atomic_parquet(runs, self.root / RUNS)
+        for p in parts:
+            p.remove()
+        if self.parts.exists():
+            for p in orphans(self.parts):
+                p.unlink()  # a legacy time series whose run file was merged (or never written)
+            if not any(self.parts.iterdir()):
+                self.parts.rmdir()
 
-    def _drop_stale(self, keep):
-        runs = pd.read_parquet(self.root / RUNS)
-        if runs["run_id"].isin(keep).all():
-            return
-        _atomic_parquet(runs[runs["run_id"].isin(keep)], self.root / RUNS)
-        ts = pq.read_table(self.root / TIMESERIES)
-        _atomic_parquet(ts.filter(pc.is_in(ts["run_id"], value_set=pa.array(sorted(keep)))), self.root / TIMESERIES)
+    def _write_timeseries(self, parts, ids, new_ids, with_old):
+        """Write ``timeseries.parquet`` anew with the rows of the runs ``ids``: old rows (not of ``new_ids``), parts'.
+
+        Read, melted and written a batch at a time: memory does not grow
+        with the number of runs (:data:`BATCH_ROWS`).
+        """
+        path = self.root / TIMESERIES
+        tmp = _tmp(path)
+        kept_old = pa.array(sorted(ids - new_ids), pa.string())
+        try:
+            with pq.ParquetWriter(tmp, TIDY, compression="zstd", use_dictionary=["run_id", "signal"]) as writer:
+                batches = _Batches(writer)
+                if with_old and self._study_file(TIMESERIES):
+                    old = pq.ParquetFile(path, pre_buffer=False)  # pre-buffering reads row groups ahead
+                    for batch in old.iter_batches(batch_size=BATCH_ROWS, columns=TIDY.names):
+                        mask = pc.is_in(batch["run_id"], value_set=kept_old)
+                        batches.add(pa.Table.from_batches([batch]).filter(mask).cast(TIDY))
+                for part in parts:
+                    if part.run_id in ids:
+                        for table in part.tidy():
+                            batches.add(table)
+                batches.flush()
+            os.replace(tmp, path)
+        finally:
+            tmp.unlink(missing_ok=True)
 
     def _study_file(self, name):
         """Whether the study file ``name`` is there and readable; an unreadable one is set aside (rerun the runs)."""
         path = self.root / name
         if not path.exists():
             return False
-        return _readable(path) or _set_aside(path, self.root / "corrupt")
+        return _readable(path) or set_aside(path, self.root / "corrupt")
 
     def runs(self):
         return pd.read_parquet(self.root / RUNS)

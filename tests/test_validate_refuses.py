@@ -37,6 +37,7 @@ BAD = [  # (--set item, what the one-line error must say)
     ('report.reference=["Q"]', "report.reference: 'Q' names no case or variant"),
     ('report.baseline="foo"', "report.baseline: 'foo' names no variant"),
     ('storage.signals=["x"]', "storage.signals: unknown signal 'x'"),
+    ('storage.signals=["all", "s"]', '"all" stores every signal and comes alone'),
     ('name=".."', "name: String should match pattern"),
     ("repeat=0", "repeat"),
     ("resources.timeout=0", "resources.timeout"),

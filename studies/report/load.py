@@ -309,7 +309,7 @@ def _notes(root, manifest):
     notes = []
     if not manifest:
         notes.append(f"No {MANIFEST}: the spec and provenance are unknown.")
-    if (root / "parts").exists() and any((root / "parts").glob("*.run.parquet")):
-        n = len(list((root / "parts").glob("*.run.parquet")))
+    n = sum(len(list((root / "parts").glob(f"*{suffix}"))) for suffix in (".part.parquet", ".run.parquet"))
+    if n:
         notes.append(f"{n} finished runs are still under parts/ (not consolidated) and are not in this report.")
     return notes

@@ -24,7 +24,8 @@ def test_run_writes_runs_timeseries_manifest_and_figure(seed_out):
     assert set(runs["status"]) == {"ok"}
     ts = pd.read_parquet(seed_out / "timeseries.parquet")
     assert list(ts.columns) == ["run_id", "t", "signal", "value"]
-    assert {"s1", "s2", "u1", "u2", "u1_cmd", "u2_cmd"} <= set(ts["signal"])
+    # no [storage] signals: what the report draws, and only that
+    assert set(ts["signal"]) == {"s1", "s2", "u1", "u2", "held1", "held2"}
     manifest = json.loads((seed_out / "manifest.json").read_text())
     assert manifest["study"] == "seed_cases" and manifest["versions"]["numpy"]
     assert (seed_out / "figures" / "time_histories.png").stat().st_size > 10_000

@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 
 import pandas as pd
+import pyarrow.parquet as pq
 import pytest
 
 import studies.storage as storage
@@ -21,8 +22,15 @@ SEED = str(ROOT / "studies" / "seed_cases.toml")
 
 def _run_part(store, i, n=5):
     record = {"run_id": f"r{i}", "status": "ok", "value": float(i)}
+    store.save_run(record, pd.DataFrame({"t": [0.002 * k for k in range(n)], "s1": float(i)}))
+
+
+def _legacy_pair(store, i, n=5):
+    """A run as a folder written before parts were one file holds it: a tidy time-series file, then a run file."""
+    store.parts.mkdir(exist_ok=True)
     ts = pd.DataFrame({"run_id": f"r{i}", "t": [0.002 * k for k in range(n)], "signal": "s1", "value": float(i)})
-    store.save_run(record, ts)
+    ts.to_parquet(store.parts / f"r{i}.ts.parquet")
+    pd.DataFrame([{"run_id": f"r{i}", "status": "ok", "value": float(i)}]).to_parquet(store.parts / f"r{i}.run.parquet")
 
 
 class Crash(BaseException):
@@ -69,15 +77,54 @@ def test_a_corrupt_part_is_set_aside_and_named(tmp_path, caplog):
     store = ResultStore(tmp_path)
     for i in range(3):
         _run_part(store, i)
-    (tmp_path / "parts" / "r1.run.parquet").write_bytes(b"PAR1 truncated")
-    (tmp_path / "parts" / "junk.run.parquet").write_bytes(b"not parquet")
-    (tmp_path / "parts" / "junk.ts.parquet").write_bytes(b"not parquet")
+    (tmp_path / "parts" / "r1.part.parquet").write_bytes(b"PAR1 truncated")
+    (tmp_path / "parts" / "junk.part.parquet").write_bytes(b"not parquet")
+    pd.DataFrame({"t": [0.0]}).to_parquet(tmp_path / "parts" / "norecord.part.parquet")  # Parquet, but no run record
     assert store.finished_ids() == {"r0", "r2"}
-    assert "r1.run.parquet is not a readable Parquet file; set aside" in caplog.text
+    assert "r1.part.parquet is not a readable part file" in caplog.text
     store.consolidate()
     assert sorted(pd.read_parquet(tmp_path / "runs.parquet")["run_id"]) == ["r0", "r2"]
     aside = sorted(p.name.split(".")[0] for p in (tmp_path / "parts" / "corrupt").iterdir())
-    assert aside == ["junk", "r1"]  # kept for whoever wants to look
+    assert aside == ["junk", "norecord", "r1"]  # kept for whoever wants to look
+
+
+def test_two_file_parts_of_an_older_folder_are_merged_and_corrupt_ones_set_aside(tmp_path, caplog):
+    store = ResultStore(tmp_path)
+    for i in range(3):
+        _legacy_pair(store, i)
+    _run_part(store, 3)  # a run stored after the upgrade, in the same folder
+    (tmp_path / "parts" / "r1.run.parquet").write_bytes(b"PAR1 truncated")
+    (tmp_path / "parts" / "r4.ts.parquet").write_bytes(b"a time series whose run file was never written")
+    assert store.finished_ids() == {"r0", "r2", "r3"}
+    assert "r1.run.parquet is not a readable Parquet file; set aside" in caplog.text
+    store.consolidate()
+    runs = pd.read_parquet(tmp_path / "runs.parquet")
+    ts = pd.read_parquet(tmp_path / "timeseries.parquet")
+    assert sorted(runs["run_id"]) == ["r0", "r2", "r3"]
+    assert ts.groupby("run_id")["value"].agg(["size", "first"]).to_dict("index") == {
+        f"r{i}": {"size": 5, "first": float(i)} for i in (0, 2, 3)
+    }
+    assert sorted(p.name for p in (tmp_path / "parts").iterdir()) == ["corrupt"]
+    assert [p.name.split(".")[0] for p in (tmp_path / "parts" / "corrupt").iterdir()] == ["r1"]
+
+
+def test_study_files_keep_the_tidy_layout_and_types(tmp_path):
+    store = ResultStore(tmp_path)
+    store.save_run({"run_id": "a", "status": "ok"}, pd.DataFrame({"t": [0.0, 0.5], "s1": [1.0, 2.0], "u1": [3, 4]}))
+    store.save_run({"run_id": "b", "status": "invalid"}, pd.DataFrame({"t": pd.Series(dtype=float)}))  # no sample
+    store.consolidate()
+    schema = pq.read_schema(tmp_path / "timeseries.parquet")
+    assert [(f.name, str(f.type)) for f in schema] == [
+        ("run_id", "string"), ("t", "double"), ("signal", "string"), ("value", "double")
+    ]  # fmt: skip
+    ts = store.timeseries()
+    assert ts.to_dict("list") == {
+        "run_id": ["a"] * 4,
+        "t": [0.0, 0.5, 0.0, 0.5],
+        "signal": ["s1", "s1", "u1", "u1"],
+        "value": [1.0, 2.0, 3.0, 4.0],
+    }
+    assert store.runs().set_index("run_id")["status"].to_dict() == {"a": "ok", "b": "invalid"}
 
 
 def test_a_corrupt_study_file_is_one_line_for_report_and_set_aside_by_resume(seed_study, tmp_path, capsys):

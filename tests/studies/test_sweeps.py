@@ -1,5 +1,6 @@
 """Sweeps: expansion and ids, executors (local pool, Dask on loopback), interruption."""
 
+import json
 import os
 import signal
 import subprocess
@@ -8,9 +9,11 @@ import time
 from pathlib import Path
 
 import pandas as pd
+import pyarrow.parquet as pq
 import pytest
 
 from studies.cli import main
+from studies.parts import RECORD_KEY
 from studies.runner import run_id
 from studies.spec import SpecError, parse_spec
 
@@ -160,7 +163,7 @@ def _alive(pid):
 
 def _finished_parts(out):
     parts = Path(out) / "parts"
-    return sorted(parts.glob("*.run.parquet")) if parts.exists() else []
+    return sorted(parts.glob("*.part.parquet")) if parts.exists() else []
 
 
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT], ids=["kill-9", "ctrl-c"])
@@ -188,9 +191,10 @@ def test_interrupted_sweep_keeps_finished_runs_and_resume_completes(tmp_path, se
     else:
         kept = _finished_parts(out)
         assert 3 <= len(kept) < 8
-        for p in kept:  # every stored run is complete and readable
-            assert pd.read_parquet(p).loc[0, "status"] == "ok"
-            assert len(pd.read_parquet(p.with_name(p.name.replace(".run.", ".ts.")))) > 0
+        for p in kept:  # every stored run is complete and readable: its record, its samples
+            record = json.loads(pq.read_schema(p).metadata[RECORD_KEY])
+            assert record["status"] == "ok" and record["run_id"] == p.name.split(".")[0]
+            assert len(pd.read_parquet(p)) > 0
         kept_ids = {p.name.split(".")[0] for p in kept}
     deadline = time.time() + 10
     while any(_alive(w) for w in workers) and time.time() < deadline:
@@ -213,6 +217,27 @@ def test_rerun_of_a_changed_spec_drops_the_runs_it_no_longer_has(tmp_path):
     runs = pd.read_parquet(out / "runs.parquet")
     assert len(runs) == 4 and set(runs["limits"]) == {0.03}
     assert set(pd.read_parquet(out / "timeseries.parquet")["run_id"]) == set(runs["run_id"])
+
+
+@pytest.mark.parametrize(
+    ("signals", "stored"),
+    [
+        (None, {"s1", "s2", "u1", "u2", "held1", "held2"}),  # what the report draws
+        ('["all"]', {"s1", "s2", "u1", "u2", "u1_cmd", "u2_cmd", "held1", "held2", "servo_cost", "newton_iterations"}
+         | {f"{x}{k}" for x in "qy" for k in range(1, 7)}),
+        ('["s", "u1"]', {"s1", "s2", "servo_cost", "u1", "u1_cmd"}),  # prefixes
+    ],
+    ids=["default", "all", "prefixes"],
+)  # fmt: skip
+def test_storage_signals_default_to_what_the_report_draws_and_all_stores_every_one(tmp_path, signals, stored):
+    spec = sweep_spec(tmp_path, duration=0.1)
+    text = spec.read_text().replace('signals = ["s", "u"]\n', "" if signals is None else f"signals = {signals}\n")
+    spec.write_text(text.replace("limits = [0.03, 0.05]", "limits = [0.03]"))
+    out = tmp_path / "out"
+    assert main(["run", str(spec), "--out", str(out), "-j", "1", "--quiet"]) == 0
+    ts = pd.read_parquet(out / "timeseries.parquet")
+    assert set(ts["signal"]) == stored
+    assert ts.groupby("run_id")["signal"].nunique().eq(len(stored)).all() and ts["run_id"].nunique() == 4
 
 
 def test_bad_row_drop_priority_is_refused_at_validation(tmp_path, capsys):
