@@ -5,6 +5,13 @@ results complete, so the caller can persist each run at once:
 :class:`SerialExecutor` (this process), :class:`LocalExecutor` (a local
 process pool) and :class:`DaskExecutor` (``dask.distributed``, imported only
 when one is made).  :func:`make_executor` picks one by name.
+
+The pool and Dask hand out items in chunks (:func:`run_chunk`), sized by
+:class:`Chunker` from the time items took so far: one item at first, then
+about :data:`CHUNK_SECONDS` of work, at most :data:`MAX_CHUNK` items, and
+small enough that each worker still gets :data:`CHUNKS_PER_WORKER` chunks of
+what is left; so the cost of handing out a task stays a small share of
+short runs while long runs still go one at a time.
 """
 
 from __future__ import annotations
@@ -14,6 +21,7 @@ import os
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
+from functools import partial
 
 #: Thread variables set to 1 so that workers do not oversubscribe the cores.
 THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
@@ -23,6 +31,44 @@ def single_thread_env():
     """Make BLAS single-threaded in processes started from now on."""
     for var in THREAD_VARS:
         os.environ.setdefault(var, "1")
+
+
+#: Work a chunk of items aims at (s), the most items in one, the chunks each worker gets of what is left.
+CHUNK_SECONDS, MAX_CHUNK, CHUNKS_PER_WORKER = 1.0, 16, 4
+
+
+def run_chunk(fn, items):
+    """In a worker: ``fn`` over ``items``; returns ``(seconds taken, [fn(item) for item in items])``."""
+    t0 = time.perf_counter()
+    results = [fn(item) for item in items]
+    return time.perf_counter() - t0, results
+
+
+class Chunker:
+    """How many items the next chunk holds, from the time the items took so far.
+
+    Parameters
+    ----------
+    workers : int
+        Workers the items are shared among.
+    """
+
+    def __init__(self, workers):
+        self.workers, self.seconds, self.items = max(1, workers), 0.0, 0
+
+    def observe(self, seconds, items):
+        """A chunk of ``items`` items took ``seconds`` in its worker."""
+        self.seconds += seconds
+        self.items += items
+
+    def size(self, remaining):
+        """Items of the next chunk when ``remaining`` are left (1 until a chunk has come back)."""
+        if not self.items:
+            return 1
+        per_item = self.seconds / self.items
+        by_time = int(CHUNK_SECONDS / per_item) if per_item > 0 else MAX_CHUNK
+        by_share = -(-remaining // (self.workers * CHUNKS_PER_WORKER))
+        return max(1, min(MAX_CHUNK, by_time, by_share))
 
 
 class SerialExecutor:
@@ -46,13 +92,15 @@ class LocalExecutor:
     (``forkserver`` with preload), so they start in milliseconds without
     inheriting this process's threads; they ignore Ctrl-C (this process
     handles it) and exit when this process is gone (:func:`worker_init`).
-    At most ``workers`` runs are handed out at a time, so when a worker dies
-    (``os._exit``, a signal, the OOM killer) only those runs are in doubt:
-    the pool is replaced, they are rerun one at a time, and the one that
-    kills its worker again is reported through ``fallback`` as
-    ``worker_died``.  A run still going ``grace`` seconds after its
-    ``timeout`` (one that does not let the worker's own time limit act) has
-    its worker killed and is reported as ``timeout``.
+    Items go out in chunks (:class:`Chunker`), at most one chunk per worker
+    at a time, so when a worker dies (``os._exit``, a signal, the OOM
+    killer) only the items of those chunks are in doubt: the pool is
+    replaced, they are rerun one at a time, and the one that kills its
+    worker again is reported through ``fallback`` as ``worker_died``.  A
+    chunk still going ``grace`` seconds after ``timeout`` times its items
+    (one that does not let the worker's own time limit act) has its worker
+    killed; a single item is then reported as ``timeout``, a chunk's items
+    are rerun one at a time to find the one that hangs.
     """
 
     name = "local"
@@ -61,6 +109,7 @@ class LocalExecutor:
         single_thread_env()
         self.workers = workers
         self.timeout, self.grace = timeout, grace
+        self.tasks = self.reruns = 0  # chunks handed out, items rerun alone as suspects (so far)
         self._ctx = mp.get_context("forkserver")
         self._ctx.set_forkserver_preload(["studies._worker"])
         self._pool = self._new_pool()
@@ -71,38 +120,63 @@ class LocalExecutor:
     def map_unordered(self, fn, items, fallback=None):
         """Yield ``(item, fn(item))`` as the workers finish them (``fallback(item, status, message)`` if none can)."""
         self._pending, self._suspects, self._running = list(items)[::-1], [], {}
+        self._chunker = Chunker(self.workers)
         while self._pending or self._suspects or self._running:
             self._fill(fn)
             done, _ = wait(self._running, timeout=0.5, return_when=FIRST_COMPLETED)
-            out = [(self._running.pop(f)[0], f.result()) for f in done if not _broke(f)]
-            if len(out) < len(done):  # the pool broke: a worker died
-                broken = [self._running.pop(f)[0] for f in list(self._running)]
-                self._replace_pool()
-                if len(broken) == 1:
-                    out.append((broken[0], _fallback(fallback, broken[0], "worker_died", WORKER_DIED)))
-                else:
-                    self._suspects.extend(broken[::-1])  # each rerun alone: the one that dies again is the cause
-            late = [f for f, (_, t0) in self._running.items() if self._overdue(t0)]
-            if late:
-                message = TIMED_OUT.format(grace=self.grace, t=self.timeout)
-                out += [
-                    (item, _fallback(fallback, item, "timeout", message)) for item, _ in map(self._running.pop, late)
-                ]
-                self._pending.extend(item for item, _ in self._running.values())  # innocent: handed out again
-                self._running.clear()
-                self._replace_pool()
+            out = []
+            for f in done:
+                if not _broke(f):
+                    chunk, _ = self._running.pop(f)
+                    seconds, results = f.result()
+                    self._chunker.observe(seconds, len(chunk))
+                    out += zip(chunk, results)
+            if self._running and any(_broke(f) for f in done):  # the pool broke: a worker died
+                out += self._after_death(fallback)
+            out += self._after_timeouts(fallback)
             self._fill(fn)  # the workers go on while the caller stores what came back
             yield from out
 
+    def _after_death(self, fallback):
+        """Replace the broken pool; the items that were in flight become suspects (a lone one: ``worker_died``)."""
+        broken = [item for chunk, _ in self._running.values() for item in chunk]
+        self._running.clear()
+        self._replace_pool()
+        if len(broken) == 1:
+            return [(broken[0], _fallback(fallback, broken[0], "worker_died", WORKER_DIED))]
+        self._suspects.extend(broken[::-1])  # each rerun alone: the one that dies again is the cause
+        self.reruns += len(broken)
+        return []
+
+    def _after_timeouts(self, fallback):
+        """Kill the workers if a chunk is overdue: a lone item is a ``timeout``, a chunk's items suspects."""
+        late = [f for f, (chunk, t0) in self._running.items() if self._overdue(t0, len(chunk))]
+        if not late:
+            return []
+        message = TIMED_OUT.format(grace=self.grace, t=self.timeout)
+        out = []
+        for chunk, _ in map(self._running.pop, late):
+            if len(chunk) == 1:
+                out.append((chunk[0], _fallback(fallback, chunk[0], "timeout", message)))
+            else:
+                self._suspects.extend(chunk[::-1])
+                self.reruns += len(chunk)
+        self._pending.extend(item for chunk, _ in self._running.values() for item in chunk[::-1])  # innocent
+        self._running.clear()
+        self._replace_pool()
+        return out
+
     def _fill(self, fn):
-        """Hand out runs up to one per worker (one at a time while suspects of a dead worker are rerun)."""
+        """Hand out chunks up to one per worker (single items one at a time while suspects are rerun)."""
         queue, limit = (self._suspects, 1) if self._suspects else (self._pending, self.workers)
         while queue and len(self._running) < limit:
-            item = queue.pop()
-            self._running[self._pool.submit(fn, item)] = (item, time.monotonic())
+            n = 1 if queue is self._suspects else self._chunker.size(len(queue))
+            chunk = [queue.pop() for _ in range(min(n, len(queue)))]
+            self._running[self._pool.submit(run_chunk, fn, chunk)] = (chunk, time.monotonic())
+            self.tasks += 1
 
-    def _overdue(self, t0):
-        return self.timeout is not None and time.monotonic() - t0 > self.timeout + self.grace
+    def _overdue(self, t0, n):
+        return self.timeout is not None and time.monotonic() - t0 > self.timeout * n + self.grace
 
     def _replace_pool(self):
         self._kill()
@@ -183,6 +257,7 @@ class DaskExecutor:
         from dask.distributed import Client, LocalCluster
 
         single_thread_env()
+        self.tasks = 0  # chunks handed out so far
         self._cluster = None
         if scheduler:
             try:
@@ -202,25 +277,50 @@ class DaskExecutor:
             self.client = Client(self._cluster)
 
     def map_unordered(self, fn, items, fallback=None):
-        """Yield ``(item, fn(item))`` as the Dask workers finish them.
+        """Yield ``(item, fn(item))`` as the Dask workers finish them, handed out in chunks (:class:`Chunker`).
 
-        A run whose worker dies is retried by Dask on another worker
-        (``allowed_failures``, default 3); after that it is reported through
+        About two chunks per worker are in flight.  A chunk whose worker dies
+        is retried by Dask on another worker (``allowed_failures``, default
+        3); after that its items are submitted again one by one, and a
+        single item that still fails so is reported through
         ``fallback(item, "worker_died", message)``.
         """
         from dask.distributed import as_completed as dask_as_completed
 
-        items = list(items)
-        futures = self.client.map(fn, items, pure=False)
-        index = {f.key: k for k, f in enumerate(futures)}
-        for fut in dask_as_completed(futures):
-            item = items[index[fut.key]]
+        pending, flight = list(items)[::-1], {}
+        chunker = Chunker(max(1, sum(self.client.nthreads().values())))
+        running = dask_as_completed()
+
+        def submit(chunks):
+            futures = self.client.map(partial(run_chunk, fn), chunks, pure=False)
+            flight.update((f.key, c) for f, c in zip(futures, chunks))
+            running.update(futures)
+            self.tasks += len(chunks)
+
+        def fill():
+            chunks = []
+            while pending and len(flight) + len(chunks) < 2 * chunker.workers:
+                chunks.append([pending.pop() for _ in range(min(chunker.size(len(pending)), len(pending)))])
+            if chunks:
+                submit(chunks)  # one batch
+
+        fill()
+        for fut in running:
+            chunk = flight.pop(fut.key)
             try:
-                yield item, fut.result()
-            except Exception as exc:  # KilledWorker: the run took its workers down every time
+                seconds, results = fut.result()
+            except Exception as exc:  # KilledWorker: the chunk took its workers down every time
                 if type(exc).__name__ != "KilledWorker":
                     raise
-                yield item, _fallback(fallback, item, "worker_died", f"{WORKER_DIED} ({exc})")
+                if len(chunk) > 1:
+                    submit([[item] for item in chunk])  # alone, each: the one that kills its worker is found
+                    continue
+                out = [(chunk[0], _fallback(fallback, chunk[0], "worker_died", f"{WORKER_DIED} ({exc})"))]
+            else:
+                chunker.observe(seconds, len(chunk))
+                out = list(zip(chunk, results))
+            fill()
+            yield from out
 
     def close(self):
         """Close the client, and the local cluster if this executor started it."""
