@@ -102,7 +102,7 @@ class Part:
             for batch in source.iter_batches(batch_size=1 << 16, columns=TIDY.names):
                 yield pa.Table.from_batches([batch]).cast(TIDY)
             return
-        yield melt(self.run_id, pq.read_table(self.path))
+        yield melt(self.run_id, pq.ParquetFile(self.path).read())
 
     def remove(self):
         """Delete the part (a legacy pair: its run file first, so no half is ever taken for a whole run)."""
