@@ -279,48 +279,54 @@ class DaskExecutor:
     def map_unordered(self, fn, items, fallback=None):
         """Yield ``(item, fn(item))`` as the Dask workers finish them, handed out in chunks (:class:`Chunker`).
 
-        About two chunks per worker are in flight.  A chunk whose worker dies
-        is retried by Dask on another worker (``allowed_failures``, default
-        3); after that its items are submitted again one by one, and a
-        single item that still fails so is reported through
-        ``fallback(item, "worker_died", message)``.
+        About two chunks per worker are in flight, submitted in batches.  A
+        chunk whose worker dies is retried by Dask on another worker
+        (``allowed_failures``, default 3); after that its items are
+        suspects, rerun one at a time with nothing else in flight (so no
+        other task shares the dying worker), and the one whose worker dies
+        again is reported through ``fallback(item, "worker_died", message)``.
         """
         from dask.distributed import as_completed as dask_as_completed
 
-        pending, flight = list(items)[::-1], {}
-        chunker = Chunker(max(1, sum(self.client.nthreads().values())))
-        running = dask_as_completed()
-
-        def submit(chunks):
-            futures = self.client.map(partial(run_chunk, fn), chunks, pure=False)
-            flight.update((f.key, c) for f, c in zip(futures, chunks))
-            running.update(futures)
-            self.tasks += len(chunks)
-
-        def fill():
-            chunks = []
-            while pending and len(flight) + len(chunks) < 2 * chunker.workers:
-                chunks.append([pending.pop() for _ in range(min(chunker.size(len(pending)), len(pending)))])
-            if chunks:
-                submit(chunks)  # one batch
-
-        fill()
-        for fut in running:
-            chunk = flight.pop(fut.key)
+        self._fn, self._pending, self._suspects, self._flight = fn, list(items)[::-1], [], {}
+        self._chunker = Chunker(max(1, sum(self.client.nthreads().values())))
+        self._running = dask_as_completed()
+        self._fill()
+        for fut in self._running:
+            chunk = self._flight.pop(fut.key)
             try:
                 seconds, results = fut.result()
             except Exception as exc:  # KilledWorker: the chunk took its workers down every time
                 if type(exc).__name__ != "KilledWorker":
                     raise
-                if len(chunk) > 1:
-                    submit([[item] for item in chunk])  # alone, each: the one that kills its worker is found
-                    continue
-                out = [(chunk[0], _fallback(fallback, chunk[0], "worker_died", f"{WORKER_DIED} ({exc})"))]
+                out = self._after_death(chunk, exc, fallback)
             else:
-                chunker.observe(seconds, len(chunk))
+                self._chunker.observe(seconds, len(chunk))
                 out = list(zip(chunk, results))
-            fill()
+            self._fill()
             yield from out
+
+    def _after_death(self, chunk, exc, fallback):
+        """A chunk's items become suspects (rerun alone); a single item is ``worker_died``."""
+        if len(chunk) > 1:
+            self._suspects.extend(chunk[::-1])
+            return []
+        return [(chunk[0], _fallback(fallback, chunk[0], "worker_died", f"{WORKER_DIED} ({exc})"))]
+
+    def _fill(self):
+        """Submit chunks up to two per worker in one batch; while there are suspects, one alone when nothing runs."""
+        if self._suspects:
+            chunks = [] if self._flight else [[self._suspects.pop()]]
+        else:
+            chunks = []
+            while self._pending and len(self._flight) + len(chunks) < 2 * self._chunker.workers:
+                n = min(self._chunker.size(len(self._pending)), len(self._pending))
+                chunks.append([self._pending.pop() for _ in range(n)])
+        if chunks:
+            futures = self.client.map(partial(run_chunk, self._fn), chunks, pure=False)
+            self._flight.update((f.key, c) for f, c in zip(futures, chunks))
+            self._running.update(futures)
+            self.tasks += len(chunks)
 
     def close(self):
         """Close the client, and the local cluster if this executor started it."""

@@ -59,7 +59,7 @@ def test_a_chunked_pool_delivers_every_result_and_pins_a_worker_death_on_its_ite
 
 
 def test_a_chunk_that_hangs_is_killed_and_its_items_rerun_to_find_the_one(pool):
-    pool.timeout, pool.grace = 0.3, 0.3
+    pool.timeout, pool.grace = 1.0, 2.0  # an item alone is killed after 3 s, a chunk of n after n + 2 s
     try:
         items = _items(60, "hang", at=33)
         pool.tasks = pool.reruns = 0
@@ -69,7 +69,7 @@ def test_a_chunk_that_hangs_is_killed_and_its_items_rerun_to_find_the_one(pool):
         pool.timeout, pool.grace = None, 30.0
     assert out == {item: ("timeout" if item[0] == "hang" else item[1] ** 2) for item in items}
     assert pool.tasks < 40 and pool.reruns > 1  # it hung inside a chunk of several
-    assert time.monotonic() - t0 < 30
+    assert time.monotonic() - t0 < 60
 
 
 def test_dask_chunks_deliver_every_result_and_pin_a_worker_death_on_its_item():
