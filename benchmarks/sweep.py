@@ -73,12 +73,12 @@ class TreeMemory:
     child's (``getrusage``).
     """
 
-    def __init__(self, interval=0.1):
+    def __init__(self, interval=1.0, enabled=True):
         self.interval, self.samples, self._stop = interval, [], threading.Event()
         try:
             import psutil
 
-            self._me = psutil.Process()
+            self._me = psutil.Process() if enabled else None
         except ImportError:
             self._me = None
         self._thread = threading.Thread(target=self._sample, daemon=True)
@@ -113,10 +113,15 @@ class TreeMemory:
         return max((rss for t, rss in self.samples if until is None or t <= until), default=0)
 
 
-def timed(spec, workers, folder):
-    """One sweep: its wall time (expansion, runs, merge), its runs, phase timings and peak memory."""
+def timed(spec, workers, folder, memory=True):
+    """One sweep: its wall time (expansion, runs, merge), its runs, phase timings and peak memory.
+
+    ``memory``: sample the process tree's memory (every second; reading
+    ``/proc/*/smaps`` costs CPU the workers would otherwise have, so the
+    1-vs-2 comparison runs without it).
+    """
     out = Path(folder) / f"{spec.stem}_j{workers}"
-    with TreeMemory() as memory:
+    with TreeMemory(enabled=memory) as memory:
         t0 = time.perf_counter()
         run_study(spec, out, log=lambda *a: None, executor=make_executor("local", workers))
     phases = json.loads((out / "manifest.json").read_text())["timings"]
@@ -204,13 +209,9 @@ def main(argv=None):
         spec, repeat = sweep_spec(tmp, args.runs, args.repeat)
         sweep = timed(spec, args.workers, tmp)
         one = two = None
-        if args.speedup_runs:
-            if len(sweep["runs"]) <= args.speedup_runs and args.workers in (1, 2):  # the sweep is one of the two
-                two = sweep if args.workers == 2 else timed(spec, 2, tmp)
-                one = sweep if args.workers == 1 else timed(spec, 1, tmp)
-            else:
-                compare = sweep_spec(tmp, args.speedup_runs)[0]
-                one, two = timed(compare, 1, tmp), timed(compare, 2, tmp)
+        if args.speedup_runs:  # its own sweeps, without the memory sampler
+            compare = sweep_spec(tmp, args.speedup_runs)[0]
+            one, two = timed(compare, 1, tmp, memory=False), timed(compare, 2, tmp, memory=False)
     report(sweep, repeat, one, two)
     if args.readme:
         if one is None:

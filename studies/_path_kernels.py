@@ -7,13 +7,17 @@ points within ``tie`` of it the one closest in time.  A first pass over the
 window's vertices bounds the nearest distance (``d_min <= min |p - r_i|``);
 a segment ``a -> b`` whose start is farther than that bound plus ``tie`` plus
 its own length cannot hold a near point and is skipped, so only a few
-segments per sample are evaluated exactly.
+segments per sample are evaluated exactly; blocks of segments whose bounding
+circle is farther than the bound are skipped without visiting their vertices.
 """
 
 from __future__ import annotations
 
 import numpy as np
 from numba import njit
+
+#: Segments per block of the candidate search.
+BLOCK = 32
 
 
 @njit(cache=True)
@@ -47,59 +51,72 @@ def nearest_on_path(r, p, t, late, back, ahead, tie):
     """
     T, K = t.size, late.size
     contour, lag = np.empty(K), np.empty(K)
-    seg, L = np.zeros(T), np.zeros(T)  # segment i -> i + 1: length; arc length to vertex i (m)
+    seg = np.zeros(T)  # segment i -> i + 1: length (m)
     for i in range(T - 1):
         seg[i] = np.hypot(r[i + 1, 0] - r[i, 0], r[i + 1, 1] - r[i, 1])
-        L[i + 1] = L[i] + seg[i]
-    seg_max = seg.max()
+    blocks = _blocks(r, seg, BLOCK)
     found = np.empty(back + ahead + 2, dtype=np.int64)
+    dist, tau = np.empty(back + ahead + 4), np.empty(back + ahead + 4)
     for c in range(K):
         k = late[c]
         lo, hi = max(k - back, 0), min(k + ahead, T - 1)
-        n, cand = _candidates(r, p, k, lo, hi, L, seg, seg_max, tie, found)
-        best = np.inf
-        if k - back < 0:  # clipped indices before the start: zero-length segments at vertex 0
-            best = _segment(r, p, t, 0, 0, k)[0]
-        for a in range(n):
-            best = min(best, _segment(r, p, t, found[a], found[a] + 1, k)[0])
-        if k + ahead > T - 1:
-            best = min(best, _segment(r, p, t, T - 1, T - 1, k)[0])
-        gap, tau_best = np.inf, 0.0
-        for a in range(-1, n + 1):  # the near point closest in time, the first of equals in window order
+        n, cand = _candidates(r, p, k, lo, hi, seg, blocks, BLOCK, tie, found)
+        m = 0  # the candidates in window order: clipped copies of vertex 0, segments, copies of vertex T - 1
+        for a in range(-1, n + 1):
             if a == -1 or a == n:
-                edge = (k - back < 0) if a == -1 else (k + ahead > T - 1)
-                if not edge:
+                if not ((k - back < 0) if a == -1 else (k + ahead > T - 1)):
                     continue
                 ia = ib = 0 if a == -1 else T - 1
             else:
                 ia, ib = found[a], found[a] + 1
-            dist, tau = _segment(r, p, t, ia, ib, k)
-            if dist <= best + tie and abs(t[k] - tau) < gap:
-                gap, tau_best = abs(t[k] - tau), tau
+            dist[m], tau[m] = _segment(r, p, t, ia, ib, k)
+            m += 1
+        best = dist[:m].min()
+        gap, tau_best = np.inf, 0.0
+        for a in range(m):  # the near point closest in time, the first of equals in window order
+            if dist[a] <= best + tie and abs(t[k] - tau[a]) < gap:
+                gap, tau_best = abs(t[k] - tau[a]), tau[a]
         contour[c], lag[c] = best, t[k] - tau_best
     return contour, lag
 
 
 @njit(cache=True)
-def _candidates(r, p, k, lo, hi, L, seg, seg_max, tie, found):
-    """Start vertices (in ``found``, ascending) of the segments in ``[lo, hi]`` that may hold a near point.
+def _blocks(r, seg, B):
+    """Centre vertex (index) and radius (m) of each block of ``B`` segments: every point of them lies within it."""
+    T = seg.size
+    nb = (T + B - 1) // B
+    centre, radius = np.empty(nb, dtype=np.int64), np.zeros(nb)
+    for b in range(nb):
+        i0, i1 = b * B, min(b * B + B, T)  # vertices i0..i1 (the last segment ends at i1)
+        c = (i0 + min(i1, T - 1)) // 2
+        centre[b] = c
+        for i in range(i0, min(i1 + 1, T)):
+            radius[b] = max(radius[b], np.hypot(r[i, 0] - r[c, 0], r[i, 1] - r[c, 1]))
+    return centre, radius
+
+
+@njit(cache=True)
+def _candidates(r, p, k, lo, hi, seg, blocks, B, tie, found):
+    """Start vertices (``found``, ascending) of the segments ``i -> i + 1``, ``lo <= i < hi``, that may be near.
 
     ``cand`` bounds the nearest distance plus ``tie`` from above (the
     nearest vertex seen so far); a segment is kept when its start is within
-    ``cand`` plus its length.  From a vertex farther than ``cand + seg_max`` by ``delta``, every
-    vertex less than ``delta`` further along the path is too (a polyline's
-    chord is at most its arc), so the scan jumps there by bisection on the
-    arc length ``L``.  Returns ``(count, cand)``.
+    ``cand`` plus its length.  A block of ``B`` segments whose bounding
+    circle lies farther than ``cand`` holds none and is skipped whole.
+    Returns ``(count, cand)``.
     """
+    centre, radius = blocks
     px, py = p[k, 0], p[k, 1]
     cand = np.hypot(r[k, 0] - px, r[k, 1] - py) + tie + 1e-12  # vertex k is in the window
-    n, i = 0, lo
-    while i < hi:
-        d = np.hypot(r[i, 0] - px, r[i, 1] - py)
-        cand = min(cand, d + tie + 1e-12)
-        if d <= cand + seg[i]:
-            found[n] = i
-            n += 1
-        delta = d - cand - seg_max
-        i = i + 1 if delta <= 0 else max(i + 1, min(np.searchsorted(L, L[i] + delta), hi))
+    n = 0
+    for b in range(lo // B, (hi - 1) // B + 1):
+        c = centre[b]
+        if np.hypot(r[c, 0] - px, r[c, 1] - py) - radius[b] > cand:
+            continue
+        for i in range(max(lo, b * B), min(hi, b * B + B)):
+            d = np.hypot(r[i, 0] - px, r[i, 1] - py)
+            cand = min(cand, d + tie + 1e-12)
+            if d <= cand + seg[i]:
+                found[n] = i
+                n += 1
     return n, cand
