@@ -99,24 +99,27 @@ def _blocks(r, seg, B):
 def _candidates(r, p, k, lo, hi, seg, blocks, B, tie, found):
     """Start vertices (``found``, ascending) of the segments ``i -> i + 1``, ``lo <= i < hi``, that may be near.
 
-    ``cand`` bounds the nearest distance plus ``tie`` from above (the
-    nearest vertex seen so far); a segment is kept when its start is within
-    ``cand`` plus its length.  A block of ``B`` segments whose bounding
-    circle lies farther than ``cand`` holds none and is skipped whole.
-    Returns ``(count, cand)``.
+    First the nearest vertex (``d_min`` is at most its distance), then the
+    segments whose start is within that plus ``tie`` plus their length; in
+    both passes a block of ``B`` segments whose bounding circle lies farther
+    than the bound is skipped whole.  Returns ``(count, bound)``.
     """
     centre, radius = blocks
     px, py = p[k, 0], p[k, 1]
-    cand = np.hypot(r[k, 0] - px, r[k, 1] - py) + tie + 1e-12  # vertex k is in the window
-    n = 0
-    for b in range(lo // B, (hi - 1) // B + 1):
-        c = centre[b]
-        if np.hypot(r[c, 0] - px, r[c, 1] - py) - radius[b] > cand:
+    first, last = lo // B, (hi - 1) // B + 1
+    near2 = (r[k, 0] - px) ** 2 + (r[k, 1] - py) ** 2  # vertex k is in the window
+    for b in range(first, last):
+        if np.hypot(r[centre[b], 0] - px, r[centre[b], 1] - py) - radius[b] > np.sqrt(near2):
             continue
         for i in range(max(lo, b * B), min(hi, b * B + B)):
-            d = np.hypot(r[i, 0] - px, r[i, 1] - py)
-            cand = min(cand, d + tie + 1e-12)
-            if d <= cand + seg[i]:
+            near2 = min(near2, (r[i, 0] - px) ** 2 + (r[i, 1] - py) ** 2)
+    cand = np.sqrt(near2) + tie + 1e-12
+    n = 0
+    for b in range(first, last):
+        if np.hypot(r[centre[b], 0] - px, r[centre[b], 1] - py) - radius[b] > cand:
+            continue
+        for i in range(max(lo, b * B), min(hi, b * B + B)):
+            if (r[i, 0] - px) ** 2 + (r[i, 1] - py) ** 2 <= (cand + seg[i]) ** 2:
                 found[n] = i
                 n += 1
     return n, cand
