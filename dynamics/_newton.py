@@ -163,11 +163,11 @@ def _reduce_jacobian(J, S, free, nm, l, l_c, reduced, Jr):
 
 
 @njit(cache=True)
-def sensitivity(q0, y0, y, lam, u, h, P, D, model, servo, w, B):
-    """``B = d r_s / d u`` (l, l) at a step's solution into ``B``; False if ``J_56w`` is singular.
+def sensitivity(q0, y0, y, lam, u, h, P, D, model, servo, w, B, X):
+    """``B = d r_s / d u`` (l, l) and ``X = J_56w^{-1} J_56u`` (n + m, l) at a step's solution; False if singular.
 
-    ``B = -J_7w J_56w^{-1} J_56u`` with ``w = [y, lam]`` (see
-    :meth:`dynamics.ctc.CTCStep.servo_sensitivity`).
+    ``B = -J_7w X`` with ``w = [y, lam]`` (see
+    :meth:`dynamics.ctc.CTCStep.task_linearization`).
     """
     R, J, Jr, Rr, q, dy, Phi, H = w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7]
     piv = w[8]
@@ -185,6 +185,8 @@ def sensitivity(q0, y0, y, lam, u, h, P, D, model, servo, w, B):
         for i in range(nm):
             Rr[i] = J[i, nm + j]
         lu_apply(Jr, nm, piv, Rr)
+        for i in range(nm):
+            X[i, j] = Rr[i]
         for k in range(l):
             s = 0.0
             for i in range(nm):

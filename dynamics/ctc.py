@@ -283,6 +283,34 @@ class CTCStep:
 
     # -- task linearization ------------------------------------------------------
 
+    def task_linearization(self, q0: np.ndarray, y0: np.ndarray, t: float, step: StepResult):
+        """``(B, X)``: :meth:`servo_sensitivity` ``B`` (l, l) and ``X = J_56w^{-1} J_56u`` (n + m, l).
+
+        A change ``du`` of the inputs moves ``w = [y, lam]`` by ``-X du`` to
+        first order (eqs. 5-6 kept) and the servo rows by ``B du``.
+        """
+        nm = self.n + self.m
+        _, J = self._residual(q0, y0, t, step.y, step.lam, step.u)
+        X = solve(J[:nm, :nm], J[:nm, nm:])
+        return -J[nm:, :nm] @ X, X
+
+    def predicted_start(self, full: StepResult, X: np.ndarray, B: np.ndarray, held, held_values, S):
+        """Start ``(y, lam, u)`` of a reduced solve: the full step's solution moved by the linear prediction.
+
+        With ``du_H`` the held inputs' change, ``S B_F du_F = -S B_H du_H``
+        keeps the reduced servo rows to first order, and ``w = w* - X du``;
+        the full solution itself where ``S B_F`` is singular.
+        """
+        held = np.asarray(held, dtype=bool)
+        du = np.where(held, np.asarray(held_values, dtype=float) - full.u, 0.0)
+        if (~held).any():
+            try:
+                du[~held] = solve(S @ B[:, ~held], -(S @ B[:, held]) @ du[held])
+            except np.linalg.LinAlgError:
+                return full.y, full.lam, full.u
+        w = np.concatenate([full.y, full.lam]) - X @ du
+        return w[: self.n], w[self.n :], full.u + du
+
     def servo_sensitivity(self, q0: np.ndarray, y0: np.ndarray, t: float, step: StepResult) -> np.ndarray:
         """``B = d r_s / d u`` (l, l) at the step's solution.
 

@@ -20,6 +20,7 @@ import numpy as np
 from numba import njit
 
 from dynamics._inplace import plant_step
+from dynamics._lu import lu_apply, lu_factor
 from dynamics._newton import CONVERGED, newton, sensitivity
 
 from ._strategy_kernels import QP, reduce_step
@@ -62,6 +63,53 @@ def _identity(held, S, l_c):
             if S[i, j] != (1.0 if i == j else 0.0):
                 return False
     return True
+
+
+@njit(cache=True)
+def _predict(full, X, B, held, values, S, l_c, start):
+    """:meth:`dynamics.ctc.CTCStep.predicted_start`: the reduced solve's start from the linear prediction.
+
+    ``full = (y, lam, u)`` of the full step, ``start = (y, lam, u)`` written.
+    """
+    fy, flam, fu = full
+    ry, rlam, ru = start
+    n, m, l = fy.size, flam.size, fu.size
+    du = np.zeros(l)
+    for j in range(l):
+        if held[j]:
+            du[j] = values[j] - fu[j]
+    if l_c:
+        A, rhs, piv = np.empty((l_c, l_c)), np.zeros(l_c), np.empty(l_c, dtype=np.int64)
+        for i in range(l_c):  # S B_F du_F = -S B_H du_H
+            c = 0
+            for j in range(l):
+                sb = 0.0
+                for r in range(l):
+                    sb += S[i, r] * B[r, j]
+                if held[j]:
+                    rhs[i] -= sb * du[j]
+                else:
+                    A[i, c] = sb
+                    c += 1
+        if not lu_factor(A, l_c, piv):
+            ry[:], rlam[:], ru[:] = fy, flam, fu
+            return
+        lu_apply(A, l_c, piv, rhs)
+        c = 0
+        for j in range(l):
+            if not held[j]:
+                du[j] = rhs[c]
+                c += 1
+    for i in range(n + m):
+        s = 0.0
+        for j in range(l):
+            s += X[i, j] * du[j]
+        if i < n:
+            ry[i] = fy[i] - s
+        else:
+            rlam[i - n] = flam[i - n] - s
+    for j in range(l):
+        ru[j] = values[j] if held[j] else fu[j] + du[j]
 
 
 @njit(cache=True)
@@ -120,7 +168,7 @@ def run_loop(model, plant_model, servo_tab, gains, bounds, strategy, meas, out, 
     code, order, rho = strategy
     noise, quantization, exact = meas
     q, y, u_cmd, held_out, iters, rounds_out, cost = out
-    nw, rk, pw, qm, ym, q_last, fy, flam, fu, ry, rlam, ru, B, u_prev, u_clip, red, prev = w
+    nw, rk, pw, qm, ym, q_last, fy, flam, fu, ry, rlam, ru, B, X, u_prev, u_clip, red, prev = w
     hr, vr, Sr = red
     p_held, p_values, p_S = prev
     n, l, K = q.shape[1], lower.size, R_tab.shape[0]
@@ -144,7 +192,7 @@ def run_loop(model, plant_model, servo_tab, gains, bounds, strategy, meas, out, 
         u_out = fu
         n_rounds = 0
         if code and _outside(fu, lower, upper, held_out[k]):
-            if not sensitivity(qm, ym, fy, flam, fu, h, P, D, model, servo, nw, B):
+            if not sensitivity(qm, ym, fy, flam, fu, h, P, D, model, servo, nw, B, X):
                 return SINGULAR_TASK, k, (0, 0, 0.0), (calls, qp)
             has_prev, p_lc = False, -1
             trial = fu
@@ -160,9 +208,7 @@ def run_loop(model, plant_model, servo_tab, gains, bounds, strategy, meas, out, 
                     not has_prev and _identity(hr, Sr, l_c)
                 ):
                     break
-                ry[:] = fy
-                rlam[:] = flam
-                ru[:] = np.where(hr, vr, fu)
+                _predict((fy, flam, fu), X, B, hr, vr, Sr, l_c, (ry, rlam, ru))
                 free = ~hr
                 status, it, res = newton(
                     qm, ym, ry, rlam, ru, free, Sr, l_c, True, h, P, D, model, servo, tol, max_iter, nw

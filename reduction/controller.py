@@ -85,7 +85,7 @@ class Controller:
         failed :class:`ControlOutput` or ``None``.
         """
         ctc = self.step
-        B = ctc.servo_sensitivity(q0, y0, t, full)
+        B, X = ctc.task_linearization(q0, y0, t, full)
         context = self._task_context(q0, y0, t, full)
         out, held, iterations, rounds, previous = full, np.zeros(ctc.l, dtype=bool), full.iterations, 0, None
         for rounds in range(1, ctc.l + 1):
@@ -118,7 +118,8 @@ class Controller:
             self._record(red.info)
             if red.same_as(previous) or (previous is None and red.is_identity):
                 break
-            out = ctc.solve(q0, y0, t, (full.y, full.lam, full.u), red.held, red.values, red.S)
+            start = ctc.predicted_start(full, X, B, red.held, red.values, red.S)  # the linear prediction
+            out = ctc.solve(q0, y0, t, start, red.held, red.values, red.S)
             iterations += out.iterations
             if not out.converged:
                 msg = f"reduced step ({self.strategy.name}): {out.message}"

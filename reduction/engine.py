@@ -115,8 +115,8 @@ def loop_work(n, m, l, m_plant):
     vec = [np.empty(k) for k in (n, n, n, n, m, l, n, m, l)]  # qm, ym, q_last, fy, flam, fu, ry, rlam, ru
     reduction = (np.zeros(l, dtype=np.bool_), np.zeros(l), np.zeros((l, l)))
     previous = (np.zeros(l, dtype=np.bool_), np.zeros(l), np.zeros((l, l)))
-    B, u_prev, u_clip = np.empty((l, l)), np.zeros(l), np.empty(l)
-    return (newton_work(n, m, l), np.empty((9, n)), plant, *vec, B, u_prev, u_clip, reduction, previous)
+    B, X, u_prev, u_clip = np.empty((l, l)), np.empty((n + m, l)), np.zeros(l), np.empty(l)
+    return (newton_work(n, m, l), np.empty((9, n)), plant, *vec, B, X, u_prev, u_clip, reduction, previous)
 
 
 def run_compiled(model, servo, plant_model, strategy, measurement, start, h, n_steps, P, D, limits, substeps):

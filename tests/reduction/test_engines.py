@@ -139,3 +139,22 @@ def test_auto_falls_back_to_python_and_compiled_says_why():
         simulate(**kw, strategy=get_strategy("lex")(), engine="compiled")
     with pytest.raises(ParameterError, match=r"engine: expected one of \['auto', 'compiled', 'python'\]"):
         simulate(**kw, engine="numba")
+
+
+def test_a_reduced_solve_starts_from_the_linear_prediction(mid_run_state):
+    """Both loops start a reduced solve at ``w* - X du`` with ``S B du = 0``: second-order close, fewer iterations."""
+    from dynamics import CTCStep
+
+    kw, q0, y0, t = mid_run_state
+    ctc = CTCStep(kw["model"], kw["servo"], kw["P"], kw["D"], kw["h"])
+    full = ctc.solve(q0, y0, t)
+    B, X = ctc.task_linearization(q0, y0, t, full)
+    np.testing.assert_allclose(B, ctc.servo_sensitivity(q0, y0, t, full), rtol=1e-12)
+    held, values, S = np.array([True, False]), np.array([0.04, 0.0]), np.eye(2)[[0]]  # T1* is about 0.07 N m
+    start = ctc.predicted_start(full, X, B, held, values, S)
+    predicted = ctc.solve(q0, y0, t, start, held, values, S)
+    plain = ctc.solve(q0, y0, t, (full.y, full.lam, full.u), held, values, S)
+    assert predicted.converged and plain.converged
+    np.testing.assert_allclose(predicted.u, plain.u, rtol=0, atol=1e-9)
+    assert predicted.history[0] < 1e-2 * plain.history[0]
+    assert predicted.iterations < plain.iterations
