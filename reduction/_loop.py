@@ -135,6 +135,56 @@ def _measure(q, y, qm, ym, q_last, k, h, noise, quantization, exact):
 
 
 @njit(cache=True)
+def _rounds(k, qm, ym, model, servo, gains, bounds, strategy, out, w, counts):
+    """The seed's rounds at step ``k`` (:meth:`reduction.Controller._reduce`): ask, solve reduced, repeat.
+
+    Returns ``(stage, newton, reduced)``: a failure's stage (0 if none) and
+    Newton outcome, and whether a reduced solve's torque (in ``w``'s ``ru``)
+    is the step's.
+    """
+    h, P, D, tol, max_iter, _, _ = gains
+    lower, upper, weights, priority = bounds
+    code, order, rho = strategy
+    _, _, _, held_out, iters, rounds_out, cost = out
+    nw, _, _, _, _, _, fy, flam, fu, ry, rlam, ru, B, X, u_prev, _, red, prev = w
+    hr, vr, Sr = red
+    p_held, p_values, p_S = prev
+    l, nm = fu.size, fy.size + flam.size
+    if not sensitivity(qm, ym, fy, flam, fu, h, P, D, model, servo, nw, B, X):
+        return SINGULAR_TASK, (0, 0, 0.0), False
+    has_prev, p_lc, reduced, trial, n_rounds = False, -1, False, fu, 0
+    for n_rounds in range(1, l + 1):
+        task = (B, fu, trial, lower, upper, weights, priority, u_prev, held_out[k], trial, n_rounds - 1)
+        counts[0] += 1
+        l_c = reduce_step(code, order, rho, task, hr, vr, Sr)
+        if l_c < 0:
+            rounds_out[k], cost[k] = n_rounds, 0.0
+            return STRATEGY_FAILED, (0, iters[k], 0.0), False
+        counts[1] += int(code == QP)
+        if (has_prev and _same(hr, vr, Sr, l_c, p_held, p_values, p_S, p_lc)) or (
+            not has_prev and _identity(hr, Sr, l_c)
+        ):
+            break
+        _predict((fy, flam, fu), X, B, hr, vr, Sr, l_c, (ry, rlam, ru))
+        free = ~hr
+        status, it, res = newton(qm, ym, ry, rlam, ru, free, Sr, l_c, True, h, P, D, model, servo, tol, max_iter, nw)
+        iters[k] += it
+        held_out[k, :] = hr
+        if status != CONVERGED:
+            rounds_out[k], cost[k] = n_rounds, 0.0
+            return REDUCED_FAILED, (status, it, res), False
+        p_held[:] = hr
+        p_values[:] = vr
+        p_S[:l_c] = Sr[:l_c]
+        has_prev, p_lc, reduced, trial = True, l_c, True, ru
+        cost[k] = _servo_cost(nw[0], nm, weights)
+        if not _outside(ru, lower, upper, hr):
+            break
+    rounds_out[k] = n_rounds
+    return 0, (0, 0, 0.0), reduced
+
+
+@njit(cache=True)
 def run_loop(model, plant_model, servo_tab, gains, bounds, strategy, meas, out, w):
     """Run the closed loop; the trajectories are written into ``out``.
 
@@ -164,17 +214,15 @@ def run_loop(model, plant_model, servo_tab, gains, bounds, strategy, meas, out, 
     """
     G, R_tab, C_tab, BIAS_tab = servo_tab
     h, P, D, tol, max_iter, substeps, proj_iter = gains
-    lower, upper, weights, priority = bounds
-    code, order, rho = strategy
+    lower, upper = bounds[0], bounds[1]
+    code = strategy[0]
     noise, quantization, exact = meas
-    q, y, u_cmd, held_out, iters, rounds_out, cost = out
-    nw, rk, pw, qm, ym, q_last, fy, flam, fu, ry, rlam, ru, B, X, u_prev, u_clip, red, prev = w
-    hr, vr, Sr = red
-    p_held, p_values, p_S = prev
-    n, l, K = q.shape[1], lower.size, R_tab.shape[0]
-    nm = n + model[4].shape[0]
+    q, y, u_cmd, held_out, iters, _, _ = out
+    nw, rk, pw, qm, ym, q_last, fy, flam, fu, _, _, ru, _, _, u_prev, u_clip, red, _ = w
+    S = red[2]  # unused by the full step
+    l, K = lower.size, R_tab.shape[0]
     free_all = np.ones(l, dtype=np.bool_)
-    calls = qp = 0
+    counts = np.zeros(2, dtype=np.int64)  # strategy calls, QP solves
     guess = False
     for k in range(K):
         servo = (G, R_tab[k], C_tab[k], BIAS_tab[k])
@@ -183,52 +231,19 @@ def run_loop(model, plant_model, servo_tab, gains, bounds, strategy, meas, out, 
             fy[:] = ym
             flam[:] = 0.0
             fu[:] = 0.0
-        status, it, res = newton(qm, ym, fy, flam, fu, free_all, Sr, l, False, h, P, D, model, servo, tol, max_iter, nw)
+        status, it, res = newton(qm, ym, fy, flam, fu, free_all, S, l, False, h, P, D, model, servo, tol, max_iter, nw)
         held_out[k, :] = False
         iters[k] = it
         if status != CONVERGED:
-            return FULL_FAILED, k, (status, it, res), (calls, qp)
+            return FULL_FAILED, k, (status, it, res), (counts[0], counts[1])
         guess = True
         u_out = fu
-        n_rounds = 0
         if code and _outside(fu, lower, upper, held_out[k]):
-            if not sensitivity(qm, ym, fy, flam, fu, h, P, D, model, servo, nw, B, X):
-                return SINGULAR_TASK, k, (0, 0, 0.0), (calls, qp)
-            has_prev, p_lc = False, -1
-            trial = fu
-            for n_rounds in range(1, l + 1):
-                task = (B, fu, trial, lower, upper, weights, priority, u_prev, held_out[k], trial, n_rounds - 1)
-                calls += 1
-                l_c = reduce_step(code, order, rho, task, hr, vr, Sr)
-                if l_c < 0:
-                    rounds_out[k], cost[k] = n_rounds, 0.0
-                    return STRATEGY_FAILED, k, (0, iters[k], 0.0), (calls, qp)
-                qp += int(code == QP)
-                if (has_prev and _same(hr, vr, Sr, l_c, p_held, p_values, p_S, p_lc)) or (
-                    not has_prev and _identity(hr, Sr, l_c)
-                ):
-                    break
-                _predict((fy, flam, fu), X, B, hr, vr, Sr, l_c, (ry, rlam, ru))
-                free = ~hr
-                status, it, res = newton(
-                    qm, ym, ry, rlam, ru, free, Sr, l_c, True, h, P, D, model, servo, tol, max_iter, nw
-                )
-                iters[k] += it
-                if status != CONVERGED:
-                    held_out[k, :] = hr
-                    rounds_out[k], cost[k] = n_rounds, 0.0
-                    return REDUCED_FAILED, k, (status, it, res), (calls, qp)
-                held_out[k, :] = hr
-                p_held[:] = hr
-                p_values[:] = vr
-                p_S[:l_c] = Sr[:l_c]
-                has_prev, p_lc = True, l_c
+            stage, newton_out, reduced = _rounds(k, qm, ym, model, servo, gains, bounds, strategy, out, w, counts)
+            if stage:
+                return stage, k, newton_out, (counts[0], counts[1])
+            if reduced:
                 u_out = ru
-                trial = ru
-                cost[k] = _servo_cost(nw[0], nm, weights)
-                if not _outside(ru, lower, upper, hr):
-                    break
-            rounds_out[k] = n_rounds
         u_cmd[k] = u_out
         for j in range(l):
             u_clip[j] = min(max(u_out[j], lower[j]), upper[j])
@@ -236,7 +251,7 @@ def run_loop(model, plant_model, servo_tab, gains, bounds, strategy, meas, out, 
         q[k + 1] = q[k]
         y[k + 1] = y[k]
         if not plant_step(q[k + 1], y[k + 1], u_clip, h, substeps, plant_model, proj_iter, rk, pw):
-            return SINGULAR_PLANT, k, (0, 0, 0.0), (calls, qp)
+            return SINGULAR_PLANT, k, (0, 0, 0.0), (counts[0], counts[1])
         if not (np.all(np.isfinite(q[k + 1])) and np.all(np.isfinite(y[k + 1]))):
-            return PLANT_FAILED, k, (0, 0, 0.0), (calls, qp)
-    return 0, K, (0, 0, 0.0), (calls, qp)
+            return PLANT_FAILED, k, (0, 0, 0.0), (counts[0], counts[1])
+    return 0, K, (0, 0, 0.0), (counts[0], counts[1])

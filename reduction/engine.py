@@ -30,7 +30,7 @@ from dynamics.errors import ParameterError
 from dynamics.kernel_cache import forget_stale
 from dynamics.plant import PROJECTION_ITER
 
-from . import _loop
+from . import _loop, _lsq_kernels
 from . import _strategy_kernels as sk
 from .qp import BoxQP
 from .rowdrop import RowDrop
@@ -39,7 +39,7 @@ from .wls import WeightedLeastSquares
 
 ENGINES = ("auto", "compiled", "python")
 #: The modules of the compiled loop's kernels, which call into one another.
-KERNEL_MODULES = (_lu, _inplace, _newton, sk, _loop)
+KERNEL_MODULES = (_lu, _inplace, _newton, _lsq_kernels, sk, _loop)
 forget_stale(KERNEL_MODULES)  # before any kernel's first call: a cached one built from older sources compiles anew
 
 
