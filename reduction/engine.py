@@ -49,6 +49,8 @@ def strategy_code(strategy, l):
     Returns
     -------
     tuple or str
+        ``order`` is None where the run's priority applies (``row-drop``
+        with ``mode = "priority"`` and no ``priority`` of its own).
     """
     order = np.arange(l, dtype=np.int64)
     if strategy is None or type(strategy) is IgnoreLimits:
@@ -59,7 +61,7 @@ def strategy_code(strategy, l):
     if kind is RowDrop and params["mode"] == "best":
         return sk.ROW_BEST, order, 0.0
     if kind is RowDrop and len(params["priority"]) in (0, l):
-        return sk.ROW_PRIO, np.asarray(list(params["priority"]) or range(l), dtype=np.int64), 0.0
+        return sk.ROW_PRIO, (np.asarray(params["priority"], dtype=np.int64) if params["priority"] else None), 0.0
     if kind is WeightedLeastSquares:
         return (sk.WLS_AS if params["form"] == "active-set" else sk.WLS_RED), order, 0.0
     if kind is BoxQP:
@@ -155,7 +157,8 @@ def run_compiled(model, servo, plant_model, strategy, measurement, start, h, n_s
         np.zeros(T),
     )
     out[0][0], out[1][0] = start
-    code = strategy_code(strategy, l)
+    code, order, rho = strategy_code(strategy, l)
+    code = (code, np.asarray(priority, dtype=np.int64) if order is None else order, rho)
     gains = (float(h), float(P), float(D), TOL, MAX_ITER, int(substeps), PROJECTION_ITER)
     bounds = (lower, upper, np.asarray(weights, dtype=float), np.asarray(priority, dtype=np.int64))
     w = loop_work(n, m, l, plant_model.m)

@@ -112,6 +112,14 @@ def test_measurements_run_the_same(measurement):
     assert py.held.any()
 
 
+@pytest.mark.parametrize("name, params", [("seed", {}), ("row-drop", {"mode": "priority"}), ("row-drop", {})])
+def test_a_run_priority_other_than_the_row_order_runs_the_same(name, params):
+    """Priority (1, 0): s2 first; ``row-drop`` in priority mode without its own order takes the run's."""
+    py, cc = both(study_kwargs("seed_cases", 0.03, duration=2.0, priority=[1, 0]), name, params)
+    assert_same_run(py, cc)
+    assert py.held.any()
+
+
 def test_plant_mismatch_substeps_and_weights_run_the_same():
     kw = study_kwargs("seed_cases", [0.03, 0.05], duration=2.0, weights=[1.0, 4.0], plant_substeps=3)
     kw["plant_model"] = get_system("two_link").build(m2=0.24)
