@@ -144,16 +144,11 @@ def accelerations(q, y, u, model, qdd, w):
         for j in range(l):
             s += H[i, j] * u[j]
         f[i] = s
-    for i in range(n):  # a0 = M^-1 f into qdd, W = M^-1 Phi^T
+    for i in range(n):  # a0 = M^-1 f into qdd
         s = 0.0
         for j in range(n):
             s += M_inv[i, j] * f[j]
         qdd[i] = s
-        for k in range(m):
-            s = 0.0
-            for j in range(n):
-                s += M_inv[i, j] * Phi[k, j]
-            W[i, k] = s
     for k in range(m):
         s = 0.0  # Phi a0 (+ y^T A_k y below)
         for i in range(n):
@@ -161,15 +156,8 @@ def accelerations(q, y, u, model, qdd, w):
         rhs[k] = s
     for z in range(A_v.size):
         rhs[A_at[z, 0]] += y[A_at[z, 1]] * A_v[z] * y[A_at[z, 2]]
-    for k in range(m):
-        for j in range(m):
-            t = 0.0
-            for i in range(n):
-                t += Phi[k, i] * W[i, j]
-            S[k, j] = t
-    if not lu_factor(S, m, piv):
+    if not _mass_weighted_solve(Phi, M_inv, W, S, rhs, piv):
         return False
-    lu_apply(S, m, piv, rhs)
     for i in range(n):
         s = qdd[i]
         for k in range(m):

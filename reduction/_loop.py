@@ -23,6 +23,7 @@ from dynamics._inplace import plant_step
 from dynamics._lu import lu_apply, lu_factor
 from dynamics._newton import CONVERGED, newton, sensitivity
 
+from ._lsq_kernels import scatter_free
 from ._strategy_kernels import QP, reduce_step
 from .base import BOUND_TOL
 
@@ -95,11 +96,7 @@ def _predict(full, X, B, held, values, S, l_c, start):
             ry[:], rlam[:], ru[:] = fy, flam, fu
             return
         lu_apply(A, l_c, piv, rhs)
-        c = 0
-        for j in range(l):
-            if not held[j]:
-                du[j] = rhs[c]
-                c += 1
+        scatter_free(held, rhs, du)
     for i in range(n + m):
         s = 0.0
         for j in range(l):

@@ -212,3 +212,13 @@ def _free_minimiser(P, q, at, x, work, piv):
     for a in range(f):
         out[free[a]] = rhs[a]
     return out
+
+
+@njit(cache=True)
+def scatter_free(held, x, out):
+    """``out[F] = x`` for the free entries F (not ``held``), in order; the held ones kept."""
+    c = 0
+    for j in range(held.size):
+        if not held[j]:
+            out[j] = x[c]
+            c += 1

@@ -28,7 +28,7 @@ from numba import njit
 
 from dynamics._lu import lu_apply, lu_factor
 
-from ._lsq_kernels import absmax, box_qp, gram, matvec, min_norm_lstsq, singular_values
+from ._lsq_kernels import absmax, box_qp, gram, matvec, min_norm_lstsq, scatter_free, singular_values
 from .base import BOUND_TOL
 
 SEED, ROW_PRIO, ROW_BEST, WLS_AS, WLS_RED, QP = 1, 2, 3, 4, 5, 6
@@ -135,11 +135,7 @@ def _best_rows(task, held, values, l_c):
             ok = sv.min() > 0 and sv.max() / sv.min() <= 1e12  # np.linalg.cond, inf for a singular matrix
             if ok and lu_factor(B_RF, l_c, piv):
                 lu_apply(B_RF, l_c, piv, r)
-                c = 0
-                for j in range(l):
-                    if not held[j]:
-                        du[j] = r[c]
-                        c += 1
+                scatter_free(held, r, du)
         if ok:
             kept[:] = False
             for a in range(l_c):

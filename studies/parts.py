@@ -184,12 +184,12 @@ def find_parts(folder):
         record = _legacy_record(p)
         if record is not None:
             out.append(Part(p, record, legacy=True))
-        elif all(_readable(f) or set_aside(f, folder / "corrupt") for f in (p, _ts_of(p))):
+        elif all(readable(f) or set_aside(f, folder / "corrupt") for f in (p, _ts_of(p))):
             set_aside(p, folder / "corrupt", "holds no run record")
     return out
 
 
-def _readable(path):
+def readable(path):
     """Whether ``path`` is a Parquet file whose footer reads."""
     try:
         pq.read_metadata(path)

@@ -33,7 +33,7 @@ import pyarrow.parquet as pq
 
 from dynamics.errors import ServoreduceError
 
-from .parts import TIDY, find_parts, orphans, records_frame, set_aside, tmp_name, write_part
+from .parts import TIDY, find_parts, orphans, readable, records_frame, set_aside, tmp_name, write_part
 
 RUNS = "runs.parquet"
 TIMESERIES = "timeseries.parquet"
@@ -66,15 +66,6 @@ def _atomic_parquet(table, path, compression="zstd"):
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
-
-
-def _readable(path):
-    """Whether ``path`` is a Parquet file whose footer reads."""
-    try:
-        pq.read_metadata(path)
-        return True
-    except (OSError, pa.ArrowException):
-        return False
 
 
 logger = logging.getLogger(__name__)
@@ -185,7 +176,7 @@ class ResultStore:
         path = self.root / name
         if not path.exists():
             return False
-        return _readable(path) or set_aside(path, self.root / "corrupt")
+        return readable(path) or set_aside(path, self.root / "corrupt")
 
     def runs(self):
         return pd.read_parquet(self.root / RUNS)
