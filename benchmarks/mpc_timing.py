@@ -24,8 +24,8 @@ from mpc_grid import Q0, seed_arm  # noqa: E402
 
 from reduction import simulate  # noqa: E402
 
-simulate_module = importlib.import_module("reduction.simulate")  # the module, not the function it exports
-from reduction.preview import nominal_preview  # noqa: E402
+simulate_module = importlib.import_module("reduction.loop.simulate")  # the module, not the function it exports
+from reduction.loop.preview import nominal_preview  # noqa: E402
 from reduction.registry import make_strategy  # noqa: E402
 from studies.overrides import parse_value  # noqa: E402
 

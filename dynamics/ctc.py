@@ -98,7 +98,7 @@ class CTCStep:
         self._residual = self._fused_residual if fused else self.residual_jacobian
         self._data = model.kernel_data() if fused else None
         if fused:  # numba loads with the kernels, here (not when the model is built, as ``validate`` does)
-            from ._kernels import ctc_residual
+            from .compiled.kernels import ctc_residual
 
             self._ctc_residual = ctc_residual
 
@@ -118,7 +118,7 @@ class CTCStep:
 
         The generic form through the model and servo interfaces; natural-
         coordinate models with linear servo constraints use the same
-        mathematics compiled (:func:`dynamics._kernels.ctc_residual`).
+        mathematics compiled (:func:`dynamics.compiled.kernels.ctc_residual`).
 
         Returns
         -------

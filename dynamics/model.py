@@ -153,13 +153,13 @@ class NaturalCoordinateModel(ConstrainedModel):
         return self.E.shape[0]
 
     def kernel_data(self):
-        """``(M, A, b, c, E, Q)``: the constant tensors of :mod:`dynamics._kernels`."""
+        """``(M, A, b, c, E, Q)``: the constant tensors of :mod:`dynamics.compiled.kernels`."""
         return self.mass, self.A, self.b, self.c, self.E, self.gravity_force
 
     def accelerations(self, q, y, u):
         # the generic ConstrainedModel.accelerations, fused and compiled; numba loads at the first call,
         # not when the model is built (``servoreduce validate`` builds models and never steps them)
-        from ._kernels import accelerations
+        from .compiled.kernels import accelerations
 
         return accelerations(q, y, u, self._mass_inverse(), self.A, self.b, self.E, self.gravity_force)
 

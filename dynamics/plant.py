@@ -40,7 +40,7 @@ class Plant:
         if self._compiled:
             _, A, b, c, E, Q = model.kernel_data()
             self._data = (model._mass_inverse(), A, b, c, E, Q, PROJECTION_ITER)
-            from ._kernels import plant_step  # numba loads with the kernels, here
+            from .compiled.kernels import plant_step  # numba loads with the kernels, here
 
             self._plant_step = plant_step
 
@@ -48,7 +48,7 @@ class Plant:
         """Advance ``(q, y)`` (n,) by ``dt`` (s) with input ``u`` (l,) held.
 
         Natural-coordinate models run the same steps compiled
-        (:func:`dynamics._kernels.plant_step`) unless ``compiled=False``.
+        (:func:`dynamics.compiled.kernels.plant_step`) unless ``compiled=False``.
         """
         if self._compiled:
             return self._plant_step(q, y, u, dt, self.substeps, *self._data)

@@ -18,10 +18,8 @@ from dynamics.errors import (
 )
 
 from .base import Preview, Reduction, ReductionStrategy, RunContext, ServoTask
-from .controller import Controller
-from .result import SimulationResult
+from .loop import Controller, SimulationResult, simulate
 from .seed import IgnoreLimits, SeedClampPriority
-from .simulate import simulate
 
 __all__ = [
     "Controller",

@@ -24,7 +24,7 @@ BOUND_TOL = 1e-9
 
 @dataclass(frozen=True, eq=False)
 class Preview:
-    """Nominal torque and task linearization on the step grid (computed by :mod:`reduction.preview`).
+    """Nominal torque and task linearization on the step grid (computed by :mod:`reduction.loop.preview`).
 
     Attributes
     ----------

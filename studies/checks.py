@@ -63,8 +63,8 @@ def check_runs(spec, scenarios, every=None):
 
 
 def _check_compiled(sc, kw):
-    """``engine = "compiled"``: every run must have kernels (:func:`reduction.engine.choose`)."""
-    from reduction.engine import choose
+    """``engine = "compiled"``: every run must have kernels (:func:`reduction.loop.engine.choose`)."""
+    from reduction.loop.engine import choose
     from reduction.registry import get_strategy
 
     strategy = get_strategy(sc.strategy)(**sc.strategy_params)

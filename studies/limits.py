@@ -69,15 +69,14 @@ def _raise_in(ident):
 def kernels_cached():
     """Whether numba's cache holds every compiled kernel of the closed loop (False: the first run compiles them).
 
-    Reads the cache index path of each cached kernel of :mod:`dynamics._kernels`
-    and the compiled loop (:data:`reduction.engine.KERNEL_MODULES`) (numba
+    Reads the cache index path of each cached kernel of :mod:`dynamics.compiled.kernels`
+    and the compiled loop (:data:`reduction.loop.engine.KERNEL_MODULES`) (numba
     internals: if they change, the answer is True and nothing is said).
     """
     import os
 
-    from dynamics import _kernels
-    from dynamics.kernel_cache import dispatchers, index_path
-    from reduction.engine import KERNEL_MODULES
+    from dynamics.compiled import dispatchers, index_path, kernels
+    from reduction.loop.engine import KERNEL_MODULES
 
-    paths = [index_path(k) for k in dispatchers(_kernels, *KERNEL_MODULES)]
+    paths = [index_path(k) for k in dispatchers(kernels, *KERNEL_MODULES)]
     return all(p is None or os.path.exists(p) for p in paths)

@@ -13,7 +13,7 @@ from dynamics import Measurement, make_path
 from dynamics.errors import ServoreduceError, SpecError
 from dynamics.systems import assemble, get_system
 from reduction import simulate
-from reduction.preview import nominal_preview
+from reduction.loop.preview import nominal_preview
 from reduction.registry import get_strategy, load_plugin, strategy_identity
 
 from .limits import RunTimeout, interrupted, time_limit
@@ -170,7 +170,7 @@ def execute(scenario, storage=None, plugins=(), timeout=None, override=(), engin
     (a worker process starts without them; ``override``: the built-ins
     they may replace); ``timeout`` (s) ends the run as
     status ``timeout`` (:func:`studies.limits.time_limit`); ``engine``: the
-    closed loop (:mod:`reduction.engine`), recorded as column ``engine``
+    closed loop (:mod:`reduction.loop.engine`), recorded as column ``engine``
     (not part of the run id: both give the same run).  A plugin's
     ``sys.exit`` or ``KeyboardInterrupt`` is its run's ``error``, not the
     sweep's end (unless this process was interrupted: see

@@ -6,12 +6,30 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-RANK = {"dynamics": 0, "reduction": 1, "studies": 2, "servoreduce": 3}
-#: Modules of ``reduction`` that form the closed loop and may import ``dynamics``.
-CLOSED_LOOP = {
-    *("controller", "simulate", "result", "preview", "audit", "offline", "_offline_kernels", "__init__"),
-    *("engine", "_loop"),  # the compiled closed loop
-}
+#: The layers, one folder each, lowest first: a module imports from its own layer or a lower one.
+#: A module's layer is the deepest folder of this list that holds it (``reduction/qp/`` is in ``reduction``).
+LAYERS = (
+    "dynamics",  # physics; dynamics/compiled/ is its compiled face, inside the layer
+    "reduction",  # the strategies: algebra on the ServoTask they are handed
+    "reduction.loop.compiled",  # the compiled closed loop, beneath the loop that chooses it
+    "reduction.loop",  # the closed loop
+    "reduction.offline",  # the offline optimum (beside the loop, not above or below it)
+    "studies",
+    "servoreduce",
+)
+RANK = {"dynamics": 0, "reduction": 1, "reduction.loop.compiled": 2, "reduction.loop": 3, "reduction.offline": 3}
+RANK |= {"studies": 4, "servoreduce": 5}
+TOPS = ("dynamics", "reduction", "studies", "servoreduce")
+
+
+def layer(module):
+    """The layer of a dotted module name (None outside the project)."""
+    found = [name for name in LAYERS if module == name or module.startswith(name + ".")]
+    return max(found, key=len) if found else None
+
+
+def module_name(path):
+    return ".".join(path.relative_to(ROOT).with_suffix("").parts).removesuffix(".__init__")
 
 
 def imports(path):
@@ -38,25 +56,49 @@ def imports(path):
 
 
 def modules():
-    return sorted(p for top in RANK for p in (ROOT / top).rglob("*.py"))
+    return sorted(p for top in TOPS for p in (ROOT / top).rglob("*.py"))
+
+
+def reexports(path, imported):
+    """A package's ``__init__`` may re-export its own subpackages (``reduction`` re-exports ``reduction.loop``)."""
+    return path.name == "__init__.py" and imported.startswith(module_name(path) + ".")
 
 
 @pytest.mark.parametrize("path", modules(), ids=lambda p: str(p.relative_to(ROOT)))
-def test_no_import_points_up_a_layer(path):
-    top = path.relative_to(ROOT).parts[0]
-    up = [m for m in imports(path) if RANK.get(m.split(".")[0], -1) > RANK[top]]
-    assert not up, f"{path.relative_to(ROOT)} imports {up} from a higher layer"
+def test_no_import_points_up_a_layer_or_sideways(path):
+    own = layer(module_name(path))
+    bad = [
+        m
+        for m in imports(path)
+        if (other := layer(m)) is not None and other != own and RANK[other] >= RANK[own] and not reexports(path, m)
+    ]
+    assert not bad, f"{path.relative_to(ROOT)} ({own}) imports {bad} from a layer not below it"
 
 
-@pytest.mark.parametrize("path", sorted((ROOT / "reduction").rglob("*.py")), ids=lambda p: p.name)
-def test_strategies_see_only_the_task(path):
-    """Strategy modules are algebra on ServoTask: no dynamics, no closed loop."""
-    if path.stem in CLOSED_LOOP:
-        pytest.skip("closed-loop module")
-    shared = ("dynamics.errors", "dynamics._lu")  # the exceptions, and a compiled LU (linear algebra, no physics)
-    bad = [m for m in imports(path) if m.split(".")[0] == "dynamics" and m not in shared]
-    bad += [m for m in imports(path) if m.split(".")[-1] in CLOSED_LOOP - {"__init__"} and m.startswith("reduction")]
+@pytest.mark.parametrize("path", modules(), ids=lambda p: str(p.relative_to(ROOT)))
+def test_the_compiled_physics_is_used_through_its_face(path):
+    """Outside :mod:`dynamics`, the compiled physics is imported from ``dynamics.compiled``, not its modules."""
+    if layer(module_name(path)) == "dynamics":
+        pytest.skip("inside dynamics")
+    bad = [m for m in imports(path) if m.startswith("dynamics.compiled.")]
     assert not bad, f"{path.relative_to(ROOT)} imports {bad}"
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "reduction").rglob("*.py")), ids=lambda p: str(p.relative_to(ROOT)))
+def test_strategies_see_only_the_task(path):
+    """Strategy modules (the ``reduction`` layer) are algebra on ServoTask: of the physics only its exceptions."""
+    if layer(module_name(path)) != "reduction" or path.name == "__init__.py" and path.parent.name == "reduction":
+        pytest.skip("closed loop, offline optimum, or the package's re-exports")
+    bad = [m for m in imports(path) if m.split(".")[0] == "dynamics" and m != "dynamics.errors"]
+    assert not bad, f"{path.relative_to(ROOT)} imports {bad}"
+
+
+def test_every_folder_of_a_package_is_in_a_layer():
+    """A new subpackage lands in a layer by its folder; the layers named here exist."""
+    for name in LAYERS:
+        assert (ROOT / name.replace(".", "/") / "__init__.py").exists(), name
+    for init in sorted(p for top in TOPS for p in (ROOT / top).rglob("__init__.py")):
+        assert layer(module_name(init)) is not None, init
 
 
 def test_no_circular_imports_between_modules():

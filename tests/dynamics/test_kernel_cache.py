@@ -1,4 +1,4 @@
-"""A cached kernel compiles again when a kernel it calls, in another file, changes (dynamics/kernel_cache.py)."""
+"""A cached kernel compiles again when a kernel it calls, in another file, changes (dynamics/compiled/cache.py)."""
 
 import subprocess
 import sys
@@ -15,7 +15,7 @@ def f():
 
 RUN = """
 import caller, callee
-from dynamics.kernel_cache import forget_stale
+from dynamics.compiled.cache import forget_stale
 {guard}
 print(caller.f())
 """

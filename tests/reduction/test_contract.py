@@ -4,7 +4,7 @@ import numpy as np
 from strategy_cases import seed_run
 
 from reduction import Reduction, ReductionStrategy, simulate
-from reduction.preview import nominal_preview
+from reduction.loop.preview import nominal_preview
 
 
 class Recorder(ReductionStrategy):

@@ -1,4 +1,4 @@
-"""The compiled closed loop against the Python one, its reference (reduction/engine.py).
+"""The compiled closed loop against the Python one, its reference (reduction/loop/engine.py).
 
 For every system and every built-in per-step strategy both engines run the
 same saturated scenario; trajectories agree to 1e-9 (m, m/s, N m) and held

@@ -5,7 +5,7 @@ from itertools import product
 import numpy as np
 import pytest
 
-from reduction._lsq_kernels import box_qp, min_norm_lstsq, singular_values
+from reduction.loop.compiled.lsq import box_qp, min_norm_lstsq, singular_values
 
 
 @pytest.mark.parametrize("shape, rank", [((3, 2), 2), ((4, 3), 3), ((3, 3), 2), ((2, 2), 1), ((5, 1), 1)])

@@ -10,6 +10,7 @@ import pytest
 
 import dynamics
 from reduction import Controller, ServoTask, simulate
+from reduction.loop.preview import nominal_preview
 from reduction.mpc import MPC, commanded_error_acceleration
 from reduction.mpc_model import (
     BlockModel,
@@ -22,7 +23,6 @@ from reduction.mpc_model import (
     state_weights,
     unconstrained_torques,
 )
-from reduction.preview import nominal_preview
 from reduction.qp import make_backend
 from reduction.registry import make_strategy
 

@@ -7,9 +7,9 @@ import pytest
 import dynamics
 import reduction
 from dynamics.errors import ParameterError
-from reduction import offline_qp
-from reduction._offline_kernels import plant_map
 from reduction.offline import integrated_squared_error, offline_optimum
+from reduction.offline import qp as offline_qp
+from reduction.offline.kernels import plant_map
 from reduction.registry import make_strategy
 
 H, P, D = 0.002, 25.0, 10.0

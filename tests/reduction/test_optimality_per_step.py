@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from strategy_cases import seed_run
 
-from reduction.audit import servo_costs_on_reference
+from reduction.loop.audit import servo_costs_on_reference
 from reduction.registry import make_strategy
 
 OPTIMAL = {

@@ -14,7 +14,7 @@ import dynamics
 from dynamics import CTCStep, Measurement
 from dynamics.systems import SYSTEMS, assemble
 from reduction import Controller, simulate
-from reduction.controller import outside_bounds
+from reduction.loop.controller import outside_bounds
 from reduction.qp import BoxQP
 from reduction.registry import make_strategy
 from reduction.rowdrop import RowDrop

@@ -1,6 +1,6 @@
 """Which closed loop runs a simulation: the compiled one where it applies, the Python one otherwise.
 
-``engine = "auto"`` runs the compiled loop (:mod:`reduction._loop`) when
+``engine = "auto"`` runs the compiled loop (:mod:`reduction.loop.compiled.loop`) when
 everything in the run has kernels: natural-coordinate models
 (:class:`~dynamics.model.NaturalCoordinateModel`, the plant's too), linear
 servo constraints (:class:`~dynamics.servo.LinearServo`), a
@@ -22,29 +22,28 @@ import time
 
 import numpy as np
 
-from dynamics import LinearServo, Measurement, NaturalCoordinateModel, _inplace, _lu, _newton
-from dynamics._inplace import model_data
-from dynamics._newton import newton_message, newton_work
+from dynamics import LinearServo, Measurement, NaturalCoordinateModel, compiled
+from dynamics.compiled import forget_stale, model_data, newton_message, newton_work
 from dynamics.ctc import MAX_ITER, TOL
 from dynamics.errors import ParameterError
-from dynamics.kernel_cache import forget_stale
 from dynamics.plant import PROJECTION_ITER
 
-from . import _loop, _lsq_kernels
-from . import _strategy_kernels as sk
-from .qp import BoxQP
-from .rowdrop import RowDrop
-from .seed import IgnoreLimits, SeedClampPriority
-from .wls import WeightedLeastSquares
+from ..qp import BoxQP
+from ..rowdrop import RowDrop
+from ..seed import IgnoreLimits, SeedClampPriority
+from ..wls import WeightedLeastSquares
+from .compiled import loop as _loop
+from .compiled import lsq as _lsq_kernels
+from .compiled import strategies as sk
 
 ENGINES = ("auto", "compiled", "python")
 #: The modules of the compiled loop's kernels, which call into one another.
-KERNEL_MODULES = (_lu, _inplace, _newton, _lsq_kernels, sk, _loop)
+KERNEL_MODULES = (compiled.lu, compiled.inplace, compiled.ctc, _lsq_kernels, sk, _loop)
 forget_stale(KERNEL_MODULES)  # before any kernel's first call: a cached one built from older sources compiles anew
 
 
 def strategy_code(strategy, l):
-    """``(code, order, rho)`` of :func:`reduction._loop.run_loop` for a strategy, or a reason it has no kernel.
+    """``(code, order, rho)`` of :func:`~reduction.loop.compiled.loop.run_loop` for a strategy, or why it has no kernel.
 
     Returns
     -------
@@ -104,7 +103,7 @@ def choose(engine, model, servo, plant_model, strategy, measurement):
 
 
 def loop_work(n, m, l, m_plant):
-    """Work arrays of :func:`reduction._loop.run_loop` (allocated once per run)."""
+    """Work arrays of :func:`reduction.loop.compiled.loop.run_loop` (allocated once per run)."""
     plant = (
         np.empty((m_plant, n)),
         np.empty((n, l)),
@@ -122,7 +121,7 @@ def loop_work(n, m, l, m_plant):
 
 
 def run_compiled(model, servo, plant_model, strategy, measurement, start, h, n_steps, P, D, limits, substeps):
-    """The closed loop of :func:`reduction.simulate` by :func:`reduction._loop.run_loop`.
+    """The closed loop of :func:`reduction.simulate` by :func:`reduction.loop.compiled.loop.run_loop`.
 
     Parameters
     ----------
@@ -134,7 +133,7 @@ def run_compiled(model, servo, plant_model, strategy, measurement, start, h, n_s
     Returns
     -------
     dict
-        The arrays of :class:`reduction.result.SimulationResult` up to the
+        The arrays of :class:`reduction.loop.result.SimulationResult` up to the
         last sample (``t``, ``q``, ``y``, ``u_cmd``, ``held``,
         ``newton_iterations``, ``reduction_rounds``, ``servo_cost``), with
         ``status``, ``message``, ``timings`` and ``strategy_info``.
@@ -195,7 +194,7 @@ def run_compiled(model, servo, plant_model, strategy, measurement, start, h, n_s
 
 
 def _outcome(stage, newton_out, t, strategy):
-    """``(status, message)`` of :func:`reduction._loop.run_loop`'s stage, as the Python loop words them.
+    """``(status, message)`` of :func:`reduction.loop.compiled.loop.run_loop`'s stage, as the Python loop words them.
 
     Raises
     ------

@@ -1,11 +1,11 @@
 """Allocation-free compiled kernels of the closed loop (numba).
 
-The mathematics of :mod:`dynamics._kernels` (the CTC residual and Jacobian,
+The mathematics of :mod:`dynamics.compiled.kernels` (the CTC residual and Jacobian,
 forward dynamics, RK4 with projection) written into work arrays the caller
-allocates once per run, with the small LU of :mod:`dynamics._lu`.  Used by the compiled closed loop
-(:mod:`reduction._loop`); ``tests/reduction/test_engines.py`` compares that
+allocates once per run, with the small LU of :mod:`dynamics.compiled.lu`.  Used by the compiled closed loop
+(:mod:`reduction.loop.compiled.loop`); ``tests/reduction/test_engines.py`` compares that
 loop with the Python one, and ``tests/dynamics/test_inplace.py`` each kernel
-with :mod:`dynamics._kernels`.
+with :mod:`dynamics.compiled.kernels`.
 
 Model data, as one tuple ``model = (M, M_inv, A_at, A_v, b, c, E_at, E_v, Q)``
 (:func:`model_data`): ``M``, ``M_inv`` (n, n); the constraint Hessians
@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ._lu import lu_apply, lu_factor
+from .lu import lu_apply, lu_factor
 
 
 def sparse(T):

@@ -14,7 +14,7 @@
 
 Natural-coordinate models use the compiled kernels below: ``A_k T_k`` and
 ``B_k`` are the directional derivatives of one RK4 step with projection
-(forward mode, the operations of :func:`dynamics._kernels.plant_step`
+(forward mode, the operations of :func:`dynamics.compiled.kernels.plant_step`
 differentiated by hand).  They lie in the tangent space at ``x_{k+1}``
 because the step ends with the projection onto the manifold, so
 ``T_{k+1}^T`` loses nothing.  Other models (or ``analytic=False``) use
@@ -28,7 +28,9 @@ import numpy as np
 from numba import njit
 
 from dynamics import Plant
-from dynamics._kernels import _input_matrix, _phi_q, plant_step
+from dynamics.compiled import input_matrix_dense as _input_matrix
+from dynamics.compiled import phi_q_dense as _phi_q
+from dynamics.compiled import plant_step_dense as plant_step
 from dynamics.plant import PROJECTION_ITER
 
 #: Relative step of the finite-difference linearization.

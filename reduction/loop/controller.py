@@ -8,7 +8,7 @@ import numpy as np
 
 from dynamics.errors import StrategyError
 
-from .base import BOUND_TOL, ServoTask
+from ..base import BOUND_TOL, ServoTask
 
 
 @dataclass(frozen=True, eq=False)

@@ -42,7 +42,7 @@ class SimulationResult:
     message : str
     input_names, servo_names : tuple of str
     engine : str
-        ``"compiled"`` or ``"python"``: the loop that ran (:mod:`reduction.engine`).
+        ``"compiled"`` or ``"python"``: the loop that ran (:mod:`reduction.loop.engine`).
     strategy_info : dict
         Per key of the strategy's ``Reduction.info`` numbers:
         ``{"sum": ..., "max": ...}`` over the run.

@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from dynamics._lu import lu_apply, lu_factor
+from dynamics.compiled import lu_apply, lu_factor
 
 
 @njit(cache=True)

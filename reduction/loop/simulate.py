@@ -10,7 +10,7 @@ from numpy.typing import ArrayLike
 
 from dynamics import ConstrainedModel, CTCStep, LinearServo, Measurement, Plant, actuator_bounds, project
 
-from .base import ReductionStrategy, RunContext
+from ..base import ReductionStrategy, RunContext
 from .controller import Controller
 from .preview import Preview, nominal_preview
 from .result import SimulationResult
@@ -83,7 +83,7 @@ def simulate(
         ``needs_preview``; computed here when not given (a study passes a
         cached one).
     engine : {"auto", "compiled", "python"}
-        Which loop runs it (:mod:`reduction.engine`): ``auto`` the compiled
+        Which loop runs it (:mod:`reduction.loop.engine`): ``auto`` the compiled
         one where every part of the run has kernels, else the Python one;
         the result's ``engine`` says which ran.
 
@@ -143,7 +143,7 @@ def simulate(
 
 
 def _python_loop(controller, plant, meas, servo, start, h, n_steps, lower, upper):
-    """The reference loop, step by step in Python; returns the fields of :func:`reduction.engine.run_compiled`."""
+    """The reference loop, step by step in Python; returns the fields of :func:`reduction.loop.engine.run_compiled`."""
     n, l = controller.step.n, controller.step.l
     T = n_steps + 1
     t = np.arange(T) * h

@@ -14,11 +14,11 @@ Method: sequential convex programming with a trust region.
 
 1. Simulate the plant open loop with the current torques (the true cost).
 2. Linearize the plant map along that trajectory in the minimal tangent
-   coordinates of the state manifold (:mod:`reduction._offline_kernels`: the
+   coordinates of the state manifold (:mod:`reduction.offline.kernels`: the
    natural coordinates are redundant, ``phi(q) = 0``, ``Phi_q y = 0``; every
    state change the map produces lies in the tangent space, so ``z_k``
    (2n - 2m) with ``dx_k = T_k z_k`` describes it without redundancy).
-3. Solve the sparse QP in (z, du) of :mod:`reduction.offline_qp` within the
+3. Solve the sparse QP in (z, du) of :mod:`reduction.offline.qp` within the
    torque box intersected with the trust region ``|du_j| <= radius u_scale_j``.
 4. Re-simulate with the new (clipped) torques; accept if the true ISE fell,
    else shrink the region.  With ``ratio`` = true over predicted decrease,
@@ -43,8 +43,8 @@ import numpy as np
 from dynamics import actuator_bounds, project
 from dynamics.errors import ParameterError
 
-from . import offline_qp
-from ._offline_kernels import plant_map
+from . import qp as offline_qp
+from .kernels import plant_map
 
 #: Trust-region radius (fraction of ``u_scale``): initial, smallest, largest.
 RADIUS_START, RADIUS_MIN, RADIUS_MAX = 0.5, 1e-6, 4.0

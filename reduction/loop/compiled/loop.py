@@ -2,12 +2,12 @@
 
 The loop of :func:`reduction.simulate` with :class:`reduction.Controller`'s
 reduction rounds (the Python code stays the reference and the path for
-everything else; :mod:`reduction.engine` chooses).  Per step: measurement,
-the Newton CTC step (:func:`dynamics._newton.newton`), when a torque leaves
+everything else; :mod:`reduction.loop.engine` chooses).  Per step: measurement,
+the Newton CTC step (:func:`dynamics.compiled.ctc.newton`), when a torque leaves
 the box the task linearization and the strategy's rounds
-(:mod:`reduction._strategy_kernels`) with their reduced Newton solves, the
+(:mod:`reduction.loop.compiled.strategies`) with their reduced Newton solves, the
 servo cost, actuator clipping and the plant step
-(:func:`dynamics._inplace.plant_step`).
+(:func:`dynamics.compiled.inplace.plant_step`).
 
 Outcome codes (``stage`` of :func:`run_loop`): 0 ok, :data:`FULL_FAILED`,
 :data:`REDUCED_FAILED`, :data:`STRATEGY_FAILED`, :data:`PLANT_FAILED`
@@ -19,13 +19,11 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from dynamics._inplace import plant_step
-from dynamics._lu import lu_apply, lu_factor
-from dynamics._newton import CONVERGED, newton, sensitivity
+from dynamics.compiled import CONVERGED, lu_apply, lu_factor, newton, plant_step, sensitivity
 
-from ._lsq_kernels import scatter_free
-from ._strategy_kernels import QP, reduce_step
-from .base import BOUND_TOL
+from ...base import BOUND_TOL
+from .lsq import scatter_free
+from .strategies import QP, reduce_step
 
 FULL_FAILED, REDUCED_FAILED, STRATEGY_FAILED, PLANT_FAILED, SINGULAR_TASK, SINGULAR_PLANT = 1, 2, 3, 4, 5, 6
 
@@ -188,7 +186,7 @@ def run_loop(model, plant_model, servo_tab, gains, bounds, strategy, meas, out, 
     Parameters
     ----------
     model, plant_model : tuple
-        The controller's and the plant's model data (:func:`dynamics._inplace.model_data`).
+        The controller's and the plant's model data (:func:`dynamics.compiled.inplace.model_data`).
     servo_tab : tuple ``(G (l, n), r, c_s, bias (K, l))``
         Servo terms of every step, row k at ``t_{k+1}``.
     gains : tuple ``(h, P, D, tol, max_iter, substeps, projection_iter)``
@@ -198,7 +196,7 @@ def run_loop(model, plant_model, servo_tab, gains, bounds, strategy, meas, out, 
     out : tuple ``(q, y (K+1, n), u_cmd, held (K+1, l), iters, rounds (K+1,) int, cost (K+1,))``
         ``q[0]``, ``y[0]`` hold the (projected) initial state.
     w : tuple
-        Work arrays (:func:`reduction.engine.loop_work`).
+        Work arrays (:func:`reduction.loop.engine.loop_work`).
 
     Returns
     -------

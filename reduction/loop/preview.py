@@ -15,7 +15,7 @@ import numpy as np
 from dynamics import CTCStep
 from dynamics.errors import ParameterError
 
-from .base import Preview
+from ..base import Preview
 
 #: Gauss-Newton iterations and tolerance (m) for the start on the reference.
 ASSEMBLY_ITER, ASSEMBLY_TOL = 50, 1e-13

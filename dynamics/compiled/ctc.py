@@ -4,7 +4,7 @@ The algorithm of :meth:`dynamics.ctc.CTCStep.solve` and
 :meth:`~dynamics.ctc.CTCStep.servo_sensitivity` for natural-coordinate
 models with linear servo constraints, on work arrays allocated once per run
 (:func:`newton_work`).  Used by the compiled closed loop
-(:mod:`reduction._loop`).
+(:mod:`reduction.loop.compiled.loop`).
 """
 
 from __future__ import annotations
@@ -12,9 +12,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ._inplace import ctc_jacobian, ctc_residual
-from ._lu import lu_apply, lu_factor
-from .ctc import no_convergence_message
+from ..ctc import no_convergence_message
+from .inplace import ctc_jacobian, ctc_residual
+from .lu import lu_apply, lu_factor
 
 #: Outcome codes of :func:`newton` (messages in :func:`newton_message`).
 CONVERGED, NON_FINITE, NO_CONVERGENCE, SINGULAR = 0, 1, 2, 3

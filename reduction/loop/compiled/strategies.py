@@ -26,10 +26,10 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from dynamics._lu import lu_apply, lu_factor
+from dynamics.compiled import lu_apply, lu_factor
 
-from ._lsq_kernels import absmax, box_qp, gram, matvec, min_norm_lstsq, scatter_free, singular_values
-from .base import BOUND_TOL
+from ...base import BOUND_TOL
+from .lsq import absmax, box_qp, gram, matvec, min_norm_lstsq, scatter_free, singular_values
 
 SEED, ROW_PRIO, ROW_BEST, WLS_AS, WLS_RED, QP = 1, 2, 3, 4, 5, 6
 #: Distance (N m) within which a QP solution counts as at its bound (as :data:`reduction.qp.ACTIVE_TOL`).

@@ -2,7 +2,7 @@
 
 numba invalidates a cached kernel when the file that defines it changes, not
 when a kernel it calls (in another file) does: after an edit of
-:mod:`dynamics._inplace`, the cached closed loop of :mod:`reduction._loop`
+:mod:`dynamics.compiled.inplace`, the cached closed loop of :mod:`reduction.loop.compiled.loop`
 would still run the old code.  :func:`forget_stale` closes that gap: each
 cache index gets a stamp file with the digest of every source the kernels
 are built from, and an index whose stamp differs is removed before its first
@@ -30,6 +30,20 @@ def dispatchers(*modules):
     return [obj for m in modules for obj in vars(m).values() if isinstance(obj, CPUDispatcher)]
 
 
+def source_digest(modules):
+    """SHA-256 (hex) of the source files of ``modules``, in order: what a cached kernel was built from.
+
+    Parameters
+    ----------
+    modules : sequence of module
+
+    Returns
+    -------
+    str
+    """
+    return hashlib.sha256(b"".join(open(inspect.getfile(m), "rb").read() for m in modules)).hexdigest()
+
+
 def forget_stale(modules):
     """Remove the cache index of every kernel in ``modules`` built from other sources than the current ones.
 
@@ -39,7 +53,7 @@ def forget_stale(modules):
         The modules whose kernels call one another; the digest covers all
         their source files.
     """
-    digest = hashlib.sha256(b"".join(open(inspect.getfile(m), "rb").read() for m in modules)).hexdigest()
+    digest = source_digest(modules)
     for kernel in dispatchers(*modules):
         index = index_path(kernel)
         if index is None:
