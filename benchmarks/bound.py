@@ -21,7 +21,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 
 import dynamics  # noqa: E402
-from reduction import simulate  # noqa: E402
+from reduction import RunSetup, simulate  # noqa: E402
 from reduction.offline import integrated_squared_error, offline_optimum  # noqa: E402
 from reduction.registry import make_strategy  # noqa: E402
 
@@ -45,8 +45,9 @@ def main(argv=None):
     args = p.parse_args(argv)
     model, servo = seed_case(args.speed)
     h = 0.002
-    warm = simulate(model, servo, Q0, h=h, duration=0.1, P=25.0, D=10.0, limits=0.02, strategy=make_strategy("qp"))
-    offline_optimum(model, servo, Q0, None, warm.u[:-1], h=h, limits=0.02, max_iter=1)  # compile / load kernels
+    warm_setup = RunSetup(model, servo, Q0, h=h, duration=0.1, P=25.0, D=10.0, limits=0.02)
+    warm = simulate(warm_setup, make_strategy("qp"))
+    offline_optimum(warm_setup, warm.u[:-1], max_iter=1)  # compile / load kernels
     print(
         f"seed scenario, arctan speed {args.speed:g} 1/s, {args.duration:g} s ({int(round(args.duration / h))} steps), "
         f"start: {args.strategy}"
@@ -56,21 +57,10 @@ def main(argv=None):
         f"{'QPs':>4} {'wall s':>7} {'lin s':>6} {'QP s':>6}  status"
     )
     for limit in args.limits:
-        run = simulate(
-            model,
-            servo,
-            Q0,
-            h=h,
-            duration=args.duration,
-            P=25.0,
-            D=10.0,
-            limits=limit,
-            strategy=make_strategy(args.strategy),
-        )
+        setup = RunSetup(model, servo, Q0, h=h, duration=args.duration, P=25.0, D=10.0, limits=limit)
+        run = simulate(setup, make_strategy(args.strategy))
         t0 = time.perf_counter()
-        opt = offline_optimum(
-            model, servo, Q0, None, run.u[:-1], h=h, limits=limit, max_iter=args.max_iter, tol=args.tol
-        )
+        opt = offline_optimum(setup, run.u[:-1], max_iter=args.max_iter, tol=args.tol)
         wall = time.perf_counter() - t0
         lin = sum(e["linearize_time"] for e in opt.history)
         qp = sum(e["qp_time"] for e in opt.history)

@@ -81,17 +81,18 @@ def chain_guess(model, servo):
 
 
 def chain(links=10, h=0.002, duration=10.0, P=25.0, D=10.0, offset=(0.004, 0.012)):
-    """Keyword arguments of :func:`reduction.simulate` for the N-link chain (no torque limits).
+    """The :class:`~reduction.RunSetup` of the N-link chain (no torque limits).
 
     The initial state is at rest and consistent (``phi(q0) = 0`` to 1e-13), the
     end point ``offset`` (m) off the task, the tail on its orientations.
 
     Returns
     -------
-    dict
-        ``model``, ``servo``, ``q0``, ``y0``, ``h``, ``duration``, ``P``, ``D``, ``limits``.
+    RunSetup
     """
+    from reduction import RunSetup
+
     model = chain_model(links)
     servo = chain_servo(model)
     q0 = assemble(model, servo, chain_guess(model, servo), np.concatenate([offset, np.zeros(links - 2)]))
-    return dict(model=model, servo=servo, q0=q0, y0=None, h=h, duration=duration, P=P, D=D, limits=np.inf)
+    return RunSetup(model, servo, q0, None, h=h, duration=duration, P=P, D=D, limits=np.inf)

@@ -26,7 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 import numpy as np  # noqa: E402
 
 import dynamics  # noqa: E402
-from reduction import simulate  # noqa: E402
+from reduction import RunSetup, simulate  # noqa: E402
 from reduction.registry import make_strategy  # noqa: E402
 from studies.overrides import parse_value  # noqa: E402
 
@@ -51,7 +51,8 @@ def run(limit, speed, name, params=None, duration=10.0):
     model, servo = seed_arm(speed)
     strategy = None if name == "none" else make_strategy(name, **(params or {}))
     return simulate(
-        model, servo, Q0, h=0.002, duration=duration, P=25, D=10, limits=limit, strategy=strategy, priority=[0, 1]
+        RunSetup(model, servo, Q0, h=0.002, duration=duration, P=25, D=10, limits=limit, priority=[0, 1]),
+        strategy=strategy,
     )
 
 

@@ -22,7 +22,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 import numpy as np  # noqa: E402
 from mpc_grid import Q0, seed_arm  # noqa: E402
 
-from reduction import simulate  # noqa: E402
+from reduction import RunSetup, simulate  # noqa: E402
 
 simulate_module = importlib.import_module("reduction.loop.simulate")  # the module, not the function it exports
 from reduction.loop.preview import nominal_preview  # noqa: E402
@@ -55,22 +55,11 @@ def timed_run(limit, speed, params):
 
     simulate_module.Controller = TimedController
     t0 = time.perf_counter()
-    preview = nominal_preview(model, servo, Q0, h=0.002, P=25, D=10, n_steps=5000)
+    setup = RunSetup(model, servo, Q0, h=0.002, duration=10.0, P=25, D=10, limits=limit, priority=[0, 1])
+    preview = nominal_preview(setup)
     t_preview = time.perf_counter() - t0
     t0 = time.perf_counter()
-    res = simulate(
-        model,
-        servo,
-        Q0,
-        h=0.002,
-        duration=10.0,
-        P=25,
-        D=10,
-        limits=limit,
-        strategy=strategy,
-        priority=[0, 1],
-        preview=preview,
-    )
+    res = simulate(setup, strategy, preview=preview)
     t_sim = time.perf_counter() - t0
     simulate_module.Controller = base
     return res, np.array(calls), np.array(steps), t_preview, t_sim
@@ -110,8 +99,8 @@ def main(argv=None):
         if mask.any() and len(steps) == len(calls):  # one strategy call per step
             print(f"  whole controller step, {label:6s}: median {1e6 * np.median(steps[mask]):7.0f} us")
     print(
-        f"  run: preview {t_preview:.2f} s + simulate {t_sim:.2f} s (controller {res.timings['controller']:.2f} s, "
-        f"plant {res.timings['plant']:.2f} s) = {t_preview + t_sim:.2f} s"
+        f"  run: preview {t_preview:.2f} s + simulate {t_sim:.2f} s (controller {res.controller_time:.2f} s, "
+        f"plant {res.plant_time:.2f} s) = {t_preview + t_sim:.2f} s"
     )
 
 

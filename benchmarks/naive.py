@@ -185,7 +185,7 @@ def naive_simulate(model, servo, q0, y0=None, *, h, n_steps, P, D):
 
 
 def seed_case(label="A"):
-    """``simulate`` keyword arguments of a seed case (``studies/seed_cases.toml``)."""
+    """``(setup, strategy)`` of a seed case (``studies/seed_cases.toml``)."""
     from studies.runner import build
     from studies.spec import load_spec
 
@@ -193,7 +193,7 @@ def seed_case(label="A"):
     return build(next(s for s in scenarios if s.label == label))
 
 
-def timed_rounds(kw, steps, repeat):
+def timed_rounds(run, steps, repeat):
     """Best wall times of the naive run (``steps``) and of whole framework runs, timed in turns.
 
     In each of ``repeat`` rounds the naive run once, then each engine's run
@@ -212,18 +212,19 @@ def timed_rounds(kw, steps, repeat):
 
     from reduction import simulate
 
-    fw = {engine_label(e): (kw if e is None else {**kw, "engine": e}) for e in engines()}
-    args = (kw["model"], kw["servo"], kw["q0"], kw["y0"])
+    setup, strategy = run
+    fw = {engine_label(e): ({} if e is None else {"engine": e}) for e in engines()}
+    args = (setup.model, setup.servo, np.array(setup.q0), None if setup.y0 is None else np.array(setup.y0))
 
     def naive():
-        naive_simulate(*args, h=kw["h"], n_steps=steps, P=kw["P"], D=kw["D"])
+        naive_simulate(*args, h=setup.h, n_steps=steps, P=setup.P, D=setup.D)
 
     walls, results, errors, inner = {"naive": float("inf")}, {}, {}, {"naive": 1}
     for col, a in fw.items():
         walls[col] = float("inf")
         try:
             t0 = time.perf_counter()
-            simulate(**a)  # warm up: compile or load the kernels
+            simulate(setup, strategy, **a)  # warm up: compile or load the kernels
             inner[col] = min(20, max(1, int(0.25 / (time.perf_counter() - t0))))  # fast runs: more samples per round
         except Exception as exc:  # a benchmark reports an engine that cannot run the case, and goes on
             walls[col], errors[col] = float("nan"), f"{type(exc).__name__}: {exc}"
@@ -234,7 +235,7 @@ def timed_rounds(kw, steps, repeat):
                 if col == "naive":
                     naive()
                 else:
-                    results[col] = simulate(**fw[col])
+                    results[col] = simulate(setup, strategy, **fw[col])
                 walls[col] = min(walls[col], time.perf_counter() - t0)
     return walls, results, errors
 
@@ -260,8 +261,7 @@ def bench_naive(steps=300, repeat=3, figures=None):
     """
     from timing import fmt_us, steps_of
 
-    kw = seed_case("A")
-    walls, results, errors = timed_rounds(kw, steps, repeat)
+    walls, results, errors = timed_rounds(seed_case("A"), steps, repeat)
     naive_us = 1e6 * walls.pop("naive") / steps
     print(f"naive loop, case A ({steps} steps; FD-Jacobian Newton, RK45 plant): {naive_us:9.1f} us/step")
     out = {"naive": naive_us}

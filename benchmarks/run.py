@@ -54,12 +54,12 @@ SEED = os.path.join(os.path.dirname(__file__), "..", "studies", "seed_cases.toml
 
 def bench_kernels(repeat):
     _, scenarios = load_spec(SEED)
-    kw = build(scenarios[0])
-    model, servo = kw["model"], kw["servo"]
-    ref = simulate(**{**kw, "duration": 5.0})
+    setup, _ = build(scenarios[0])
+    model, servo = setup.model, setup.servo
+    ref = simulate(setup.replace(duration=5.0))
     k = 2000  # a mid-run state, warm start from the step before
     q0, y0, t = ref.q[k], ref.y[k], ref.t[k + 1]
-    ctc = CTCStep(model, servo, kw["P"], kw["D"], kw["h"])
+    ctc = CTCStep(model, servo, setup.P, setup.D, setup.h)
     prev = ctc.solve(ref.q[k - 1], ref.y[k - 1], ref.t[k])
     guess = (prev.y, prev.lam, prev.u)
     n = 2000
@@ -70,7 +70,7 @@ def bench_kernels(repeat):
     sens = best(lambda: [ctc.servo_sensitivity(q0, y0, t, prev) for _ in range(n)], repeat) / n
     plant = Plant(model)
     u = ref.u_cmd[k]
-    plant_step = best(lambda: [plant.step(q0, y0, u, kw["h"]) for _ in range(n)], repeat) / n
+    plant_step = best(lambda: [plant.step(q0, y0, u, setup.h) for _ in range(n)], repeat) / n
     print(f"CTC step, unconstrained (warm start, {prev.iterations} Newton it.): {1e6 * step_full:8.1f} us")
     print(f"CTC step, reduced (T1 held, S = [1 0])                 : {1e6 * step_red:8.1f} us")
     print(f"task linearization B                                    : {1e6 * sens:8.1f} us")
@@ -93,12 +93,12 @@ def bench_strategies(repeat):
     from reduction.registry import make_strategy, variants
 
     _, scenarios = load_spec(SEED)
-    kw = build(scenarios[2])  # case C
-    model, servo = kw["model"], kw["servo"]
-    ref = simulate(**{**kw, "duration": 4.8})
+    setup, seed = build(scenarios[2])  # case C
+    model, servo = setup.model, setup.servo
+    ref = simulate(setup.replace(duration=4.8), seed)
     k = ref.t.size - 2
-    q0, y0, t = ref.q[k], (ref.q[k] - ref.q[k - 1]) / kw["h"], ref.t[k + 1]
-    ctc = CTCStep(model, servo, kw["P"], kw["D"], kw["h"])
+    q0, y0, t = ref.q[k], (ref.q[k] - ref.q[k - 1]) / setup.h, ref.t[k + 1]
+    ctc = CTCStep(model, servo, setup.P, setup.D, setup.h)
     full = ctc.solve(q0, y0, t)
     lower, upper = actuator_bounds(0.04, model.l)
     B = ctc.servo_sensitivity(q0, y0, t, full)
@@ -134,7 +134,7 @@ def bench_strategies(repeat):
 
         step_us = best(decide, repeat) / n
         res = {}
-        wall = best(lambda: res.update(r=simulate(**{**kw, "strategy": make_strategy(name, **params)})), 1)
+        wall = best(lambda: res.update(r=simulate(setup, make_strategy(name, **params))), 1)
         label = f"{name} {params}" if params else name
         whole[(name, params.get("backend", params.get("form")))] = step_us
         print(f"{label:<34} {1e6 * red_us:8.1f}us {1e6 * step_us:9.1f}us {1e6 * (step_us - base):7.1f}us {wall:7.2f} s")
@@ -199,12 +199,11 @@ def bench_bound():
     from reduction.registry import make_strategy
 
     _, scenarios = load_spec(SEED)
-    kw = build(scenarios[2])
-    run = simulate(**{**kw, "strategy": make_strategy("qp")})
-    args = (kw["model"], kw["servo"], kw["q0"], kw.get("y0"))
-    offline_optimum(*args, run.u[:50], h=kw["h"], limits=kw["limits"], max_iter=1)  # compile / load kernels
+    setup, _ = build(scenarios[2])
+    run = simulate(setup, make_strategy("qp"))
+    offline_optimum(setup, run.u[:50], max_iter=1)  # compile / load kernels
     t0 = time.perf_counter()
-    opt = offline_optimum(*args, run.u[:-1], h=kw["h"], limits=kw["limits"])
+    opt = offline_optimum(setup, run.u[:-1])
     wall = time.perf_counter() - t0
     print(
         f"offline optimum of seed case C from qp: ISE {opt.ise_start:.3e} -> {opt.ise:.3e} m^2 s "

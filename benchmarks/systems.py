@@ -27,7 +27,7 @@ STUDY_OF = {
 
 
 def study_case(system):
-    """``simulate`` keyword arguments of the bundled scenario of ``system``, without limits.
+    """``(setup, None)`` of the bundled scenario of ``system``, without limits and strategy.
 
     Raises
     ------
@@ -42,15 +42,15 @@ def study_case(system):
     scenario = next(s for s in scenarios if label is None or s.label == label)
     if scenario.system != system:
         raise ValueError(f"{spec}: expected a {system} scenario, got {scenario.system}")
-    return {**build(scenario), "limits": np.inf, "strategy": None}
+    return build(scenario).setup.replace(limits=np.inf), None
 
 
 def cases(links=10, duration=None):
-    """``(name, simulate kwargs)`` of the benchmarked systems, smallest first."""
+    """``(name, (setup, None))`` of the benchmarked systems, smallest first."""
     out = [(name, study_case(name)) for name in STUDY_OF]
-    out.append((f"chain{links}", chain(links)))
+    out.append((f"chain{links}", (chain(links), None)))
     if duration is not None:
-        out = [(name, {**kw, "duration": duration}) for name, kw in out]
+        out = [(name, (setup.replace(duration=duration), None)) for name, (setup, _) in out]
     return out
 
 
@@ -76,8 +76,8 @@ def bench_systems(repeat=3, duration=None, figures=None):
     runs = {col: interleaved_runs(kws, engine, repeat) for engine, col in zip(engines(), cols)}
     print(f"{'system':<12} {'n':>3} {'m':>3} {'l':>3} {'steps':>6} " + " ".join(f"{c + ' us/step':>18}" for c in cols))
     table = {}
-    for name, kw in kws.items():
-        model = kw["model"]
+    for name, (setup, _) in kws.items():
+        model = setup.model
         row = {"nml": (model.n, model.m, model.l)}
         done = [runs[c][name][1] for c in cols if runs[c][name][1] is not None]
         steps = steps_of(done[0]) if done else 0

@@ -33,14 +33,14 @@ TARGETS = {
 
 
 def seed_kwargs():
-    """``{"A": kw, "B": kw, "C": kw, "C_qp": kw}``: ``simulate`` arguments of the seed cases and of C with ``qp``."""
+    """``{"A": run, "B": run, "C": run, "C_qp": run}``: ``(setup, strategy)`` of the seed cases and of C with ``qp``."""
     from reduction.registry import make_strategy
     from studies.runner import build
     from studies.spec import load_spec
 
     _, scenarios = load_spec(SEED)
     kw = {s.label: build(s) for s in scenarios}
-    kw["C_qp"] = {**kw["C"], "strategy": make_strategy("qp")}
+    kw["C_qp"] = (kw["C"].setup, make_strategy("qp"))
     return kw
 
 
@@ -64,7 +64,7 @@ def measure(kw, engine, repeat):
         if err:
             out["errors"][case] = err
         else:
-            out["split"][case] = (res.timings["controller"], res.timings["plant"])
+            out["split"][case] = (res.controller_time, res.plant_time)
         if case == "C_qp":
             res_qp = res
     out["saturated"] = int((res_qp.reduction_rounds > 0).sum()) if res_qp is not None else 0

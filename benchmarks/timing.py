@@ -46,7 +46,7 @@ def interleaved_runs(kws, engine, repeat):
     Parameters
     ----------
     kws : dict
-        ``{name: simulate kwargs}``.
+        ``{name: (setup, strategy)}``: a :class:`~reduction.RunSetup` and a strategy (or None) per run.
     engine : str or None
     repeat : int
         Rounds; in each, every run once (after one warm-up round).  Rounds
@@ -64,19 +64,19 @@ def interleaved_runs(kws, engine, repeat):
     from reduction import simulate
 
     out = {}
-    args = {k: (dict(kw) if engine is None else {**kw, "engine": engine}) for k, kw in kws.items()}
-    for name, a in args.items():
+    eng = {} if engine is None else {"engine": engine}
+    for name, (setup, strategy) in kws.items():
         try:
-            out[name] = [float("inf"), simulate(**a), ""]  # warm up: compile or load the kernels
+            out[name] = [float("inf"), simulate(setup, strategy, **eng), ""]  # warm up: compile or load the kernels
         except Exception as exc:  # a benchmark reports an engine that cannot run a case, and goes on
             out[name] = [float("nan"), None, f"{type(exc).__name__}: {exc}"]
     start, rounds = time.perf_counter(), 0
     while rounds < repeat or (time.perf_counter() - start < MIN_SECONDS and rounds < MAX_ROUNDS):
         rounds += 1
-        for name, a in args.items():
+        for name, (setup, strategy) in kws.items():
             if out[name][1] is not None:
                 t0 = time.perf_counter()
-                res = simulate(**a)
+                res = simulate(setup, strategy, **eng)
                 wall = time.perf_counter() - t0
                 if wall < out[name][0]:
                     out[name][:2] = wall, res

@@ -120,8 +120,12 @@ class Measurement:
             raise ParameterError(
                 "noise", f"noise and quantization: expected numbers >= 0 (m), got {noise!r}, {quantization!r}"
             )
-        self.kind, self.noise, self.quantization = kind, float(noise), float(quantization)
-        self.rng = np.random.default_rng(seed)
+        self.kind, self.noise, self.quantization, self.seed = kind, float(noise), float(quantization), seed
+        self.reset()
+
+    def reset(self):
+        """Start again: the noise generator at its seed, no past reading (the loop calls it before each run)."""
+        self.rng = np.random.default_rng(self.seed)
         self._q_last = None
 
     def read(self, q, y, h, first):

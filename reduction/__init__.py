@@ -18,7 +18,7 @@ from dynamics.errors import (
 )
 
 from .base import Preview, Reduction, ReductionStrategy, RunContext, ServoTask
-from .loop import Controller, SimulationResult, simulate
+from .loop import Controller, RunSetup, SimulationResult, simulate
 from .seed import IgnoreLimits, SeedClampPriority
 
 __all__ = [
@@ -30,6 +30,7 @@ __all__ = [
     "Reduction",
     "ReductionStrategy",
     "RunContext",
+    "RunSetup",
     "SeedClampPriority",
     "ServoTask",
     "ServoreduceError",

@@ -88,7 +88,7 @@ def seed_results():
     from studies.spec import load_spec
 
     _, scenarios = load_spec(ROOT / "studies" / "seed_cases.toml")
-    return {s.label: simulate(**build(s)) for s in scenarios}
+    return {s.label: simulate(*build(s)) for s in scenarios}
 
 
 #: Per-step variants of the predictive study and the causal ones the mpc must dominate.

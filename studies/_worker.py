@@ -11,19 +11,21 @@ import pandas  # noqa: F401  (the runner imports it at the first stored run, not
 import pyarrow.parquet  # noqa: F401  (the part files)
 
 from dynamics import ArctanPath, PointTracking, two_link_arm
-from reduction import simulate
+from reduction import RunSetup, simulate
 from studies import runner  # noqa: F401
 from studies.metrics import path_metrics
 
 _arm = two_link_arm()
 _servo = PointTracking(_arm.n, 2, ArctanPath())
 _res = simulate(
-    _arm,
-    _servo,
-    np.array([0, 0, -0.33623458, -0.21667097, -0.18752428, -0.588]),
-    h=0.002,
-    duration=2.1,
-    P=25.0,
-    D=10.0,
+    RunSetup(
+        _arm,
+        _servo,
+        np.array([0, 0, -0.33623458, -0.21667097, -0.18752428, -0.588]),
+        h=0.002,
+        duration=2.1,
+        P=25.0,
+        D=10.0,
+    )
 )
 path_metrics(_res, lambda t: _servo.reference(t)[0][:, :2])

@@ -83,11 +83,10 @@ def study_scenarios(root):
 
 
 def closed_loop(scenario):
-    """Re-simulate a stored run: ``(SimulationResult, simulate kwargs)``."""
-    kw = build(scenario)
-    if kw["strategy"].needs_preview:
-        kw["preview"] = cached_preview(scenario, kw)
-    return simulate(**kw), kw
+    """Re-simulate a stored run: ``(SimulationResult, RunSetup)``."""
+    setup, strategy = build(scenario)
+    preview = cached_preview(scenario, setup) if strategy.needs_preview else None
+    return simulate(setup, strategy, preview=preview), setup
 
 
 def _is_causal(scenario):
@@ -135,28 +134,15 @@ def bound_point(item, max_iter=60, tol=1e-4, plugins=()):
                 ise[rid] = float(stored)
             else:
                 results[rid] = closed_loop(sc)
-                res, kw = results[rid]
-                ise[rid] = integrated_squared_error(res.servo_error, kw["h"], kw["weights"]) if res.success else np.nan
+                res, setup = results[rid]
+                ise[rid] = integrated_squared_error(res.servo_error, setup.h, setup.weights) if res.success else np.nan
         causal = [(rid, sc) for rid, sc, _, _ in runs if _is_causal(sc) and np.isfinite(ise[rid])]
         if not causal:
             row.update(status="no_start", message="no causal strategy run finished")
         else:
             rid, sc = min(causal, key=lambda c: ise[c[0]])
-            res, kw = results[rid] if rid in results else closed_loop(sc)
-            opt = offline_optimum(
-                kw["model"],
-                kw["servo"],
-                kw["q0"],
-                kw["y0"],
-                res.u[:-1],
-                h=kw["h"],
-                limits=kw["limits"],
-                weights=kw["weights"],
-                plant_model=kw["plant_model"],
-                plant_substeps=kw["plant_substeps"],
-                max_iter=max_iter,
-                tol=tol,
-            )
+            res, setup = results[rid] if rid in results else closed_loop(sc)
+            opt = offline_optimum(setup, res.u[:-1], max_iter=max_iter, tol=tol)
             row.update(
                 ise_bound=opt.ise,
                 start_strategy=strategy_label(sc),

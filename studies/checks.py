@@ -3,9 +3,9 @@
 :func:`parse_spec` checks each field on its own (types strict, names
 known); :func:`check_runs` checks what depends on the resolved system: it
 builds every distinct run's model, path, initial state and strategy exactly
-as a worker would (:func:`studies.runner.build`), and checks lengths against
-the system (``limits`` per input, ``weights`` and ``priority`` per servo row,
-``q``/``y`` per coordinate), that every number that must be finite is, the
+as a worker would (:func:`studies.runner.build`, which checks the lengths
+against the system with :func:`studies.runner.check_lengths`: ``limits`` per input,
+``weights`` and ``priority`` per servo row, ``q``/``y`` per coordinate), that every number that must be finite is, the
 resource bounds of ``[resources]``, the stored signal names and the
 ``[report]`` names.  Each error is a :class:`SpecError` naming the run, the
 field path, the value and what is expected.
@@ -16,8 +16,6 @@ from __future__ import annotations
 import json
 import math
 import re
-
-import numpy as np
 
 from dynamics.errors import ServoreduceError, SpecError
 
@@ -50,8 +48,7 @@ def check_runs(spec, scenarios, every=None):
             _check_finite(sc.model_dump(exclude={"strategy", "strategy_params", "label"}))
             _check_size(sc, spec)
             if key not in seen:
-                seen[key] = build(sc)
-                _check_lengths(sc, seen[key])
+                seen[key] = build(sc).setup  # its lengths checked by check_lengths
             if spec.engine == "compiled":
                 _check_compiled(sc, seen[key])
         except SpecError as exc:
@@ -62,13 +59,12 @@ def check_runs(spec, scenarios, every=None):
     _check_report(spec, every, [run_id(sc) for sc in every])
 
 
-def _check_compiled(sc, kw):
+def _check_compiled(sc, setup):
     """``engine = "compiled"``: every run must have kernels (:func:`reduction.loop.engine.choose`)."""
     from reduction.loop.engine import choose
     from reduction.registry import get_strategy
 
-    strategy = get_strategy(sc.strategy)(**sc.strategy_params)
-    choose("compiled", kw["model"], kw["servo"], kw["plant_model"] or kw["model"], strategy, kw["measurement"])
+    choose("compiled", setup, get_strategy(sc.strategy)(**sc.strategy_params))
 
 
 def _check_finite(data, path=""):
@@ -101,23 +97,6 @@ def _check_size(sc, spec):
             f"more than resources.max_stored = {res.max_stored}; raise [storage] every, keep fewer signals, "
             "or raise [resources] max_stored if you mean it"
         )
-
-
-def _check_lengths(sc, kw):
-    """``limits``, ``weights`` and ``priority`` against the resolved model and servo."""
-    model, servo = kw["model"], kw["servo"]
-    n_u, l = len(model.input_names), servo.G.shape[0]
-    limits = np.atleast_1d(np.asarray(sc.limits, dtype=float))
-    if limits.size not in (1, n_u):
-        raise SpecError(f"limits: expected one number or {n_u} (one per input of {model.name}), got {limits.size}")
-    if sc.weights is not None:
-        w = np.asarray(sc.weights, dtype=float)
-        if w.shape != (l,) or not (w > 0).all():
-            raise SpecError(f"weights: expected {l} positive numbers (one per servo row), got {sc.weights}")
-    if sc.priority is not None:
-        p = list(sc.priority)
-        if len(set(p)) != len(p) or not all(0 <= i < l for i in p):
-            raise SpecError(f"priority: expected distinct servo rows 0..{l - 1} (0-based), got {p}")
 
 
 def _check_signals(signals):

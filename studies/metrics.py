@@ -51,8 +51,8 @@ def run_metrics(res, transient=TRANSIENT, weights=None):
     it = res.newton_iterations[steps]
     out["newton_mean"] = float(it.mean()) if it.size else np.nan
     out["newton_max"] = int(it.max()) if it.size else 0
-    out["strategy_calls"] = int(res.timings.get("strategy_calls", 0))
-    out["qp_solves"] = int(res.timings.get("qp_solves", 0))
+    out["strategy_calls"] = int(res.strategy_calls)
+    out["qp_solves"] = int(res.qp_solves)
     out["steps"] = int(t.size - 1)
     out.update(whole_run_metrics(res, transient, weights))
     for key, agg in getattr(res, "strategy_info", {}).items():

@@ -6,13 +6,14 @@ import hashlib
 import json
 import time
 import traceback
+from typing import NamedTuple
 
 import numpy as np
 
 from dynamics import Measurement, make_path
 from dynamics.errors import ServoreduceError, SpecError
 from dynamics.systems import assemble, get_system
-from reduction import simulate
+from reduction import ReductionStrategy, RunSetup, simulate
 from reduction.loop.preview import nominal_preview
 from reduction.registry import get_strategy, load_plugin, strategy_identity
 
@@ -65,13 +66,37 @@ def run_id(scenario):
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
+def check_lengths(sc, model, servo):
+    """``limits``, ``weights`` and ``priority`` of scenario ``sc`` against the resolved model and servo."""
+    n_u, l = len(model.input_names), servo.G.shape[0]
+    limits = np.atleast_1d(np.asarray(sc.limits, dtype=float))
+    if limits.size not in (1, n_u):
+        raise SpecError(f"limits: expected one number or {n_u} (one per input of {model.name}), got {limits.size}")
+    if sc.weights is not None:
+        w = np.asarray(sc.weights, dtype=float)
+        if w.shape != (l,) or not (w > 0).all():
+            raise SpecError(f"weights: expected {l} positive numbers (one per servo row), got {sc.weights}")
+    if sc.priority is not None:
+        p = list(sc.priority)
+        if len(set(p)) != len(p) or not all(0 <= i < l for i in p):
+            raise SpecError(f"priority: expected distinct servo rows 0..{l - 1} (0-based), got {p}")
+
+
+class BuiltRun(NamedTuple):
+    """A scenario built: ``simulate(*build(scenario))`` runs it."""
+
+    setup: RunSetup
+    strategy: ReductionStrategy
+
+
 def build(scenario):
-    """Objects for :func:`reduction.simulate` from a scenario.
+    """The run of a scenario: its :class:`~reduction.loop.setup.RunSetup` and strategy.
 
     Returns
     -------
-    dict
-        Keyword arguments of ``simulate`` (model and servo included).
+    BuiltRun
+        ``(setup, strategy)``; a value the layers below refuse raises
+        :class:`~dynamics.errors.SpecError` naming the spec's field.
     """
     system = get_system(scenario.system)
     with spec_field("system_params"):
@@ -98,30 +123,31 @@ def build(scenario):
         measurement = Measurement(m.kind, m.noise, m.quantization, m.seed)
     with spec_field("strategy_params"):
         strategy = get_strategy(scenario.strategy)(**scenario.strategy_params)
-    return dict(
-        model=model,
-        servo=servo,
-        q0=q0,
-        y0=y0,
+    check_lengths(scenario, model, servo)
+    setup = RunSetup(
+        model,
+        servo,
+        q0,
+        y0,
         h=scenario.h,
         duration=scenario.duration,
         P=scenario.gains.P,
         D=scenario.gains.D,
         limits=scenario.limits,
-        strategy=strategy,
+        weights=scenario.weights,
+        priority=scenario.priority,
         measurement=measurement,
         plant_model=plant_model,
         plant_substeps=scenario.plant.substeps,
-        weights=scenario.weights,
-        priority=scenario.priority,
     )
+    return BuiltRun(setup, strategy)
 
 
 #: Previews computed in this process, by what they depend on (see :func:`cached_preview`).
 _PREVIEWS = {}
 
 
-def cached_preview(scenario, kw):
+def cached_preview(scenario, setup):
     """The nominal linearization of a run, computed once per (system, trajectory, h, gains, start).
 
     Strategies that need the preview share it across the runs of a study
@@ -140,10 +166,7 @@ def cached_preview(scenario, kw):
         sort_keys=True,
     )
     if key not in _PREVIEWS:
-        n_steps = int(round(kw["duration"] / kw["h"]))
-        _PREVIEWS[key] = nominal_preview(
-            kw["model"], kw["servo"], kw["q0"], h=kw["h"], P=kw["P"], D=kw["D"], n_steps=n_steps
-        )
+        _PREVIEWS[key] = nominal_preview(setup)
     return _PREVIEWS[key]
 
 
@@ -192,10 +215,9 @@ def execute(scenario, storage=None, plugins=(), timeout=None, override=(), engin
     record = {"run_id": rid, **flat_parameters(scenario)}
     try:
         with time_limit(timeout):
-            kw = build(scenario)
-            if kw["strategy"].needs_preview:
-                kw["preview"] = cached_preview(scenario, kw)
-            res = simulate(**kw, engine=engine)
+            setup, strategy = build(scenario)
+            preview = cached_preview(scenario, setup) if strategy.needs_preview else None
+            res = simulate(setup, strategy, preview=preview, engine=engine)
     except ServoreduceError as exc:
         return _failed(record, "invalid", str(exc), wall0)
     except RunTimeout:
@@ -210,13 +232,13 @@ def execute(scenario, storage=None, plugins=(), timeout=None, override=(), engin
         return _failed(record, "error", f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=3)}", wall0)
     record.update(status=res.status, message=res.message, engine=res.engine)
     record.update(run_metrics(res, weights=scenario.weights))
-    servo = kw["servo"]
+    servo = setup.servo
     if tuple(getattr(servo, "path_axes", ())) == (0, 1) and res.t.size > 2:
         record.update(path_metrics(res, lambda t: servo.reference(t)[0][:, :2]))
     record.update(
         wall_time=time.perf_counter() - wall0,
-        controller_time=res.timings["controller"],
-        plant_time=res.timings["plant"],
+        controller_time=res.controller_time,
+        plant_time=res.plant_time,
     )
     return record, wide_timeseries(res, storage)
 

@@ -12,6 +12,7 @@ import numpy as np
 
 from dynamics import make_path
 from dynamics.systems import assemble, get_system
+from reduction import RunSetup
 
 STUDIES = Path(__file__).resolve().parents[1] / "studies"
 
@@ -29,11 +30,11 @@ def scenario(study, label=None):
     return sc
 
 
-def simulate_kwargs(study, label=None, **over):
-    """Keyword arguments of :func:`reduction.simulate` for a bundled scenario, with overrides.
+def run_setup(study, label=None, **over):
+    """The :class:`~reduction.RunSetup` of a bundled scenario, with overrides (fields of ``RunSetup``).
 
-    The strategy is left out (pass ``strategy=``); limits default to the
-    scenario's (the first of a limits axis).
+    Limits default to the scenario's (the first of a limits axis); the
+    strategy is not part of a setup.
     """
     sc = scenario(study, label)
     system = get_system(sc.get("system", "two_link"))
@@ -56,4 +57,4 @@ def simulate_kwargs(study, label=None, **over):
         priority=sc.get("priority"),
     )
     kw.update(over)
-    return kw
+    return RunSetup(**kw)

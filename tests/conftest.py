@@ -24,7 +24,7 @@ def seed_results(seed_scenarios):
     from reduction import simulate
     from studies.runner import build
 
-    return {label: simulate(**build(sc)) for label, sc in seed_scenarios.items()}
+    return {label: simulate(*build(sc)) for label, sc in seed_scenarios.items()}
 
 
 @pytest.fixture

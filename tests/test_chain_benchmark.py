@@ -19,7 +19,7 @@ def chain10():
 
 
 def test_sizes_and_a_consistent_start(chain10):
-    model, servo, q0 = chain10["model"], chain10["servo"], chain10["q0"]
+    model, servo, q0 = chain10.model, chain10.servo, chain10.q0
     assert (model.n, model.m, model.l, servo.l) == (22, 12, 10, 10)
     assert np.abs(model.constraints(q0)).max() < 1e-12
     # end point 4 mm and 12 mm off the task, every tail bar on its orientation
@@ -31,7 +31,7 @@ def test_sizes_and_a_consistent_start(chain10):
 
 @pytest.mark.parametrize("engine", ["compiled", "python"])
 def test_fifty_steps_track(chain10, engine):
-    res = simulate(**{**chain10, "duration": 50 * chain10["h"], "engine": engine})
+    res = simulate(chain10.replace(duration=50 * chain10.h), engine=engine)
     assert res.status == "ok", res.message
     assert res.engine == engine
     assert res.t.size == 51

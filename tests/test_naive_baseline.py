@@ -42,18 +42,18 @@ TORQUE_TOL = 1e-7  # N m
 
 @pytest.fixture(scope="module")
 def case_a():
-    return seed_case("A")
+    return seed_case("A").setup
 
 
 @pytest.fixture(scope="module")
 def naive(case_a):
     kw = case_a
-    return naive_simulate(kw["model"], kw["servo"], kw["q0"], kw["y0"], h=kw["h"], n_steps=STEPS, P=kw["P"], D=kw["D"])
+    return naive_simulate(kw.model, kw.servo, kw.q0, kw.y0, h=kw.h, n_steps=STEPS, P=kw.P, D=kw.D)
 
 
 @pytest.fixture(scope="module", params=["compiled", "python"])
 def runs(request, case_a, naive):
-    framework = simulate(**{**case_a, "duration": STEPS * case_a["h"], "engine": request.param})
+    framework = simulate(case_a.replace(duration=STEPS * case_a.h), engine=request.param)
     assert framework.engine == request.param
     return naive, framework
 
@@ -81,15 +81,15 @@ def test_torques_agree(runs):
 def test_residual_and_fd_jacobian_match_the_ctc_step(case_a, naive):
     """Same residual as ``CTCStep.residual_jacobian`` to round-off; forward differences close to its Jacobian."""
     kw, fw = case_a, naive
-    model, servo = kw["model"], kw["servo"]
-    ctc = CTCStep(model, servo, kw["P"], kw["D"], kw["h"])
+    model, servo = kw.model, kw.servo
+    ctc = CTCStep(model, servo, kw.P, kw.D, kw.h)
     k = 100
-    q0, y0, t = fw.q[k], (fw.q[k] - fw.q[k - 1]) / kw["h"], fw.t[k + 1]
+    q0, y0, t = fw.q[k], (fw.q[k] - fw.q[k - 1]) / kw.h, fw.t[k + 1]
     rng = np.random.default_rng(3)
     y, lam, u = y0 + 0.01 * rng.standard_normal(6), 0.1 * rng.standard_normal(4), 0.01 * rng.standard_normal(2)
     R_ref, J_ref = ctc.residual_jacobian(q0, y0, t, y, lam, u)
     x = np.concatenate([y, lam, u])
-    R = residual(model, servo, kw["P"], kw["D"], kw["h"], q0, y0, t, x)
+    R = residual(model, servo, kw.P, kw.D, kw.h, q0, y0, t, x)
     np.testing.assert_allclose(R, R_ref, rtol=1e-12, atol=1e-9)
-    J = fd_jacobian(lambda z: residual(model, servo, kw["P"], kw["D"], kw["h"], q0, y0, t, z), x, R)
+    J = fd_jacobian(lambda z: residual(model, servo, kw.P, kw.D, kw.h, q0, y0, t, z), x, R)
     np.testing.assert_allclose(J, J_ref, rtol=0, atol=1e-5 * np.abs(J_ref).max())

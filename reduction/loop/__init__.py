@@ -4,6 +4,7 @@
   :mod:`.engine` chooses: the compiled loop (:mod:`.compiled`, numba) where
   every part of the run has kernels, else the step-by-step Python loop of
   :class:`Controller` (:mod:`.controller`), which stays the reference;
+* :class:`RunSetup` (:mod:`.setup`) is a run's setup, built once and handed whole;
 * :class:`SimulationResult` (:mod:`.result`) is what a run returns;
 * :mod:`.preview`: the nominal linearization along the reference for
   predictive strategies; :mod:`.audit`: per-step servo costs of strategies
@@ -15,6 +16,7 @@ only the :class:`~reduction.base.ServoTask` this loop hands them.
 
 from .controller import Controller, ControlOutput
 from .result import SimulationResult
+from .setup import RunSetup
 from .simulate import simulate
 
-__all__ = ["ControlOutput", "Controller", "SimulationResult", "simulate"]
+__all__ = ["ControlOutput", "Controller", "RunSetup", "SimulationResult", "simulate"]

@@ -4,16 +4,16 @@ from __future__ import annotations
 
 import numpy as np
 
-from dynamics import CTCStep, Measurement, actuator_bounds
+from dynamics import CTCStep
 
 from .controller import Controller, outside_bounds
 from .simulate import simulate
 
 
-def servo_costs_on_reference(strategies, reference, rows=None, **run):
+def servo_costs_on_reference(strategies, reference, setup, rows=None):
     """Weighted servo error of each strategy on every saturated step of a reference run.
 
-    The reference run (``simulate(**run, strategy=reference)``) gives the
+    The reference run (``simulate(setup, reference)``) gives the
     measured states; at each of its steps whose unconstrained torque leaves
     the bounds, every strategy decides from the same measured state, and its
     weighted servo error ``sum_j w_j R7_j^2`` ((m/s^2)^2) is recorded.
@@ -23,13 +23,12 @@ def servo_costs_on_reference(strategies, reference, rows=None, **run):
     strategies : dict of str -> ReductionStrategy
     reference : ReductionStrategy
         Strategy of the reference run.
+    setup : RunSetup
+        The run (its measurement noise-free: the strategies' controllers
+        read the reference's states as its controller did).
     rows : sequence of int or None
         Servo rows entering the cost (``sum_{j in rows} w_j R7_j^2``); all
         by default.
-    **run
-        Keyword arguments of :func:`reduction.simulate` (a ``strategy`` among
-        them is ignored; ``measurement`` must be ``"backward_difference"`` or
-        ``"exact"``, noise-free).
 
     Returns
     -------
@@ -38,17 +37,12 @@ def servo_costs_on_reference(strategies, reference, rows=None, **run):
     costs : dict of str -> ndarray, shape (K,)
         NaN where a strategy's step failed.
     """
-    run = {k: v for k, v in run.items() if k != "strategy"}
-    ref = simulate(**run, strategy=reference)
-    h = run["h"]
-    model, servo = run["model"], run["servo"]
-    lower, upper = actuator_bounds(run.get("limits", np.inf), model.l)
-    ctc = CTCStep(model, servo, run["P"], run["D"], h)
-    kind = getattr(run.get("measurement"), "kind", run.get("measurement") or "backward_difference")
-    meas = Measurement(kind)
+    ref = simulate(setup, reference)
+    h, model, lower, upper = setup.h, setup.model, setup.lower, setup.upper
+    ctc = CTCStep(model, setup.servo, setup.P, setup.D, h)
+    meas = setup.new_measurement()
     controllers = {
-        name: Controller(ctc, lower, upper, s, run.get("weights"), run.get("priority"))
-        for name, s in strategies.items()
+        name: Controller(ctc, lower, upper, s, setup.weights, setup.priority) for name, s in strategies.items()
     }
     times, costs = [], {name: [] for name in strategies}
     for k in range(ref.t.size - 1):

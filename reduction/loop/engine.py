@@ -35,6 +35,7 @@ from ..wls import WeightedLeastSquares
 from .compiled import loop as _loop
 from .compiled import lsq as _lsq_kernels
 from .compiled import strategies as sk
+from .result import LoopOutput
 
 ENGINES = ("auto", "compiled", "python")
 #: The modules of the compiled loop's kernels, which call into one another.
@@ -68,22 +69,28 @@ def strategy_code(strategy, l):
     return f"strategy {strategy.name!r} ({kind.__module__}.{kind.__name__})"
 
 
-def compiled_reason(model, servo, plant_model, strategy, measurement):
-    """Why the compiled loop cannot run this simulation, or None if it can."""
+def compiled_reason(setup, strategy):
+    """Why the compiled loop cannot run this setup and strategy, or None if it can."""
     for what, obj, cls in (
-        ("model", model, NaturalCoordinateModel),
-        ("plant model", plant_model, NaturalCoordinateModel),
-        ("servo constraints", servo, LinearServo),
-        ("measurement", measurement, Measurement),
+        ("model", setup.model, NaturalCoordinateModel),
+        ("plant model", setup.plant, NaturalCoordinateModel),
+        ("servo constraints", setup.servo, LinearServo),
+        ("measurement", setup.measurement, Measurement),
     ):
         if type(obj) is not cls:
             return f"{what} {type(obj).__name__} (it needs {cls.__name__})"
-    code = strategy_code(strategy, model.l)
+    code = strategy_code(strategy, setup.model.l)
     return code if isinstance(code, str) else None
 
 
-def choose(engine, model, servo, plant_model, strategy, measurement):
+def choose(engine, setup, strategy):
     """``"compiled"`` or ``"python"`` for ``engine`` in :data:`ENGINES`.
+
+    Parameters
+    ----------
+    engine : str
+    setup : RunSetup
+    strategy : ReductionStrategy or None
 
     Raises
     ------
@@ -94,7 +101,7 @@ def choose(engine, model, servo, plant_model, strategy, measurement):
         raise ParameterError("engine", f"expected one of {list(ENGINES)}, got {engine!r}")
     if engine == "python":
         return "python"
-    reason = compiled_reason(model, servo, plant_model, strategy, measurement)
+    reason = compiled_reason(setup, strategy)
     if reason is None:
         return "compiled"
     if engine == "compiled":
@@ -120,31 +127,26 @@ def loop_work(n, m, l, m_plant):
     return (newton_work(n, m, l), np.empty((9, n)), plant, *vec, B, X, u_prev, u_clip, reduction, previous)
 
 
-def run_compiled(model, servo, plant_model, strategy, measurement, start, h, n_steps, P, D, limits, substeps):
-    """The closed loop of :func:`reduction.simulate` by :func:`reduction.loop.compiled.loop.run_loop`.
+def run_compiled(setup, strategy, start):
+    """The closed loop of :func:`reduction.simulate` by :func:`~reduction.loop.compiled.loop.run_loop`.
 
     Parameters
     ----------
+    setup : RunSetup
+    strategy : ReductionStrategy or None
     start : tuple ``(q0, y0)``
         The projected initial state (n,) each.
-    limits : tuple ``(lower, upper, weights, priority)``
-        Bounds (l,) (N m), servo row weights (l,) and priority order.
 
     Returns
     -------
-    dict
-        The arrays of :class:`reduction.loop.result.SimulationResult` up to the
-        last sample (``t``, ``q``, ``y``, ``u_cmd``, ``held``,
-        ``newton_iterations``, ``reduction_rounds``, ``servo_cost``), with
-        ``status``, ``message``, ``timings`` and ``strategy_info``.
+    LoopOutput
     """
-    n, m, l = model.n, model.m, model.l
-    lower, upper, weights, priority = limits
+    model, plant_model, meas = setup.model, setup.plant, setup.new_measurement()
+    n, m, l, n_steps, h = model.n, model.m, model.l, setup.n_steps, setup.h
     T = n_steps + 1
     t = np.arange(T) * h
-    r, rd, rdd = servo.reference(t[1:])
-    servo_tab = (np.ascontiguousarray(servo.G, dtype=float), r, -rd, -rdd)
-    meas = measurement
+    r, rd, rdd = setup.servo.reference(t[1:])
+    servo_tab = (np.ascontiguousarray(setup.servo.G, dtype=float), r, -rd, -rdd)
     noise = meas.rng.normal(0.0, meas.noise, (n_steps, n)) if meas.noise else np.empty((0, n))
     out = (
         np.full((T, n), np.nan),
@@ -156,10 +158,11 @@ def run_compiled(model, servo, plant_model, strategy, measurement, start, h, n_s
         np.zeros(T),
     )
     out[0][0], out[1][0] = start
+    priority = np.asarray(setup.priority, dtype=np.int64)
     code, order, rho = strategy_code(strategy, l)
-    code = (code, np.asarray(priority, dtype=np.int64) if order is None else order, rho)
-    gains = (float(h), float(P), float(D), TOL, MAX_ITER, int(substeps), PROJECTION_ITER)
-    bounds = (lower, upper, np.asarray(weights, dtype=float), np.asarray(priority, dtype=np.int64))
+    code = (code, priority if order is None else order, rho)
+    gains = (h, setup.P, setup.D, TOL, MAX_ITER, int(setup.plant_substeps), PROJECTION_ITER)
+    bounds = (np.array(setup.lower), np.array(setup.upper), np.array(setup.weights), priority)
     w = loop_work(n, m, l, plant_model.m)
     clock = time.perf_counter()
     stage, k_end, newton_out, (calls, qp) = _loop.run_loop(
@@ -177,7 +180,7 @@ def run_compiled(model, servo, plant_model, strategy, measurement, start, h, n_s
     status, message = _outcome(stage, newton_out, t[min(k_end + 1, n_steps)], strategy)
     keep = slice(0, k_end + 1)
     q, y, u_cmd, held, iters, rounds, cost = (a[keep] for a in out)
-    return dict(
+    return LoopOutput(
         t=t[keep],
         q=q,
         y=y,
@@ -189,7 +192,10 @@ def run_compiled(model, servo, plant_model, strategy, measurement, start, h, n_s
         status=status,
         message=message,
         strategy_info={"qp_solves": {"sum": float(qp), "max": 1.0}} if qp else {},
-        timings={"controller": wall, "plant": float("nan"), "strategy_calls": int(calls), "qp_solves": int(qp)},
+        controller_time=wall,
+        plant_time=float("nan"),
+        strategy_calls=int(calls),
+        qp_solves=int(qp),
     )
 
 

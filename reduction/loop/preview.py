@@ -41,7 +41,7 @@ def start_on_reference(model, servo, q_guess, t=0.0):
     return q, np.linalg.lstsq(J, rhs, rcond=None)[0]
 
 
-def nominal_preview(model, servo, q_guess, *, h, P, D, n_steps):
+def nominal_preview(setup, n_steps=None):
     """Run the unconstrained CTC along the reference and record ``u_ref``, ``B_ref``.
 
     The nominal starts on the reference with zero error and advances by the
@@ -50,22 +50,21 @@ def nominal_preview(model, servo, q_guess, *, h, P, D, n_steps):
 
     Parameters
     ----------
-    model, servo
-        The controller's model and servo constraints.
-    q_guess : ndarray, shape (n,)
-        Start of the search for the state on the reference (the run's q0).
-    h, P, D : float
-        Step (s) and gains (1/s^2, 1/s).
-    n_steps : int
-        Steps to record.
+    setup : RunSetup
+        The run: the controller's model and servo constraints, its step and
+        gains; its ``q0`` starts the search for the state on the reference.
+    n_steps : int or None
+        Steps to record (the run's, if None).
 
     Returns
     -------
     Preview
         Rows past a step whose Newton solve failed repeat the last good row.
     """
-    ctc = CTCStep(model, servo, P, D, h)
-    q, y = start_on_reference(model, servo, q_guess)
+    model, servo, h = setup.model, setup.servo, setup.h
+    n_steps = setup.n_steps if n_steps is None else int(n_steps)
+    ctc = CTCStep(model, servo, setup.P, setup.D, h)
+    q, y = start_on_reference(model, servo, np.array(setup.q0))
     l = model.l
     t = (np.arange(n_steps) + 1) * h
     if hasattr(servo, "tabulate"):

@@ -2,9 +2,51 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
+
+
+@dataclass(frozen=True, eq=False)
+class LoopOutput:
+    """What a closed loop returns, the same type from both engines (time-major, up to the last sample).
+
+    Attributes
+    ----------
+    t : ndarray (T,)
+        Time (s).
+    q, y : ndarray (T, n)
+        Plant positions (m) and velocities (m/s).
+    u_cmd : ndarray (T, l)
+        Commanded torques (N m), NaN at the last sample.
+    held : ndarray of bool (T, l)
+    newton_iterations, reduction_rounds : ndarray of int (T,)
+    servo_cost : ndarray (T,)
+        ``sum_j w_j R7_j^2`` of the controller's solution ((m/s^2)^2).
+    status, message : str
+    strategy_info : dict
+        ``{key: {"sum": ..., "max": ...}}`` of the strategy's ``Reduction.info``.
+    controller_time, plant_time : float
+        Wall time (s); NaN where a loop does not split it.
+    strategy_calls, qp_solves : int
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    y: np.ndarray
+    u_cmd: np.ndarray
+    held: np.ndarray
+    newton_iterations: np.ndarray
+    reduction_rounds: np.ndarray
+    servo_cost: np.ndarray
+    status: str
+    message: str
+    strategy_info: dict
+    controller_time: float
+    plant_time: float
+    strategy_calls: int
+    qp_solves: int
 
 
 @dataclass(frozen=True, eq=False)
@@ -46,9 +88,11 @@ class SimulationResult:
     strategy_info : dict
         Per key of the strategy's ``Reduction.info`` numbers:
         ``{"sum": ..., "max": ...}`` over the run.
-    timings : dict
-        Wall time (s) of ``controller`` and ``plant`` (the compiled loop
-        counts its whole time as ``controller``, ``plant`` NaN).
+    strategy_calls, qp_solves : int
+        Calls of the strategy and QP solves over the run.
+    controller_time, plant_time : float
+        Wall time (s) in the controller and in the plant (the compiled loop
+        counts its whole time as ``controller_time``, ``plant_time`` NaN).
     """
 
     t: np.ndarray
@@ -69,7 +113,33 @@ class SimulationResult:
     servo_names: tuple
     engine: str = "python"
     strategy_info: dict = field(default_factory=dict)
-    timings: dict = field(default_factory=dict)
+    strategy_calls: int = 0
+    qp_solves: int = 0
+    controller_time: float = float("nan")
+    plant_time: float = float("nan")
+
+    @classmethod
+    def of(cls, setup, out, engine):
+        """The result of a run of ``setup`` (:class:`~reduction.loop.setup.RunSetup`) from a loop's output.
+
+        Parameters
+        ----------
+        setup : RunSetup
+        out : LoopOutput
+            What either engine returned.
+        engine : {"compiled", "python"}
+        """
+        fields = {f.name: getattr(out, f.name) for f in dataclasses.fields(LoopOutput)}
+        return cls(
+            servo_error=setup.servo.errors(out.q, out.t),
+            u=np.clip(out.u_cmd, setup.lower, setup.upper),
+            lower=setup.lower,
+            upper=setup.upper,
+            input_names=tuple(setup.model.input_names),
+            servo_names=tuple(setup.servo.names),
+            engine=engine,
+            **fields,
+        )
 
     @property
     def success(self):

@@ -40,7 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dynamics import actuator_bounds, project
+from dynamics import project
 from dynamics.errors import ParameterError
 
 from . import qp as offline_qp
@@ -112,17 +112,9 @@ def integrated_squared_error(servo_error, h, weights=None):
 
 
 def offline_optimum(
-    model,
-    servo,
-    q0,
-    y0,
+    setup,
     u_start,
     *,
-    h,
-    limits=np.inf,
-    weights=None,
-    plant_model=None,
-    plant_substeps=1,
     max_iter=60,
     tol=1e-4,
     backend="clarabel",
@@ -132,25 +124,15 @@ def offline_optimum(
 
     Parameters
     ----------
-    model : ConstrainedModel
-        The system (the plant, unless ``plant_model`` is given).
-    servo : servo-constraint object
-    q0, y0 : ndarray, shape (n,)
-        Initial state, projected onto the constraints as :func:`simulate`
-        does; ``y0`` None for rest.
+    setup : RunSetup
+        The run: its plant (``setup.plant``: the true system) and its
+        substeps, servo constraints, initial state (projected onto the
+        constraints as :func:`simulate` does), step ``h``, torque box
+        (``inf`` for none: the trust region alone bounds each step then)
+        and servo row weights ``w_j``.
     u_start : ndarray, shape (N, l)
         Start torques (N m), e.g. a closed-loop run's applied ``u[:-1]``;
-        clipped to the box.
-    h : float
-        Step (s); the run lasts ``N h``.
-    limits : float, array (l,) or (lower, upper)
-        Torque box (N m); ``inf`` for none (the trust region alone bounds
-        each step then).
-    weights : ndarray (l,) or None
-        Servo row weights ``w_j`` (ones).
-    plant_model : ConstrainedModel or None
-        The true plant, for model-mismatch runs.
-    plant_substeps : int
+        clipped to the box; the run lasts ``N h``.
     max_iter : int
         Most QPs.
     tol : float
@@ -168,8 +150,8 @@ def offline_optimum(
     """
     wall0 = time.perf_counter()
     U0 = np.array(u_start, dtype=float, copy=True)
-    _check(model.l, U0, backend, max_iter, tol)
-    run = _Run.of(model, plant_model or model, plant_substeps, servo, q0, y0, U0.shape[0], h, limits, weights, wall0)
+    _check(setup.model.l, U0, backend, max_iter, tol)
+    run = _Run.of(setup, U0.shape[0], wall0)
     if not np.all(np.isfinite(U0)):
         return run.failed_start(U0, None, np.nan, "start torques are not finite")
     U = np.clip(U0, run.lower, run.upper)
@@ -198,15 +180,14 @@ class _Run:
     wall0: float
 
     @classmethod
-    def of(cls, model, plant, substeps, servo, q0, y0, N, h, limits, weights, wall0):
-        """Set up from :func:`offline_optimum`'s arguments."""
-        lower, upper = actuator_bounds(limits, model.l)
-        n_rows = servo.l if hasattr(servo, "l") else model.l
-        w = np.ones(n_rows) if weights is None else np.asarray(weights, dtype=float)
-        y0 = np.zeros(plant.n) if y0 is None else np.asarray(y0, float)
-        x0 = project(plant, np.asarray(q0, float), y0)
+    def of(cls, setup, N, wall0):
+        """Set up from :func:`offline_optimum`'s arguments: the run's setup and its ``N`` steps."""
+        plant, h = setup.plant, setup.h
+        y0 = np.zeros(plant.n) if setup.y0 is None else np.array(setup.y0)
+        x0 = project(plant, np.array(setup.q0), y0)
         t = np.arange(N + 1) * h
-        return cls(plant_map(plant, substeps, h), servo, x0, t, h, w, plant.n, lower, upper, wall0)
+        fmap = plant_map(plant, setup.plant_substeps, h)
+        return cls(fmap, setup.servo, x0, t, h, np.array(setup.weights), plant.n, setup.lower, setup.upper, wall0)
 
     @property
     def N(self):

@@ -40,15 +40,9 @@ class SeedScenario:
     def run(self, **kwargs):
         """Closed loop of case A (no limits, no strategy), 10 s."""
         return reduction.simulate(
-            self.model,
-            self.servo,
-            self.q0,
-            self.y0,
-            h=self.h,
-            duration=self.duration,
-            P=self.P,
-            D=self.D,
-            **kwargs,
+            reduction.RunSetup(
+                self.model, self.servo, self.q0, self.y0, h=self.h, duration=self.duration, P=self.P, D=self.D, **kwargs
+            )
         )
 
 

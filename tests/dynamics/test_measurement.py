@@ -83,15 +83,17 @@ def test_closed_loop_reads_the_plant_through_the_measurement(seed, kind):
     """In ``simulate`` the controller sees ``(q_{i-1} - q_{i-2}) / h`` (or the exact velocity)."""
     measurement = RecordingMeasurement(kind)
     result = reduction.simulate(
-        seed.model,
-        seed.servo,
-        seed.q0,
-        seed.y0,
-        h=seed.h,
-        duration=0.05,
-        P=seed.P,
-        D=seed.D,
-        measurement=measurement,
+        reduction.RunSetup(
+            seed.model,
+            seed.servo,
+            seed.q0,
+            seed.y0,
+            h=seed.h,
+            duration=0.05,
+            P=seed.P,
+            D=seed.D,
+            measurement=measurement,
+        )
     )
     assert result.status == "ok", result.message
     assert len(measurement.readings) == result.t.size - 1

@@ -17,7 +17,9 @@ C_QUADRATIC = 1e-3
 @pytest.fixture(scope="module")
 def mid_run_step(seed):
     """A measured state at t = 0.5 s of a short seed run, the step that follows and its solution."""
-    result = reduction.simulate(seed.model, seed.servo, seed.q0, seed.y0, h=seed.h, duration=0.6, P=seed.P, D=seed.D)
+    result = reduction.simulate(
+        reduction.RunSetup(seed.model, seed.servo, seed.q0, seed.y0, h=seed.h, duration=0.6, P=seed.P, D=seed.D)
+    )
     assert result.status == "ok", result.message
     k = 250
     q0 = result.q[k]
@@ -131,14 +133,16 @@ def test_bad_step_returns_not_converged_without_raising(seed, label):
 def test_closed_loop_records_a_failed_step(seed):
     """A run whose first step is singular ends early with status newton_failed, not an exception."""
     result = reduction.simulate(
-        seed.model,
-        seed.servo,
-        full_stretch(-np.pi / 2),
-        h=seed.h,
-        duration=0.1,
-        P=seed.P,
-        D=seed.D,
-        check_path=False,
+        reduction.RunSetup(
+            seed.model,
+            seed.servo,
+            full_stretch(-np.pi / 2),
+            h=seed.h,
+            duration=0.1,
+            P=seed.P,
+            D=seed.D,
+            check_path=False,
+        )
     )
     assert result.status == "newton_failed"
     assert result.message

@@ -14,7 +14,7 @@ import pytest
 from dynamics import CTCStep, make_path, passive_elbow, project, two_link_arm
 from dynamics.model import ConstrainedModel
 from dynamics.systems import SYSTEMS, assemble
-from reduction import simulate
+from reduction import RunSetup, simulate
 
 NAMES = sorted(SYSTEMS)
 GAUSS = (np.array([-np.sqrt(3 / 5), 0.0, np.sqrt(3 / 5)]) + 1) / 2, np.array([5, 8, 5]) / 18
@@ -139,18 +139,19 @@ def test_jacobians_against_finite_differences(rng, name):
 
 
 def default_run(name, **over):
-    """The first grid point of a bundled system study, with the ``seed`` strategy."""
-    from bundled import simulate_kwargs
+    """The first grid point of a bundled system study, run with the ``seed`` strategy."""
+    from bundled import run_setup
 
     from reduction.registry import make_strategy
 
-    return simulate_kwargs(name, strategy=make_strategy("seed"), **over)
+    setup = run_setup(name, **over)
+    return setup, simulate(setup, make_strategy("seed"))
 
 
 def test_five_bar_loop_closure_holds_to_round_off_over_a_run():
-    res = simulate(**default_run("five_bar"))
+    setup, res = default_run("five_bar")
     assert res.status == "ok"
-    model = default_run("five_bar")["model"]
+    model = setup.model
     phi = np.array([model.constraints(q) for q in res.q])
     assert np.abs(phi).max() < 1e-13
     # the loop is closed: both distal bars end at the same end point, at their lengths
@@ -161,18 +162,16 @@ def test_five_bar_loop_closure_holds_to_round_off_over_a_run():
 
 @pytest.mark.parametrize("name", ["five_bar", "three_link", "passive_elbow"])
 def test_default_scenario_runs_and_reaches_the_limits(name):
-    kw = default_run(name)
-    res = simulate(**kw)
+    _, res = default_run(name)
     assert res.status == "ok", res.message
     assert res.held.any(axis=0)[0]  # the first actuator saturates and is held
     assert np.nanmax(np.abs(res.u)) <= np.max(res.upper)
 
 
 def test_passive_elbow_shows_internal_dynamics():
-    kw = default_run("passive_elbow", limits=0.25)
-    res = simulate(**kw)
+    kw, res = default_run("passive_elbow", limits=0.25)
     # the one servo row is tracked (elbow x on the path) while bar 2 swings freely by > 10 degrees
-    model = kw["model"]
+    model = kw.model
     d = model.point(res.q, "end") - model.point(res.q, "elbow")
     swing = np.degrees(np.arctan2(d[:, 0], -d[:, 1]))
     assert np.ptp(swing[res.t > 6]) > 10.0
@@ -200,7 +199,7 @@ def test_unreachable_path_is_refused_with_time_and_point(name, path, where):
     servo = entry.servo(model, make_path(**path))
     q0 = np.asarray(entry.guess, float)
     with pytest.raises(WorkspaceError, match=r"at t=[0-9.]+ s: point \(") as err:
-        simulate(model, servo, q0, h=0.002, duration=5.0, P=25.0, D=10.0)
+        simulate(RunSetup(model, servo, q0, h=0.002, duration=5.0, P=25.0, D=10.0))
     assert where in str(err.value)
 
 
@@ -260,6 +259,6 @@ def test_rotated_task_rows_are_the_same_task_in_other_axes():
     np.testing.assert_allclose(rot.velocity_term(t), R.T @ plain.velocity_term(t), atol=1e-15)
     np.testing.assert_allclose(rot.bias(q, q, t), R.T @ plain.bias(q, q, t), atol=1e-15)
     q0 = [0, 0, -0.33623458, -0.21667097, -0.18752428, -0.588]
-    runs = [simulate(model, sv, q0, h=0.002, duration=1.0, P=25, D=10) for sv in (plain, rot)]
+    runs = [simulate(RunSetup(model, sv, q0, h=0.002, duration=1.0, P=25, D=10)) for sv in (plain, rot)]
     np.testing.assert_allclose(runs[1].u_cmd, runs[0].u_cmd, rtol=0, atol=1e-9)  # Newton tolerance
     np.testing.assert_allclose(runs[1].servo_error, runs[0].servo_error @ R, rtol=0, atol=1e-11)

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from bundled import simulate_kwargs
+from bundled import run_setup
 from readme_examples import README_STRATEGY, readme_strategy_class
 
 from dynamics import CTCStep
@@ -22,28 +22,28 @@ def make(name, params=None):
 
 def seed_run(label="C", **over):
     """``simulate`` keyword arguments of a seed case, with overrides."""
-    return simulate_kwargs("seed_cases", label, **over)
+    return run_setup("seed_cases", label, **over)
 
 
 @pytest.fixture(scope="session")
 def mid_run_state():
     """A case-A state at t = 4.8 s, where T1* is about 0.07 N m."""
     kw = seed_run("A", duration=4.8)
-    res = simulate(**kw)
+    res = simulate(kw)
     k = res.t.size - 2
-    h = kw["h"]
+    h = kw.h
     return kw, res.q[k], (res.q[k] - res.q[k - 1]) / h, res.t[k + 1]
 
 
 def make_task(state, limit):
     """The ServoTask the core builds at the mid-run state for box ``|u| <= limit``."""
     kw, q0, y0, t = state
-    ctc = CTCStep(kw["model"], kw["servo"], kw["P"], kw["D"], kw["h"])
+    ctc = CTCStep(kw.model, kw.servo, kw.P, kw.D, kw.h)
     full = ctc.solve(q0, y0, t)
     B = ctc.servo_sensitivity(q0, y0, t, full)
     l = full.u.size
     lim = np.broadcast_to(np.asarray(limit, float), (l,))
-    h = kw["h"]
+    h = kw.h
     task = ServoTask(
         B=B,
         u_star=full.u,
@@ -56,10 +56,10 @@ def make_task(state, limit):
         held=np.zeros(l, bool),
         held_values=full.u,
         t=t,
-        alpha_des=kw["servo"].jacobian(full.q, t) @ (full.y - y0) / h,
+        alpha_des=kw.servo.jacobian(full.q, t) @ (full.y - y0) / h,
         h=h,
-        P=kw["P"],
-        D=kw["D"],
+        P=kw.P,
+        D=kw.D,
     )
     return ctc, (q0, y0, t), full, task
 

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from bundled import simulate_kwargs
+from bundled import run_setup
 from strategy_cases import README_STRATEGY, make, make_task, seed_run, strategy_class
 
 from reduction import simulate
@@ -21,7 +21,7 @@ IDS = [f"{n}{p or ''}" for n, p in VARIANTS]
 def variant_run(request):
     name, params = request.param
     kw = seed_run("C", duration=6.5, limits=LIMIT)
-    res = simulate(**{**kw, "strategy": make(name, params)})
+    res = simulate(kw, strategy=make(name, params))
     return name, params, res
 
 
@@ -46,7 +46,7 @@ def test_run_completes_and_applied_torques_stay_in_bounds(variant_run):
 
 def test_deterministic(variant_run):
     name, params, res = variant_run
-    again = simulate(**{**seed_run("C", duration=6.5, limits=LIMIT), "strategy": make(name, params)})
+    again = simulate(seed_run("C", duration=6.5, limits=LIMIT), strategy=make(name, params))
     np.testing.assert_array_equal(again.u_cmd, res.u_cmd)
     np.testing.assert_array_equal(again.held, res.held)
 
@@ -78,10 +78,9 @@ def test_handles_l_c_zero(mid_run_state, name, params):
 
 def test_without_saturation_runs_equal_classical_ctc():
     """Limits never reached: every strategy's run is case A to the bit."""
-    ref = simulate(**seed_run("A", duration=6.0), engine="python")
+    ref = simulate(seed_run("A", duration=6.0), engine="python")
     for name, params in VARIANTS:
-        kw = {**seed_run("A", duration=6.0, limits=0.5), "strategy": make(name, params), "engine": "python"}
-        res = simulate(**kw)
+        res = simulate(seed_run("A", duration=6.0, limits=0.5), make(name, params), engine="python")
         np.testing.assert_array_equal(res.u_cmd, ref.u_cmd, err_msg=name)
 
 
@@ -90,13 +89,13 @@ SYSTEM_STUDIES = ["five_bar", "three_link", "passive_elbow"]
 
 @pytest.fixture(scope="module", params=SYSTEM_STUDIES)
 def system_run(request):
-    return request.param, simulate_kwargs(request.param, duration=6.0)
+    return request.param, run_setup(request.param, duration=6.0)
 
 
 @pytest.mark.parametrize("name, params", VARIANTS, ids=IDS)
 def test_every_strategy_keeps_the_bounds_on_every_system(system_run, name, params):
     system, kw = system_run
-    res = simulate(**{**kw, "strategy": make(name, params)})
+    res = simulate(kw, strategy=make(name, params))
     assert res.status == "ok", (system, res.message)
     assert np.all(np.abs(res.u[:-1]) <= res.upper)
     if strategy_class(name).handles_limits:

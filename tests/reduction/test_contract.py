@@ -30,16 +30,16 @@ class Recorder(ReductionStrategy):
 def test_every_step_strategy_sees_each_step_with_its_measured_error_and_commanded_acceleration():
     kw = seed_run("A", duration=0.2)
     rec = Recorder()
-    res = simulate(**kw, strategy=rec)
-    ref = simulate(**kw, engine="python")  # the plugin runs the Python loop: compared to the bit
+    res = simulate(kw, strategy=rec)
+    ref = simulate(kw, engine="python")  # the plugin runs the Python loop: compared to the bit
     np.testing.assert_array_equal(res.u_cmd, ref.u_cmd)  # keep_all leaves u* exactly
-    assert len(rec.resets) == 1 and rec.resets[0].n_steps == 100 and rec.resets[0].h == kw["h"]
+    assert len(rec.resets) == 1 and rec.resets[0].n_steps == 100 and rec.resets[0].h == kw.h
     assert [t.step for t in rec.tasks] == list(range(100))
-    h = kw["h"]
+    h = kw.h
     for k in (0, 1, 50):
         task = rec.tasks[k]
-        assert task.h == h and task.P == kw["P"] and task.D == kw["D"]
-        assert task.kappa == 1 + h * kw["D"] + h * h * kw["P"]
+        assert task.h == h and task.P == kw.P and task.D == kw.D
+        assert task.kappa == 1 + h * kw.D + h * h * kw.P
         np.testing.assert_allclose(task.e0, res.servo_error[k], atol=1e-15)  # positions are measured exactly
         if k:  # backward-difference velocity: the rate of the error over the last step, plus c
             np.testing.assert_allclose(task.edot0, (res.servo_error[k] - res.servo_error[k - 1]) / h, atol=2e-3)
@@ -58,8 +58,8 @@ def test_commanded_acceleration_is_the_servo_acceleration_of_the_unconstrained_s
     """
     kw = seed_run("A", duration=0.6)
     rec = Recorder()
-    res = simulate(**kw, strategy=rec)
-    h, G = kw["h"], kw["servo"].G
+    res = simulate(kw, strategy=rec)
+    h, G = kw.h, kw.servo.G
     for k in (50, 200):
         achieved = G @ (res.q[k + 1] - 2 * res.q[k] + res.q[k - 1]) / h**2
         np.testing.assert_allclose(achieved, rec.tasks[k].alpha_des, rtol=0.03, atol=1e-4)
@@ -67,8 +67,8 @@ def test_commanded_acceleration_is_the_servo_acceleration_of_the_unconstrained_s
 
 def test_preview_is_the_unconstrained_torque_along_the_reference():
     kw = seed_run("A", duration=10.0)
-    preview = nominal_preview(kw["model"], kw["servo"], kw["q0"], h=kw["h"], P=kw["P"], D=kw["D"], n_steps=5000)
-    res = simulate(**kw)
+    preview = nominal_preview(kw)
+    res = simulate(kw)
     late = res.t[:-1] >= 2.0  # case A tracks the reference within 0.2 mm after the transient
     np.testing.assert_allclose(preview.u_ref[late], res.u_cmd[:-1][late], atol=2e-3)
     assert np.abs(preview.u_ref).max() > 0.07  # the nominal needs 0.076 N m at the steep part
@@ -83,5 +83,5 @@ def test_a_per_step_strategy_is_not_called_inside_the_box():
         needs_preview = False
 
     rec = Counting()
-    res = simulate(**seed_run("A", duration=1.0), strategy=rec)
+    res = simulate(seed_run("A", duration=1.0), strategy=rec)
     assert res.status == "ok" and rec.tasks == [] and res.strategy_info == {}

@@ -14,7 +14,7 @@ from bundled import scenario
 from dynamics import Measurement, make_path
 from dynamics.errors import ParameterError
 from dynamics.systems import assemble, get_system
-from reduction import simulate
+from reduction import RunSetup, simulate
 from reduction.registry import get_strategy
 
 #: (study, torque limit (N m)): one per system, every limit reached
@@ -37,8 +37,8 @@ STRATEGIES = [
 TOL = 1e-9
 
 
-def study_kwargs(study, limits, t_center=1.5, duration=3.0, speed=None, **over):
-    """``simulate`` keyword arguments of a bundled study's scenario (its first grid point), path re-centred."""
+def study_setup(study, limits, t_center=1.5, duration=3.0, speed=None, **over):
+    """The :class:`~reduction.RunSetup` of a bundled study's scenario (its first grid point), path re-centred."""
     sc = scenario(study)
     system = get_system(sc.get("system", "two_link"))
     params = {k.split(".", 1)[1]: v for k, v in sc.items() if k.startswith("system_params.")}
@@ -49,16 +49,17 @@ def study_kwargs(study, limits, t_center=1.5, duration=3.0, speed=None, **over):
     q0 = np.asarray(init["q"], float) if "q" in init else assemble(model, servo, system.guess, init["offset"])
     kw = dict(model=model, servo=servo, q0=q0, h=0.002, duration=duration, limits=limits, priority=sc.get("priority"))
     kw.update(P=sc["gains"]["P"], D=sc["gains"]["D"])
-    return {**kw, **over}
+    return RunSetup(**{**kw, **over})
 
 
-def both(kw, strategy=None, params=None, measurement=None):
-    """The run by each engine (a fresh strategy and measurement each)."""
+def both(setup, strategy=None, params=None, measurement=None):
+    """The run by each engine (a fresh strategy each; the setup gives each run a fresh measurement)."""
     runs = []
+    if measurement is not None:
+        setup = setup.replace(measurement=Measurement(**measurement))
     for engine in ("python", "compiled"):
-        extra = {} if measurement is None else {"measurement": Measurement(**measurement)}
         s = None if strategy is None else get_strategy(strategy)(**(params or {}))
-        runs.append(simulate(**kw, **extra, strategy=s, engine=engine))
+        runs.append(simulate(setup, s, engine=engine))
     return runs
 
 
@@ -74,12 +75,12 @@ def assert_same_run(py, cc):
     np.testing.assert_array_equal(cc.reduction_rounds, py.reduction_rounds)
     np.testing.assert_allclose(cc.servo_cost, py.servo_cost, rtol=1e-6, atol=1e-12)
     assert cc.strategy_info == py.strategy_info
-    assert cc.timings["strategy_calls"] == py.timings["strategy_calls"]
+    assert (cc.strategy_calls, cc.qp_solves) == (py.strategy_calls, py.qp_solves)
 
 
 @pytest.mark.parametrize("study, limits", SYSTEMS, ids=[s for s, _ in SYSTEMS])
 def test_every_builtin_strategy_runs_the_same_in_both_engines(study, limits):
-    kw = study_kwargs(study, limits)
+    kw = study_setup(study, limits)
     for name, params in STRATEGIES:
         py, cc = both(kw, name, params)
         assert py.status == "ok", (name, py.message)
@@ -91,7 +92,7 @@ def test_every_builtin_strategy_runs_the_same_in_both_engines(study, limits):
 
 def test_newton_iterations_agree_but_where_a_residual_sits_at_the_tolerance():
     """Iteration counts may differ by one where a residual lands within round-off of TOL; almost nowhere."""
-    py, cc = both(study_kwargs("seed_cases", 0.03), "qp")
+    py, cc = both(study_setup("seed_cases", 0.03), "qp")
     differ = cc.newton_iterations != py.newton_iterations
     assert differ.mean() < 0.01
     assert np.abs(cc.newton_iterations - py.newton_iterations).max() <= 1
@@ -107,7 +108,7 @@ def test_newton_iterations_agree_but_where_a_residual_sits_at_the_tolerance():
     ids=["exact", "noise", "noise+quantization"],
 )
 def test_measurements_run_the_same(measurement):
-    py, cc = both(study_kwargs("seed_cases", 0.03, duration=2.0), "seed", measurement=measurement)
+    py, cc = both(study_setup("seed_cases", 0.03, duration=2.0), "seed", measurement=measurement)
     assert_same_run(py, cc)
     assert py.held.any()
 
@@ -115,14 +116,15 @@ def test_measurements_run_the_same(measurement):
 @pytest.mark.parametrize("name, params", [("seed", {}), ("row-drop", {"mode": "priority"}), ("row-drop", {})])
 def test_a_run_priority_other_than_the_row_order_runs_the_same(name, params):
     """Priority (1, 0): s2 first; ``row-drop`` in priority mode without its own order takes the run's."""
-    py, cc = both(study_kwargs("seed_cases", 0.03, duration=2.0, priority=[1, 0]), name, params)
+    py, cc = both(study_setup("seed_cases", 0.03, duration=2.0, priority=[1, 0]), name, params)
     assert_same_run(py, cc)
     assert py.held.any()
 
 
 def test_plant_mismatch_substeps_and_weights_run_the_same():
-    kw = study_kwargs("seed_cases", [0.03, 0.05], duration=2.0, weights=[1.0, 4.0], plant_substeps=3)
-    kw["plant_model"] = get_system("two_link").build(m2=0.24)
+    mismatch = get_system("two_link").build(m2=0.24)
+    kw = study_setup("seed_cases", [0.03, 0.05], duration=2.0, weights=[1.0, 4.0], plant_substeps=3)
+    kw = kw.replace(plant_model=mismatch)
     py, cc = both(kw, "qp", {"regularization": 1e-4})
     assert_same_run(py, cc)
     assert py.held.any()
@@ -131,7 +133,7 @@ def test_plant_mismatch_substeps_and_weights_run_the_same():
 @pytest.mark.parametrize("speed, stage", [(1.0, "reduced step (seed): "), (3.0, "Newton did not")])
 def test_failing_runs_fail_alike(speed, stage):
     """The limits study at |u| <= 0.02 N m with 10 um of noise: the seed's run ends with Newton failing."""
-    kw = study_kwargs("limits", 0.02, t_center=5.0, duration=10.0, speed=speed)
+    kw = study_setup("limits", 0.02, t_center=5.0, duration=10.0, speed=speed)
     py, cc = both(kw, "seed", measurement={"noise": 1e-5})
     assert py.status == "newton_failed" and py.message.startswith(stage)
     assert_same_run(py, cc)
@@ -139,14 +141,14 @@ def test_failing_runs_fail_alike(speed, stage):
 
 
 def test_auto_falls_back_to_python_and_compiled_says_why():
-    kw = study_kwargs("seed_cases", 0.03, duration=0.1)
-    assert simulate(**kw).engine == "compiled"
-    assert simulate(**kw, strategy=get_strategy("seed")()).engine == "compiled"
-    assert simulate(**kw, strategy=get_strategy("lex")()).engine == "python"
+    kw = study_setup("seed_cases", 0.03, duration=0.1)
+    assert simulate(kw).engine == "compiled"
+    assert simulate(kw, strategy=get_strategy("seed")()).engine == "compiled"
+    assert simulate(kw, strategy=get_strategy("lex")()).engine == "python"
     with pytest.raises(ParameterError, match="engine: .*strategy 'lex'"):
-        simulate(**kw, strategy=get_strategy("lex")(), engine="compiled")
+        simulate(kw, strategy=get_strategy("lex")(), engine="compiled")
     with pytest.raises(ParameterError, match=r"engine: expected one of \['auto', 'compiled', 'python'\]"):
-        simulate(**kw, engine="numba")
+        simulate(kw, engine="numba")
 
 
 def test_a_reduced_solve_starts_from_the_linear_prediction(mid_run_state):
@@ -154,7 +156,7 @@ def test_a_reduced_solve_starts_from_the_linear_prediction(mid_run_state):
     from dynamics import CTCStep
 
     kw, q0, y0, t = mid_run_state
-    ctc = CTCStep(kw["model"], kw["servo"], kw["P"], kw["D"], kw["h"])
+    ctc = CTCStep(kw.model, kw.servo, kw.P, kw.D, kw.h)
     full = ctc.solve(q0, y0, t)
     B, X = ctc.task_linearization(q0, y0, t, full)
     np.testing.assert_allclose(B, ctc.servo_sensitivity(q0, y0, t, full), rtol=1e-12)

@@ -58,7 +58,7 @@ class FailingQP(BoxQP):
     ids=lambda v: getattr(v, "name", v)[:20] if not isinstance(v, str) else "",
 )
 def test_failure_becomes_status_naming_strategy_and_reason(strategy, reason):
-    res = simulate(**{**seed_run("C", duration=6.0), "strategy": strategy})
+    res = simulate(seed_run("C", duration=6.0), strategy=strategy)
     assert res.status == "strategy_failed"
     assert f"strategy {strategy.name!r}" in res.message and reason in res.message
     assert 4.0 < res.t[-1] < 5.0  # ran until the first saturated step, kept those samples

@@ -2,11 +2,11 @@
 
 import numpy as np
 import pytest
-from bundled import simulate_kwargs
+from bundled import run_setup
 from strategy_cases import hand_task, linear_step
 
 import dynamics
-from reduction import simulate
+from reduction import RunSetup, simulate
 from reduction.lex import Lexicographic, level_groups
 from reduction.lsq import box_lsq
 from reduction.registry import make_strategy
@@ -175,8 +175,10 @@ def seed_arm():
 def test_seed_case_c_run_is_the_seeds_run(backend):
     model, servo, q0 = seed_arm()
     run = dict(h=0.002, duration=10, P=25, D=10, limits=0.04, priority=[0, 1])
-    seed = simulate(model, servo, q0, strategy=make_strategy("seed"), engine="python", **run)  # lex: Python loop
-    lex = simulate(model, servo, q0, strategy=make_strategy("lex", backend=backend), **run)
+    seed = simulate(
+        RunSetup(model, servo, q0, **run), strategy=make_strategy("seed"), engine="python"
+    )  # lex: Python loop
+    lex = simulate(RunSetup(model, servo, q0, **run), strategy=make_strategy("lex", backend=backend))
     assert seed.status == lex.status == "ok" and seed.held.any()
     np.testing.assert_array_equal(lex.u_cmd, seed.u_cmd)
     np.testing.assert_array_equal(lex.held, seed.held)
@@ -184,9 +186,9 @@ def test_seed_case_c_run_is_the_seeds_run(backend):
 
 def test_three_link_run_differs_from_the_seed():
     """s1 kept as the seed keeps it; s2 and s3 share the rest instead of s2 first."""
-    kw = simulate_kwargs("three_link", limits=0.04)
-    seed = simulate(**{**kw, "strategy": make_strategy("seed")})
-    lex = simulate(**{**kw, "strategy": make_strategy("lex")})
+    kw = run_setup("three_link", limits=0.04)
+    seed = simulate(kw, strategy=make_strategy("seed"))
+    lex = simulate(kw, strategy=make_strategy("lex"))
     assert seed.status == lex.status == "ok"
     late = seed.t > 2.0
     e_seed, e_lex = np.abs(seed.servo_error[late]).max(0), np.abs(lex.servo_error[late]).max(0)

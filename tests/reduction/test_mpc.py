@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import dynamics
-from reduction import Controller, ServoTask, simulate
+from reduction import Controller, RunSetup, ServoTask, simulate
 from reduction.loop.preview import nominal_preview
 from reduction.mpc import MPC, commanded_error_acceleration
 from reduction.mpc_model import (
@@ -42,17 +42,19 @@ def seed_run(limit=np.inf, speed=3.0, strategy=None, duration=10.0, engine="auto
     if isinstance(strategy, str):
         strategy = None if strategy == "none" else make_strategy(strategy, **params)
     return simulate(
-        model,
-        servo,
-        Q0,
-        h=H,
-        duration=duration,
-        P=P_GAIN,
-        D=D_GAIN,
-        limits=limit,
+        RunSetup(
+            model,
+            servo,
+            Q0,
+            h=H,
+            duration=duration,
+            P=P_GAIN,
+            D=D_GAIN,
+            limits=limit,
+            priority=[0, 1],
+            measurement="backward_difference",
+        ),
         strategy=strategy,
-        priority=[0, 1],
-        measurement="backward_difference",
         engine=engine,
     )
 
@@ -187,7 +189,7 @@ def test_segments_lie_on_the_line_inside_the_box(rng):
 def mid_run():
     """A case-A state at t = 4.5 s of the seed arm (speed 3), the CTC step and its B."""
     model, servo = seed_arm()
-    res = simulate(model, servo, Q0, h=H, duration=4.5, P=P_GAIN, D=D_GAIN)
+    res = simulate(RunSetup(model, servo, Q0, h=H, duration=4.5, P=P_GAIN, D=D_GAIN))
     k = res.t.size - 1
     q0, y0, t = res.q[k], res.y[k], res.t[k] + H
     ctc = dynamics.CTCStep(model, servo, P_GAIN, D_GAIN, H)
@@ -217,12 +219,11 @@ def active_step():
     """The task of the seed arm at t = 4.5 s, limit 0.04 N m (the gate open), with the mpc strategy."""
     model, servo = seed_arm()
     limit = 0.04
-    before = simulate(
-        model, servo, Q0, h=H, duration=4.5, P=P_GAIN, D=D_GAIN, limits=limit, strategy=make_strategy("qp")
-    )
+    setup = RunSetup(model, servo, Q0, h=H, duration=4.5, P=P_GAIN, D=D_GAIN, limits=limit)
+    before = simulate(setup, make_strategy("qp"))
     k = before.t.size - 1
     q0, y0, t = before.q[k], (before.q[k] - before.q[k - 1]) / H, before.t[k] + H
-    preview = nominal_preview(model, servo, Q0, h=H, P=P_GAIN, D=D_GAIN, n_steps=5000)
+    preview = nominal_preview(setup, n_steps=5000)
     servo.tabulate(np.arange(1, 5001) * H)
     tasks = []
 

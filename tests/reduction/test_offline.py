@@ -25,20 +25,14 @@ def seed():
     return model, servo
 
 
-def closed_loop(seed, limit, strategy, duration=DURATION, engine="auto"):
+def setup_of(seed, limit=np.inf, duration=DURATION, weights=None):
+    """The run's setup: the seed's arm and path, the box ``|u| <= limit``."""
     model, servo = seed
-    return reduction.simulate(
-        model,
-        servo,
-        Q0,
-        h=H,
-        duration=duration,
-        P=P,
-        D=D,
-        limits=limit,
-        strategy=make_strategy(strategy),
-        engine=engine,
-    )
+    return reduction.RunSetup(model, servo, Q0, h=H, duration=duration, P=P, D=D, limits=limit, weights=weights)
+
+
+def closed_loop(seed, limit, strategy, duration=DURATION, engine="auto"):
+    return reduction.simulate(setup_of(seed, limit, duration), make_strategy(strategy), engine=engine)
 
 
 @pytest.fixture(scope="module", params=[0.02, 0.04])
@@ -47,7 +41,7 @@ def saturated(request, seed):
     limit = request.param
     run = closed_loop(seed, limit, "qp")
     model, servo = seed
-    opt = offline_optimum(model, servo, Q0, None, run.u[:-1], h=H, limits=limit, max_iter=25)
+    opt = offline_optimum(setup_of(seed, limit), run.u[:-1], max_iter=25)
     return limit, run, opt
 
 
@@ -133,8 +127,8 @@ def test_linear_model_predicts_a_small_torque_change(seed, rng):
 
 def test_no_limit_is_no_worse_than_case_A(seed):
     model, servo = seed
-    run = reduction.simulate(model, servo, Q0, h=H, duration=2.0, P=P, D=D, limits=np.inf)
-    opt = offline_optimum(model, servo, Q0, None, run.u[:-1], h=H, limits=np.inf, max_iter=4)
+    run = reduction.simulate(setup_of(seed, duration=2.0))
+    opt = offline_optimum(setup_of(seed, np.inf), run.u[:-1], max_iter=4)
     assert opt.ise <= integrated_squared_error(run.servo_error, H)
     assert opt.ise < opt.ise_start  # something found within four QPs
 
@@ -143,7 +137,7 @@ def test_weights_enter_the_cost(seed):
     model, servo = seed
     run = closed_loop(seed, 0.02, "seed", duration=6.0)
     w = np.array([1.0, 5.0])
-    opt = offline_optimum(model, servo, Q0, None, run.u[:-1], h=H, limits=0.02, weights=w, max_iter=3)
+    opt = offline_optimum(setup_of(seed, 0.02, weights=w), run.u[:-1], max_iter=3)
     assert opt.ise_start == pytest.approx(integrated_squared_error(run.servo_error, H, w), rel=1e-12)
     assert opt.ise < opt.ise_start
 
@@ -151,7 +145,7 @@ def test_weights_enter_the_cost(seed):
 def test_start_outside_the_box_is_clipped(seed):
     model, servo = seed
     run = closed_loop(seed, np.inf, "none", duration=0.5)
-    opt = offline_optimum(model, servo, Q0, None, run.u[:-1], h=H, limits=0.01, max_iter=0)
+    opt = offline_optimum(setup_of(seed, 0.01), run.u[:-1], max_iter=0)
     assert np.all(np.abs(opt.u) <= 0.01)
     assert opt.status == "iteration_limit" and opt.iterations == 0
 
@@ -161,38 +155,38 @@ def test_numerical_failures_give_a_status_not_an_exception(seed, monkeypatch):
     U = np.zeros((100, 2))
     bad = U.copy()
     bad[3, 1] = np.nan
-    out = offline_optimum(model, servo, Q0, None, bad, h=H, limits=0.04)
+    out = offline_optimum(setup_of(seed, 0.04), bad)
     assert out.status == "start_failed" and "finite" in out.message
-    out = offline_optimum(model, servo, Q0, None, np.full((100, 2), 1e200), h=H)
+    out = offline_optimum(setup_of(seed), np.full((100, 2), 1e200))
     assert out.status == "start_failed"
 
     def broken(*args, **kwargs):
         raise np.linalg.LinAlgError("singular KKT matrix")
 
     monkeypatch.setattr(offline_qp, "solve", broken)
-    out = offline_optimum(model, servo, Q0, None, U, h=H, limits=0.04)
+    out = offline_optimum(setup_of(seed, 0.04), U)
     assert out.status == "failed" and "singular KKT" in out.message
     np.testing.assert_array_equal(out.u, U)
     assert out.ise == out.ise_start
 
     monkeypatch.setattr(offline_qp, "solve", lambda *a, **k: (None, "NumericalError"))
-    out = offline_optimum(model, servo, Q0, None, U, h=H, limits=0.04)
+    out = offline_optimum(setup_of(seed, 0.04), U)
     assert out.status == "qp_failed" and "NumericalError" in out.message and out.iterations == 3
 
 
 def test_bad_arguments_are_refused(seed):
     model, servo = seed
     with pytest.raises(ParameterError, match="u_start"):
-        offline_optimum(model, servo, Q0, None, np.zeros((10, 3)), h=H)
+        offline_optimum(setup_of(seed), np.zeros((10, 3)))
     with pytest.raises(ParameterError, match="backend"):
-        offline_optimum(model, servo, Q0, None, np.zeros((10, 2)), h=H, backend="gurobi")
+        offline_optimum(setup_of(seed), np.zeros((10, 2)), backend="gurobi")
 
 
 def test_osqp_backend_agrees_on_a_short_run(seed):
     model, servo = seed
     run = closed_loop(seed, 0.02, "qp", duration=0.6)
-    kw = dict(h=H, limits=0.02, max_iter=2)
-    a = offline_optimum(model, servo, Q0, None, run.u[:-1], backend="clarabel", **kw)
-    b = offline_optimum(model, servo, Q0, None, run.u[:-1], backend="osqp", **kw)
+    kw = dict(max_iter=2)
+    a = offline_optimum(setup_of(seed, 0.02), run.u[:-1], backend="clarabel", **kw)
+    b = offline_optimum(setup_of(seed, 0.02), run.u[:-1], backend="osqp", **kw)
     assert a.ise < a.ise_start and b.ise < b.ise_start
     assert b.ise == pytest.approx(a.ise, rel=1e-2)

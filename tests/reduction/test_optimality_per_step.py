@@ -31,7 +31,7 @@ BASELINES = {
 def costs(request):
     strategies = {k: make_strategy(n, **p) for k, (n, p) in {**OPTIMAL, **BASELINES}.items()}
     run = seed_run("C", duration=6.2, limits=request.param)
-    return servo_costs_on_reference(strategies, make_strategy("seed"), **run)
+    return servo_costs_on_reference(strategies, make_strategy("seed"), run)
 
 
 def test_steps_are_recorded(costs):
@@ -62,7 +62,7 @@ def priority_row_costs(request):
         "lex-osqp": make_strategy("lex", backend="osqp"),
     }
     run = seed_run("C", duration=6.2, limits=request.param)
-    return servo_costs_on_reference(strategies, make_strategy("seed"), rows=[0], **run)
+    return servo_costs_on_reference(strategies, make_strategy("seed"), run, rows=[0])
 
 
 @pytest.mark.parametrize("lex", ["lex", "lex-osqp"])

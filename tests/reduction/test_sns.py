@@ -6,14 +6,14 @@ servo error next to ``qp``, the per-step optimum.
 
 import numpy as np
 import pytest
-from bundled import simulate_kwargs
+from bundled import run_setup
 from scipy.optimize import linprog
 from strategy_cases import hand_task, linear_step, seed_run
 
 import dynamics
 from dynamics import CTCStep, Measurement
 from dynamics.systems import SYSTEMS, assemble
-from reduction import Controller, simulate
+from reduction import Controller, RunSetup, simulate
 from reduction.loop.controller import outside_bounds
 from reduction.qp import BoxQP
 from reduction.registry import make_strategy
@@ -152,23 +152,22 @@ class Recording(TaskScaling):
 def system_run(system, limits):
     """The seed's case C, or the first run of the five-bar study, at ``limits``, 7 s."""
     if system == "five_bar":
-        return simulate_kwargs("five_bar", limits=limits, duration=7.0)
+        return run_setup("five_bar", limits=limits, duration=7.0)
     kw = seed_run("C", limits=limits, duration=7.0)
-    kw["model"] = SYSTEMS[system].build()
-    kw["servo"] = SYSTEMS[system].servo(kw["model"], kw["servo"].path)
-    return kw
+    model = SYSTEMS[system].build()
+    return kw.replace(model=model, servo=SYSTEMS[system].servo(model, kw.servo.path))
 
 
 @pytest.mark.parametrize("system, limits", [("two_link_rotated", 0.04), ("two_link", 0.02), ("five_bar", 0.015)])
 def test_achieved_task_acceleration_is_parallel_to_the_commanded_one(system, limits):
     kw = system_run(system, limits)
-    ref = simulate(**{**kw, "strategy": make_strategy("sns")})
+    ref = simulate(kw, strategy=make_strategy("sns"))
     assert ref.status == "ok"
-    model, servo, h = kw["model"], kw["servo"], kw["h"]
-    ctc = CTCStep(model, servo, kw["P"], kw["D"], h)
+    model, servo, h = kw.model, kw.servo, kw.h
+    ctc = CTCStep(model, servo, kw.P, kw.D, h)
     lower, upper = ref.lower, ref.upper
     strategy = Recording()
-    controller = Controller(ctc, lower, upper, strategy, priority=kw.get("priority"))
+    controller = Controller(ctc, lower, upper, strategy, priority=kw.priority)
     meas = Measurement("backward_difference")
     saturated = kept = 0
     for k in range(ref.t.size - 1):
@@ -207,7 +206,7 @@ def seed_arm_runs():
         model = SYSTEMS[system].build()
         servo = SYSTEMS[system].servo(model, path)
         for name, params in [("sns", {}), ("row-drop", {}), ("row-drop", {"mode": "priority", "priority": [1, 0]})]:
-            res = simulate(model, servo, q0, strategy=make_strategy(name, **params), **run)
+            res = simulate(RunSetup(model, servo, q0, **run), strategy=make_strategy(name, **params))
             assert res.status == "ok"
             R = rotation(45.0 if system.endswith("rotated") else 0.0)
             out[system, name, params.get("mode", "best")] = res, res.servo_error @ R.T  # errors along x, y

@@ -106,8 +106,8 @@ def test_python_access_to_a_results_folder_and_a_run_plot(tmp_path):
     one = wide.xs(res.runs["run_id"].iloc[0], level="run_id")
     assert np.all(np.diff(one.index) > 0) and one.index[-1] == pytest.approx(2.2, abs=0.011)
     _, scenarios = load_spec(LIMITS, ["scenario.duration=2.2"])
-    kw = build(scenarios[0])
-    run = simulate(**{**kw, "limits": 0.02, "strategy": make_strategy("seed")})
+    setup, _ = build(scenarios[0])
+    run = simulate(setup.replace(limits=0.02), make_strategy("seed"))
     fig = run.plot()
     ax_s, ax_u = fig.axes
     assert len(ax_s.lines) == 2 and ax_u.get_ylabel() == "torque (N m)"

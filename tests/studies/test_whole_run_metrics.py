@@ -66,16 +66,16 @@ def test_a_point_resting_on_a_resting_reference_has_no_lag():
 @pytest.mark.parametrize("case", ["C", "B"])
 def test_compiled_nearest_point_search_is_the_numpy_reference(case):
     """On a seed run (the arctan's rests and its fast middle): contour and lag per sample as the reference."""
-    from bundled import simulate_kwargs
+    from bundled import run_setup
 
     from reduction import simulate
     from reduction.registry import get_strategy
     from studies._path_kernels import nearest_on_path
     from studies.metrics import LAG_TIE, nearest_on_path_reference
 
-    kw = simulate_kwargs("seed_cases", case, duration=8.0)
-    res = simulate(**kw, strategy=get_strategy("seed" if case == "C" else "none")())
-    r = kw["servo"].reference(res.t)[0][:, :2]
+    kw = run_setup("seed_cases", case, duration=8.0)
+    res = simulate(kw, strategy=get_strategy("seed" if case == "C" else "none")())
+    r = kw.servo.reference(res.t)[0][:, :2]
     p = r + res.servo_error[:, :2]
     late = np.nonzero(res.t >= 2.0)[0]
     got = nearest_on_path(r, np.ascontiguousarray(p), res.t, late, 1000, 500, LAG_TIE)
