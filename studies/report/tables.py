@@ -107,9 +107,13 @@ def comparison_table(res):
     maximum).  The :data:`SCORE` column is the study's score
     (:mod:`studies.report.score`, ``res.score``).  ``rank`` orders by score as
     displayed (3 significant digits; ``priority``: then the later rows),
-    lowest first, equal keys sharing a rank, except that a variant with
+    lowest first, except that a variant with
     failed runs ranks after every variant whose runs all succeeded (its
     aggregates cover fewer grid points).  Reference variants get no rank.
+
+    Ties: variants whose keys are equal (their scores equal as shown) tie
+    and get the same rank number, the next one counting every variant ahead
+    (competition ranking: 1, 1, 3); none of them is ranked above the other.
 
     Parameters
     ----------
@@ -146,7 +150,10 @@ def comparison_table(res):
 
 
 def metric_ranks(table, columns):
-    """The rank of each ranked variant on each metric column (1 = lowest as shown; ties share a rank).
+    """The rank of each ranked variant on each metric column (1 = lowest as shown).
+
+    Values equal as shown tie and share a rank number, the next one counting
+    every variant ahead (1, 1, 3), as :func:`comparison_table` ranks.
 
     Parameters
     ----------

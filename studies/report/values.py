@@ -45,3 +45,38 @@ def sort_key(col):
     if col.dtype != object:
         return col
     return col.map(lambda x: (x is None, x if isinstance(x, (int, float)) else math.inf, text(x)))
+
+
+def shown_value(v):
+    """A value as the report shows it (:func:`fmt`, 3 significant digits) as a number; missing is ``inf``.
+
+    Two values tie when their shown values are equal: the report never names
+    one of them better than the other.
+    """
+    s = fmt(v)
+    return math.inf if s in ("-", "inf") else float(s)
+
+
+def ties_first(values):
+    """The labels of ``values`` (a Series, lower is better) that tie with the lowest, as shown.
+
+    Parameters
+    ----------
+    values : pandas.Series
+        Missing values never tie with a present one.
+
+    Returns
+    -------
+    list
+        The labels in the order of ``values``; empty if ``values`` is.
+
+    Examples
+    --------
+    >>> import pandas as pd
+    >>> ties_first(pd.Series({"a": 4.7345, "b": 4.731, "c": 4.74}))
+    ['a', 'b']
+    """
+    shown = values.map(shown_value)
+    if shown.empty:
+        return []
+    return list(shown.index[shown == shown.min()])

@@ -4,6 +4,12 @@ Every sentence is computed from ``runs.parquet`` (the ok runs): for each metric
 family the variant with the best aggregate and its margin over the runner-up
 (a ratio), the winner at each grid point and where it changes, and the groups
 of variants whose runs are identical (to 1e-12), which no ranking separates.
+
+Ties: values equal as the report shows them (3 significant digits,
+:func:`~studies.report.values.ties_first`) tie, and a tie is never broken:
+the variants are named together in report order (```qp```, ```wls``` tie
+(mean 4.56 mm)), a runner-up that is a tie is "the tie of ..." and a grid
+point won by a tie is "a tie of ...".
 """
 
 from __future__ import annotations
@@ -14,7 +20,7 @@ import numpy as np
 
 from .score import run_scores
 from .tables import count, seed_spread
-from .values import fmt
+from .values import fmt, ties_first
 from .variants import without_label
 
 #: (runs.parquet column, what it measures, aggregate over runs: "mean" or "worst", scale, unit).
@@ -24,13 +30,12 @@ FAMILIES = (
     ("norm_max_late", "worst case (largest ||s|| after the transient, worst run)", "worst", 1e3, " mm"),
     ("u_tv", "torque chattering (total variation of u)", "mean", 1.0, " N m"),
 )
-#: Relative difference within which the best variants of a grid point tie.
-TIE = 1e-3
 VERDICT_TEXT = (
     "Computed from the ok runs of this folder: for each metric family the best variant (lower is better) "
     "and its margin over the runner-up, the winner at each grid point, and the variants no ranking can separate; "
     "with repetitions, each mean is followed by ± the standard deviation over the noise seeds at a grid point "
-    "(averaged over the points)."
+    "(averaged over the points). Values equal to the digits shown tie: tied variants are named together, "
+    "never one of them as the best."
 )
 #: Relative difference below which two variants' runs count as identical.
 SAME = 1e-12
@@ -91,9 +96,9 @@ def _winners(res, column, ok):
         means = g.groupby("variant")[column].mean().sort_values()
         if len(means) < 2:  # one variant at this point (a labelled case): nothing to win
             continue
-        tied = means.index[means <= means.iloc[0] * (1 + TIE)]
+        tied = ties_first(means)
         names = ", ".join(f"`{v}`" for v in sorted(tied)) if len(tied) <= 3 else f"{len(tied)} variants"
-        out[text or "all"] = means.index[0] if len(tied) == 1 else f"a tie of {names}"
+        out[text or "all"] = tied[0] if len(tied) == 1 else f"a tie of {names}"
     return out
 
 
@@ -133,11 +138,53 @@ def _spread(ok, column, repeat_key):
     return seed_spread(ok, ok[column].astype(float), repeat_key)
 
 
-def _pm(sd, variant):
-    """`` ± sd`` of ``variant`` where there is a spread."""
-    if sd is None or variant not in sd.index or not np.isfinite(sd[variant]):
+def _pm(sd, group):
+    """`` ± sd`` of the variants of ``group`` where there is a spread (one value if they agree as shown)."""
+    if sd is None:
         return ""
-    return f" ± {fmt(sd[variant])}"
+    shown = list(dict.fromkeys(fmt(sd[v]) for v in group if v in sd.index and np.isfinite(sd[v])))
+    return f" ± {', '.join(shown)}" if shown else ""
+
+
+def _names(group, tie):
+    """The variants of ``group`` as code, a tie of several formatted by ``tie`` (``"{names} tie"``)."""
+    names = ", ".join(f"`{v}`" for v in group)
+    return names if len(group) == 1 else tie.format(names=names)
+
+
+def family_line(what, how, agg, sd=None, unit="", baseline=None):
+    """The verdict's sentence on one metric family: the best (or the tie of the best), its margin, the baseline.
+
+    Parameters
+    ----------
+    what, how : str
+        What the family measures; ``"mean"`` or ``"worst"``.
+    agg : pandas.Series
+        Each variant's aggregate (lower is better), in report order: tied
+        variants are named in this order.
+    sd : pandas.Series or None
+        Each variant's repetition spread.
+    unit : str
+    baseline : str or None
+        A variant whose value is added where it is neither best nor runner-up.
+
+    Returns
+    -------
+    str
+        ``- **what**: `a` (mean 1.7), 2.79x better than the tie of `b`, `c` (4.73).``;
+        ``- **what**: `b`, `c` tie (mean 4.73), ...`` where the best values tie.
+    """
+    best = ties_first(agg)
+    rest = agg.drop(best)
+    second = ties_first(rest)
+    line = f"- **{what}**: {_names(best, '{names} tie')} ({how} {fmt(agg[best[0]])}{_pm(sd, best)}{unit})"
+    if second:
+        value = rest[second[0]]
+        than = _names(second, "the tie of {names}")
+        line += f", {fmt(value / agg[best[0]])}x better than {than} ({fmt(value)}{_pm(sd, second)}{unit})"
+    if baseline in agg.index and baseline not in (*best, *second):
+        line += f"; the baseline `{baseline}`: {fmt(agg[baseline])}{unit}"
+    return line + "."
 
 
 def _failures(res, reference):
@@ -165,6 +212,7 @@ def verdict(res):
     ok = res.ok[~res.ok["variant"].isin(reference)]
     baseline = _strip(getattr(res, "baseline", None), res)
     # in a study of labelled cases a variant carries its case's label; the verdict compares strategies over cases
+    ok = ok.assign(_o=ok["variant"].map({v: i for i, v in enumerate(res.variants)})).sort_values("_o", kind="stable")
     ok = ok.assign(variant=[_strip(v, res, lab) for v, lab in zip(ok["variant"], ok["label"])])
     failures = _failures(res, reference)
     ok, families = _with_score_and_rows(ok, res)
@@ -174,20 +222,10 @@ def verdict(res):
     for column, what, how, scale, unit in families:
         if column not in ok or not ok[column].notna().any():
             continue
-        agg = _aggregate(ok, column, how).sort_values() * scale
+        agg = _aggregate(ok, column, how) * scale
+        agg = agg.reindex([v for v in res.variants if v in agg.index])  # report order: the order of a tie
         sd = _spread(ok, column, repeat_key) if how == "mean" else None
-        sd = None if sd is None else sd * scale
-        best = agg.index[0]
-        others = agg[agg > agg.iloc[0] * (1 + TIE)]  # the runner-up: the first not tied with the best
-        tied = [v for v in agg.index[1:] if v not in others.index]
-        margin = f" (tied with {', '.join(f'`{v}`' for v in tied)})" if tied else ""
-        if len(others):
-            second, value = others.index[0], others.iloc[0]
-            margin += f", {fmt(value / agg.iloc[0])}x better than `{second}` ({fmt(value)}{_pm(sd, second)}{unit})"
-        runner_up = others.index[0] if len(others) else None
-        if baseline in agg.index and baseline not in (best, runner_up, *tied):
-            margin += f"; the baseline `{baseline}`: {fmt(agg[baseline])}{unit}"
-        lines.append(f"- **{what}**: `{best}` ({how} {fmt(agg.iloc[0])}{_pm(sd, best)}{unit}){margin}.")
+        lines.append(family_line(what, how, agg, None if sd is None else sd * scale, unit, baseline))
     judge = "gap" if "gap" in ok and ok["gap"].notna().any() else "norm_rms_late"
     if judge in ok and ok[judge].notna().any():
         winners = _winners(res, judge, ok)

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from .values import fmt
+from .values import fmt, ties_first
 from .variants import without_label
 
 #: (runs.parquet column, header, scale, aggregates) of the whole-run table.
@@ -103,8 +103,9 @@ def _bound_row(res, columns):
 
 GAP_GRID_TEXT = (
     "The gap of each variant at each grid point (a run's ISE over the offline optimum's there; mean over "
-    "repetitions), the offline optimum's ISE (mm^2 s) and the best causal variant of the point. Bold in the "
-    "Markdown: the smallest gap of the row. The ISE covers the whole run, the initial transient included: where "
+    "repetitions), the offline optimum's ISE (mm^2 s) and the best causal variant of the point (all of those "
+    "that tie there). Marked: the smallest gap of the row. The ISE covers the whole run, the initial transient "
+    "included: where "
     "no torque saturates, the gap is what the CTC law's own decay from the initial error costs against torques "
     "that use the whole box from the first step."
 )
@@ -118,7 +119,9 @@ def gap_grid_table(res):
     pandas.DataFrame or None
         Index: a label of the grid point (its case label and axis values,
         e.g. ``limits=0.02, trajectory.speed=3``); columns ``bound ISE
-        (mm^2 s)``, ``best`` (the variant of smallest gap) and one per variant.
+        (mm^2 s)``, ``best`` (the variant of smallest gap as shown; variants
+        that tie there are all named, ``qp, wls (tie)``, or counted, ``5 tie``,
+        their cells marked) and one per variant.
     """
     ok = res.ok
     if "gap" not in ok or not ok["gap"].notna().any() or "grid_key" not in ok:
@@ -142,7 +145,10 @@ def gap_grid_table(res):
     for text, g in frame.groupby("_point", sort=False):  # repetitions of a point: their mean
         gaps = g.groupby("_name")["gap"].mean()
         row = {"grid point": text, "bound ISE (mm^2 s)": float(g["bound_ise"].mean()) * 1e6}
-        row["best"] = gaps.idxmin()
+        tied = ties_first(gaps.reindex([n for n in names if n in gaps.index]))
+        row["best"] = (
+            tied[0] if len(tied) == 1 else f"{', '.join(tied)} (tie)" if len(tied) <= 3 else f"{len(tied)} tie"
+        )
         row.update({n: gaps.get(n, np.nan) for n in names})
         rows.append(row)
     return pd.DataFrame(rows).set_index("grid point")
