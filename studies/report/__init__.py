@@ -15,9 +15,14 @@ installed strategy is asked for anything.  The steps, one module each:
   :mod:`~studies.report.time_panels` and :mod:`~studies.report.time_lanes`,
   and :mod:`~studies.report.drawing`): :func:`build_figures` writes
   ``figures/*.png``;
+* :mod:`~studies.report.outline`: :func:`document`, the report as a
+  :class:`Document`, a list of :class:`Section` s (id, title, paragraphs,
+  tables, items, notes, figures, folded blocks; :mod:`~studies.report.sections`)
+  built once from the numbers, with the texts of :mod:`~studies.report.content`;
 * :mod:`~studies.report.markdown`, :mod:`~studies.report.html`:
-  :func:`render_markdown`, :func:`render_html` (pure, text), with what both
-  say in :mod:`~studies.report.content`;
+  :func:`render_markdown`, :func:`render_html` (pure, text): two renderings
+  of the same document, so ``report.md`` and ``report.html`` cannot differ in
+  sections, order, text or table cells;
 * :mod:`~studies.report.build`: :func:`build_report` chains them and writes
   both files.
 
@@ -46,6 +51,8 @@ from .figures import FIGURE_PREFIXES, FIGURES, Figure, build_figures, heatmap_fi
 from .html import render_html
 from .load import PARAMETER_FIELDS, Axis, StudyResults, find_axes, load_results
 from .markdown import comparison_markdown, render_markdown
+from .outline import document
+from .sections import Details, Document, FigureRef, Section, Table
 from .spec_toml import spec_toml
 from .tables import (
     METRICS,
@@ -80,6 +87,7 @@ __all__ = [
     "repetition_table",
     "verdict",
     "whole_run_table",
+    "Details", "Document", "FigureRef", "Section", "Table", "document",
     "DPI", "FIGURE_PREFIXES", "FIGURES", "MAX_POINTS", "MAX_TIME_HISTORIES", "METRICS", "PARAMETER_FIELDS",
     "REPORT_HTML", "REPORT_MD", "SCORE", "Axis", "Figure", "Metric", "Report", "StudyResults", "TableColumn",
     "assemble", "best_cells", "build_figures", "build_report", "comparison_markdown", "comparison_table",

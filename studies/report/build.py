@@ -12,6 +12,7 @@ from .figures import FIGURES, build_figures
 from .html import render_html
 from .load import StudyResults, load_results
 from .markdown import render_markdown
+from .outline import document
 from .tables import (
     SCORE,
     best_cells,
@@ -31,7 +32,7 @@ REPORT_MD = "report.md"
 
 @dataclass
 class Report:
-    """Everything the two documents show, computed once."""
+    """Every number the report shows, computed once (:func:`studies.report.outline.document` lays it out)."""
 
     res: StudyResults
     table: pd.DataFrame
@@ -99,8 +100,9 @@ def build_report(root, score=None):
     """
     root = Path(root)
     rep = assemble(root, score)
+    doc = document(rep)  # the sections, built once: both files render them
     md = root / REPORT_MD
     page = root / REPORT_HTML
-    atomic_write_text(md, render_markdown(rep))
-    atomic_write_text(page, render_html(rep))
+    atomic_write_text(md, render_markdown(doc))
+    atomic_write_text(page, render_html(doc))
     return {"html": page, "md": md, "figures": [root / FIGURES / f.file for f in rep.figures]}

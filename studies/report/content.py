@@ -8,8 +8,8 @@ import pandas as pd
 
 from ..metrics import TRANSIENT
 from .score import SCORE
-from .tables import count
-from .values import fmt, text
+from .tables import count, metric_columns, sorted_runs
+from .values import clean, fmt, text
 from .variants import param_columns, parameters_text
 
 RANKING_TEXT = (
@@ -19,13 +19,15 @@ RANKING_TEXT = (
     "Lower is better in every column (utilisation: lower leaves more torque headroom; clipped: the torque the "
     "actuator cut off, h sum max(|u_cmd| - U, 0)); the best value of each column is marked (among the variants "
     "whose runs all succeeded). "
-    "Rank orders by the score, lowest first (equal scores as shown share a rank), a variant with failed runs "
+    "Rank orders by the score, lowest first; scores equal as shown tie and share a rank, the next rank "
+    "counting the variants ahead (1, 1, 3); a variant with failed runs "
     "after every variant whose runs all succeeded; reference runs ([report] reference, e.g. the unconstrained "
     "case) are shown last and never ranked or marked."
 )
 RANKS_TEXT = (
     "Each ranked variant's place on every column of the comparison table alone (1 = the lowest value as shown; "
-    "equal values share a place): where a variant wins and where it loses, which one score cannot say."
+    "values equal as shown tie and share a place, as in 1, 1, 3): where a variant wins and where it loses, "
+    "which one score cannot say."
 )
 SPREAD_TEXT = (
     "Runs are repeated over {n} measurement-noise seeds: each mean is followed by ± the repetition spread, the "
@@ -168,3 +170,21 @@ def pareto_text(rep):
         return None
     front = [v for v, p in rep.tradeoff.iterrows() if p["pareto"]]
     return f"Pareto front: {', '.join(front) if front else '-'}."
+
+
+def every_run_rows(res):
+    """Every run (report order) with its grid point, status and the table's metrics in the table's units."""
+    metric_cols = metric_columns(res.runs)
+    rows = []
+    for _, r in sorted_runs(res, res.runs).iterrows():
+        row = {"run_id": r["run_id"], "variant": r["variant"]}
+        if r["label"] and not r["variant"].startswith(r["label"] + ":"):
+            row["label"] = r["label"]
+        for a in res.axes:
+            row[a.name] = a.ticks[a.values.index(clean(r[a.key]))]
+        row["status"] = r["status"]
+        for c in metric_cols:
+            value = clean(r[c.source])
+            row[c.label] = fmt(value * c.metric.scale if value is not None else None)
+        rows.append(row)
+    return pd.DataFrame(rows).fillna("")

@@ -21,7 +21,7 @@ from matplotlib.colors import LogNorm, Normalize
 
 from .drawing import g_formatter, save_png, variant_handles
 from .tables import metric_columns
-from .time_histories import time_history_figure
+from .time_histories import select_time_histories, time_history_figure
 from .tradeoff import pareto_figure
 from .values import fmt
 
@@ -299,7 +299,8 @@ def build_figures(res, folder):
         figs.append(Figure("pareto.png", PARETO_CAPTION, "tradeoff"))
     kept = not res.has_timeseries and (folder / "time_histories.png").exists()
     if kept:  # the results policy: the time series is not committed, the figure drawn from it is
-        how = "as drawn when the study ran (its timeseries.parquet is not in this checkout)"
+        _, how, th_notes = select_time_histories(res)  # the choice needs runs.parquet alone
+        notes["time"].extend(th_notes)
         notes["time"].append(
             "The time series is not stored here (`timeseries.parquet` is regenerable and not committed): "
             "the figure is the one drawn when the study ran. Rerun the study to redraw it."

@@ -1,4 +1,7 @@
-"""``report.html``: one self-contained page (images as data URIs, inline CSS, one inline script, no network).
+"""``report.html``: the report's :class:`~studies.report.sections.Document` as one self-contained page.
+
+Images are data URIs, the CSS and one script are inline, and nothing is
+fetched from the network.
 
 The script (:data:`SORT_SCRIPT`) makes the tables of class ``sortable``
 sortable by clicking a header (numbers by value, text after them) and keeps
@@ -11,29 +14,8 @@ from __future__ import annotations
 import base64
 import html
 import re
-from pathlib import Path
 
-import pandas as pd
-
-from .content import (
-    NO_AXIS,
-    RANKS_TEXT,
-    axes_rows,
-    pareto_text,
-    provenance_frame,
-    ranking_text,
-    ranks_display,
-    study_summary,
-    table_display,
-    variant_rows,
-)
-from .figures import FIGURES
-from .score import SCORE
-from .spec_toml import spec_toml
-from .tables import metric_columns, sorted_runs
-from .values import clean, fmt, text
-from .verdict import VERDICT_TEXT
-from .whole_run import GAP_GRID_TEXT, REPETITION_TEXT, WHOLE_RUN_TEXT, display, gap_display
+from .sections import Table
 
 CSS = "\n".join(
     [
@@ -110,91 +92,76 @@ SORT_SCRIPT = """(function () {
   window.addEventListener("hashchange", fromAddress);
 })();"""
 
-NAV = (
-    '<nav><a href="#study">Study</a><a href="#comparison">Comparison</a><a href="#metrics">Metrics</a>'
-    '<a href="#heatmaps">Heat maps</a><a href="#tradeoff">Error vs utilisation</a>'
-    '<a href="#time">Time histories</a><a href="#failed">Failed runs</a></nav>'
-)
-SECTIONS = (
-    ("metrics", "Metrics against the swept axes"),
-    ("heatmaps", "Heat maps"),
-    ("tradeoff", "Tracking error against utilisation"),
-    ("time", "Time histories"),
-)
-
 
 def _h(s):
     return html.escape(str(s), quote=True)
 
 
-def _html_table(frame, classes="", cell_class=None, raw_cols=(), names=None):
-    """A table from a frame of text; ``cell_class(row, col) -> class or None``.
+def _inline(text):
+    """Escaped text with Markdown's ``code`` and **bold** as HTML."""
+    text = re.sub(r"\*\*(.+?)\*\*", r"<strong>\1</strong>", _h(text))
+    return re.sub(r"`(.+?)`", r"<code>\1</code>", text)
 
-    ``names`` (one plain text per row) makes each value cell's hover text
-    ``name · column``, so a value deep in a wide table says what it is.
-    """
-    out = [f'<table class="{_h(classes)}">', "<thead><tr>"]
-    out += [f"<th>{_h(c)}</th>" for c in frame.columns]
+
+def html_table(t: Table):
+    """A :class:`~studies.report.sections.Table` as HTML: classes, swatches, hover texts, best cells."""
+    classes = " ".join(["comparison" if t.numeric else "text"] + (["sortable"] if t.sortable else []))
+    out = [f'<table class="{classes}">', "<thead><tr>"]
+    out += [f"<th>{_h(c)}</th>" for c in t.columns]
     out.append("</tr></thead><tbody>")
-    for k, (i, row) in enumerate(frame.iterrows()):
+    for k, row in enumerate(t.rows):
         out.append("<tr>")
-        for n, c in enumerate(frame.columns):
-            cls = cell_class(i, c) if cell_class else None
-            attr = f' class="{cls}"' if cls else ""
-            if names is not None and n:
-                attr += f' title="{_h(names[k])} · {_h(c)}"'
-            val = row[c] if c in raw_cols else _h(row[c])
-            out.append(f"<td{attr}>{val}</td>")
+        for n, (c, val) in enumerate(zip(t.columns, row)):
+            attr = ' class="best"' if (k, c) in t.marks else ""
+            if t.hover and n:
+                attr += f' title="{_h(row[0])} · {_h(c)}"'
+            cell = _h(val)
+            if n == 0 and t.swatches is not None:
+                cell = f'<span class="swatch" style="background:{_h(t.swatches[k])}"></span>{cell}'
+            out.append(f"<td{attr}>{cell}</td>")
         out.append("</tr>")
     out.append("</tbody></table>")
-    return "".join(out)
-
-
-def _verdict(rep):
-    """The verdict list: Markdown's `code` and **bold** as HTML."""
-    if not rep.verdict:
-        return []
-    items = []
-    for line in rep.verdict:
-        text = _h(line.removeprefix("- "))
-        text = re.sub(r"\*\*(.+?)\*\*", r"<strong>\1</strong>", text)
-        items.append("<li>" + re.sub(r"`(.+?)`", r"<code>\1</code>", text) + "</li>")
-    return [f'<h2 id="verdict">Verdict</h2><p>{_h(VERDICT_TEXT)}</p><ul>{"".join(items)}</ul>']
+    table = "".join(out)
+    return table if t.collapsed is None else f"<details><summary>{_h(t.collapsed)}</summary>{table}</details>"
 
 
 def _img(path, alt):
-    data = base64.b64encode(Path(path).read_bytes()).decode("ascii")
+    data = base64.b64encode(path.read_bytes()).decode("ascii")
     return f'<img src="data:image/png;base64,{data}" alt="{_h(alt)}">'
 
 
-def _swatched(res, variants):
-    """Variant names with their colour swatch in front (HTML)."""
-    return [f'<span class="swatch" style="background:{res.colours[v]}"></span>{_h(v)}' for v in variants]
+def _section(s, root):
+    """A section: heading with its id, then its blocks in the order of :class:`~studies.report.sections.Section`."""
+    body = [f'<h{s.level} id="{_h(s.id)}">{_h(s.title)}</h{s.level}>']
+    body += [f"<p>{_inline(p)}</p>" for p in s.paragraphs]
+    body += [html_table(t) for t in s.tables]
+    if s.items:
+        body.append("<ul>" + "".join(f"<li>{_inline(x)}</li>" for x in s.items) + "</ul>")
+    body += [f'<p class="note">{_inline(n)}</p>' for n in s.notes]
+    for f in s.figures:
+        body.append(f"<figure>{_img(root / f.file, f.caption)}<figcaption>{_h(f.caption)}</figcaption></figure>")
+    for d in s.details:
+        body.append(f"<details><summary>{_h(d.summary)}</summary><pre>{_h(d.text)}</pre></details>")
+    return body
 
 
-def _notes(notes):
-    return [f'<p class="note">{_h(n)}</p>' for n in notes]
+def render_html(doc):
+    """``report.html``: a :class:`~studies.report.sections.Document` as one self-contained page.
 
-
-def render_html(rep):
-    """``report.html``: one self-contained page (images as data URIs, inline CSS, one inline script, no network).
-
-    The script (:data:`SORT_SCRIPT`) makes the tables of class ``sortable``
-    sortable by clicking a header (numbers by value, text after them) and keeps
-    the order in the address (``#sort=<table>.<column>[.desc]``, 0-based), so a
-    sorted view can be linked; without script the page reads the same.
+    Images are data URIs, the CSS and one script (:data:`SORT_SCRIPT`) are
+    inline, nothing is fetched.  The script makes the tables of class
+    ``sortable`` sortable by clicking a header (numbers by value, text after
+    them) and keeps the order in the address (``#sort=<table>.<column>[.desc]``,
+    0-based), so a sorted view can be linked; without script the page reads
+    the same.  A navigation bar links the sections (level 2).
     """
-    res = rep.res
-    body = [f"<h1>Comparison report: {_h(res.name)}</h1>"]
-    if res.manifest.get("description"):
-        body.append(f"<p>{_h(res.manifest['description'])}</p>")
-    body.append(NAV)
-    body += _verdict(rep)
-    body += _study(res)
-    body += _comparison(rep)
-    body += _figures(rep)
-    body += _failed(rep)
-    title = f"servoreduce report: {res.name}"
+    body = [f"<h1>{_h(doc.title)}</h1>"]
+    body += [f"<p>{_inline(p)}</p>" for p in doc.intro]
+    links = "".join(f'<a href="#{_h(s.id)}">{_h(s.title)}</a>' for s in doc.sections if s.level == 2)
+    body.append(f"<nav>{links}</nav>")
+    for s in doc.sections:
+        body += _section(s, doc.root)
+    title = f"servoreduce report: {doc.name}"
     return (
         '<!DOCTYPE html>\n<html lang="en">\n<head>\n<meta charset="utf-8">\n'
         '<meta name="viewport" content="width=device-width, initial-scale=1">\n'
@@ -202,112 +169,3 @@ def render_html(rep):
         + "\n".join(body)
         + f"\n<script>\n{SORT_SCRIPT}\n</script>\n</body>\n</html>\n"
     )
-
-
-def _study(res):
-    """The Study section: summary, notes, variants, axes, provenance, spec."""
-    m = res.manifest
-    body = [f'<h2 id="study">Study</h2><p>{_h(study_summary(res))}</p>']
-    body += _notes(res.notes)
-    vr = variant_rows(res)
-    vr["variant"] = _swatched(res, vr["variant"])
-    body.append("<h3>Variants compared</h3>" + _html_table(vr, "text", raw_cols=("variant",)))
-    if res.axes:
-        body.append("<h3>Swept axes</h3>" + _html_table(axes_rows(res), "text"))
-    else:
-        body.append(f"<p>{NO_AXIS}</p>")
-    prov = provenance_frame(res)
-    if prov is not None:
-        body.append("<h3>Provenance</h3>" + _html_table(prov, "text"))
-    if m.get("spec"):
-        spec = _h(spec_toml(m["spec"]))
-        body.append(f"<details><summary>Spec (from manifest.json, as TOML)</summary><pre>{spec}</pre></details>")
-    return body
-
-
-def _comparison(rep):
-    """The comparison table (best cells highlighted), notes on what failed runs miss, and every run."""
-    res = rep.res
-    intro = f"<p>{_h(ranking_text(res))} Best values are highlighted; click a header to sort.</p>"
-    body = [f'<h2 id="comparison">Comparison of strategies</h2>{intro}']
-    disp = table_display(rep.table, rep.columns, rep.best, lambda s: s, res.score.header, rep.spread)
-    best = {c if c != SCORE else res.score.header: v for c, v in rep.best.items()}
-
-    def cls(i, c):
-        return "best" if disp.loc[i, "variant"] in best.get(c, set()) else None
-
-    names = list(disp["variant"])
-    disp_html = disp.copy()
-    disp_html["variant"] = _swatched(res, disp["variant"])
-    body.append(_html_table(disp_html, "comparison sortable", cls, ("variant",), names))
-    if rep.ranks is not None and len(rep.ranks) > 1:
-        ranks = ranks_display(rep.ranks, res.score.header, rep.table)
-        body.append(f"<h3>Rank on each metric</h3><p>{_h(RANKS_TEXT)}</p>")
-        body.append(_html_table(ranks, "comparison sortable", names=list(ranks["variant"])))
-    body += _notes(rep.missing)
-    if rep.whole_run is not None:
-        body.append(f'<h2 id="whole">Whole runs</h2><p>{_h(WHOLE_RUN_TEXT)}</p>')
-        whole = display(rep.whole_run)
-        body.append(_html_table(whole, "comparison sortable", names=list(whole["variant"])))
-    if rep.gaps is not None:
-        frame, best = gap_display(rep.gaps, bold=False)
-        marked = set(best)
-        body.append(f'<h3 id="gaps">Gap to the bound per grid point</h3><p>{_h(GAP_GRID_TEXT.split(" Bold")[0])}</p>')
-        body.append(_html_table(frame, "comparison", cell_class=lambda i, c: "best" if (i, c) in marked else None))
-    if rep.repetitions is not None:
-        body.append(f'<h2 id="repetitions">Repetitions</h2><p>{_h(REPETITION_TEXT)}</p>')
-        body.append(_html_table(display(rep.repetitions), "comparison sortable"))
-    body.append(_all_runs(res))
-    return body
-
-
-def _figures(rep):
-    """The figure sections, each figure embedded."""
-    folder = rep.res.root / FIGURES
-    body = []
-    for section, title in SECTIONS:
-        body.append(f'<h2 id="{section}">{_h(title)}</h2>')
-        if section == "time":
-            body.append(f"<p>{_h(rep.time_history_how)}</p>")
-        body += _notes(rep.notes.get(section, []))
-        for f in rep.figures:
-            if f.section == section:
-                image = _img(folder / f.file, f.caption)
-                body.append(f"<figure>{image}<figcaption>{_h(f.caption)}</figcaption></figure>")
-        if section == "tradeoff" and pareto_text(rep):
-            body.append(f"<p>{_h(pareto_text(rep))}</p>")
-    return body
-
-
-def _failed(rep):
-    """The failed runs with their whole messages."""
-    body = ['<h2 id="failed">Failed runs</h2>']
-    if rep.failed.empty:
-        body.append("<p>None: every run ended ok.</p>")
-        return body
-    f = rep.failed.copy()
-    f["message"] = [f"<pre>{_h(msg.strip())}</pre>" for msg in f["message"]]
-    cells = f.map(lambda v: v if isinstance(v, str) and v.startswith("<pre>") else text(v))
-    body.append(_html_table(cells, "text", raw_cols=("message",)))
-    body.append("<ul>" + "".join(f"<li>{_h(n)}</li>" for n in rep.missing) + "</ul>")
-    return body
-
-
-def _all_runs(res):
-    """Every run with its grid point, status and the table's metrics (collapsed)."""
-    metric_cols = metric_columns(res.runs)
-    rows = []
-    for _, r in sorted_runs(res, res.runs).iterrows():
-        row = {"run_id": r["run_id"], "variant": r["variant"]}
-        if r["label"] and not r["variant"].startswith(r["label"] + ":"):
-            row["label"] = r["label"]
-        for a in res.axes:
-            row[a.name] = a.ticks[a.values.index(clean(r[a.key]))]
-        row["status"] = r["status"]
-        for c in metric_cols:
-            value = clean(r[c.source])
-            row[c.label] = fmt(value * c.metric.scale if value is not None else None)
-        rows.append(row)
-    frame = pd.DataFrame(rows).fillna("")
-    summary = f"Every run ({len(frame)}), values as in runs.parquet in the table's units"
-    return f"<details><summary>{summary}</summary>{_html_table(frame, 'sortable')}</details>"

@@ -69,7 +69,7 @@ def test_variants_are_named_from_the_stored_defaults_never_the_installed_strateg
 
     res = rp.load_results(_strategies_copy(variants_study, tmp_path, other_default))
     assert [v for v in res.variants if v.startswith("qp")] == ["qp", "qp[backend=cvxpy]", "qp[backend=osqp]"]
-    rows = rp.render_markdown(rp.assemble(tmp_path)).splitlines()
+    rows = rp.render_markdown(rp.document(rp.assemble(tmp_path))).splitlines()
     assert any(r.startswith("| qp ") and "backend=clarabel, regularization=1e-06" in r for r in rows)
 
 
