@@ -77,11 +77,11 @@ class Lexicographic(ReductionStrategy):
     """Strict priorities between servo rows: one box QP per level, earlier levels fixed.
 
     With the linearized servo residual ``r(u) = B (u - u*)`` (m/s^2),
-    ``W`` the row weights and the rows grouped into levels ``L_1, L_2, ...``:
+    ``W`` the row weights and the rows grouped into levels ``L_1, L_2, ...``::
 
-    level 1:  ``u_1 = argmin ||W^(1/2) B_{L_1} (u - u*)||^2`` over the box;
-    level k:  ``u_k = argmin ||W^(1/2) B_{L_k} (u - u*)||^2`` over the box with
-              ``B_{L_j} u = B_{L_j} u_{k-1}`` for every j < k.
+        level 1:  u_1 = argmin ||W^(1/2) B_{L_1} (u - u*)||^2 over the box;
+        level k:  u_k = argmin ||W^(1/2) B_{L_k} (u - u*)||^2 over the box with
+                  B_{L_j} u = B_{L_j} u_{k-1} for every j < k.
 
     Every minimiser of a least-squares level shares its ``B_{L_j} u``, so the
     equality is exactly "level j stays optimal".  When the earlier rows
