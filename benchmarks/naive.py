@@ -252,7 +252,7 @@ def bench_naive(steps=300, repeat=3, figures=None):
     repeat : int
         Rounds; the best of them counts, naive and framework alike.
     figures : list or None
-        ``(figure, value)`` rows for the README are appended here.
+        ``(figure, value)`` rows for docs/benchmarks.md are appended here.
 
     Returns
     -------

@@ -43,10 +43,10 @@ from studies.spec import load_spec  # noqa: E402
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "scripts"))
 sys.path.insert(0, os.path.dirname(__file__))
-from readme_figures import write_block  # noqa: E402
+from readme_figures import ROOT, write_block  # noqa: E402
 from timing import best  # noqa: E402
 
-#: (figure, value) rows for the README's table, filled by the benchmarks as they run.
+#: (figure, value) rows for the table of docs/benchmarks.md, filled by the benchmarks as they run.
 FIGURES = []
 
 SEED = os.path.join(os.path.dirname(__file__), "..", "studies", "seed_cases.toml")
@@ -228,7 +228,7 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--repeat", type=int, default=3)
     p.add_argument("--only", nargs="+", choices=list(PARTS), metavar="PART", help=f"run only these: {', '.join(PARTS)}")
-    p.add_argument("--readme", action="store_true", help="write the figures into the README's table")
+    p.add_argument("--readme", action="store_true", help="write the figures into the table of docs/benchmarks.md")
     args = p.parse_args(argv)
     if args.readme and args.only:
         p.error("--readme writes the whole table: run every part (drop --only)")
@@ -239,8 +239,8 @@ def main(argv=None):
     if args.readme:
         table = [f"Measured by `benchmarks/run.py --readme` on {datetime.date.today()} ({os.cpu_count()} cores):", ""]
         table += ["| figure | value |", "|---|---|"] + [f"| {a} | {b} |" for a, b in FIGURES]
-        write_block("benchmarks", "\n".join(table))
-        print("README.md: benchmarks block written")
+        path = write_block("benchmarks", "\n".join(table))
+        print(f"{path.relative_to(ROOT)}: benchmarks block written")
 
 
 if __name__ == "__main__":

@@ -173,7 +173,7 @@ def report(sweep, repeat, one=None, two=None):
 
 
 def readme(sweep, one, two):
-    """Write the figures into the README's sweep table."""
+    """Write the figures into the sweep table of docs/benchmarks.md."""
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
     from readme_figures import write_block
 
@@ -192,9 +192,10 @@ def readme(sweep, one, two):
     ]
     command = " ".join(["benchmarks/sweep.py", *(argv for argv in sys.argv[1:] if argv != "--readme"), "--readme"])
     table = [f"Measured by `{command}` on {datetime.date.today()} ({os.cpu_count()} cores):", ""]
-    write_block(
+    path = write_block(
         "sweep-benchmark", "\n".join(table + ["| figure | value |", "|---|---|"] + [f"| {a} | {b} |" for a, b in rows])
     )
+    print(f"{path.name}: sweep-benchmark block written")
 
 
 def main(argv=None):
@@ -203,7 +204,7 @@ def main(argv=None):
     p.add_argument("--repeat", type=int, default=None, help="noise seeds to repeat over (default: as needed)")
     p.add_argument("--workers", type=int, default=2, help="worker processes of the sweep (default 2)")
     p.add_argument("--speedup-runs", type=int, default=200, help="runs of the 1-vs-2 comparison (0: none)")
-    p.add_argument("--readme", action="store_true", help="write the figures into the README's table")
+    p.add_argument("--readme", action="store_true", help="write the figures into the sweep table of docs/benchmarks.md")
     args = p.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
         spec, repeat = sweep_spec(tmp, args.runs, args.repeat)

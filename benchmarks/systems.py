@@ -64,7 +64,7 @@ def bench_systems(repeat=3, duration=None, figures=None):
     duration : float or None
         Simulated time (s) of each run; None for the scenario's (10 s).
     figures : list or None
-        ``(figure, value)`` rows for the README are appended here.
+        ``(figure, value)`` rows for docs/benchmarks.md are appended here.
 
     Returns
     -------

@@ -103,7 +103,7 @@ def report(results):
 
 
 def figures_rows(results):
-    """``(figure, value)`` rows of the README's table."""
+    """``(figure, value)`` rows of the table in docs/benchmarks.md."""
     cols = list(results)
     by = " / ".join(cols)
 
@@ -128,7 +128,7 @@ def figures_rows(results):
 
 
 def bench_targets(repeat=3, figures=None):
-    """Measure and print the seed-case targets per engine; append README rows to ``figures``."""
+    """Measure and print the seed-case targets per engine; append the docs' table rows to ``figures``."""
     kw = seed_kwargs()
     results = {engine_label(e): measure(kw, e, repeat) for e in engines()}
     report(results)

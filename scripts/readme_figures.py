@@ -1,9 +1,12 @@
-"""Write the README's generated blocks: the seed-case figures (and, from benchmarks/run.py, the speed table).
+"""Write the generated blocks of the README and the docs: the seed-case figures, the findings tables
+(and, from benchmarks/run.py and benchmarks/sweep.py, the speed tables).
 
-A block stands between ``<!-- NAME:start -->`` and ``<!-- NAME:end -->``; this
-script replaces what is between them, so a figure in the README is always the
-output of a command.  ``tests/test_readme_figures.py`` recomputes the seed block
-from a fresh simulation and fails when the README disagrees.
+A block stands between ``<!-- NAME:start -->`` and ``<!-- NAME:end -->`` in the file
+:data:`BLOCK_FILES` names (the seed-case table in ``README.md``, the findings in
+``docs/findings.md``, the benchmarks in ``docs/benchmarks.md``); this script replaces
+what is between them, so a figure in the README or the docs is always the output of a
+command.  ``tests/test_readme_figures.py`` recomputes the seed block from a fresh
+simulation and fails when the README disagrees.
 
 Usage::
 
@@ -23,6 +26,15 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+
+#: The file that holds each generated block.
+BLOCK_FILES = {
+    "seed-cases": ROOT / "README.md",
+    "predictive": ROOT / "docs" / "findings.md",
+    "robustness": ROOT / "docs" / "findings.md",
+    "benchmarks": ROOT / "docs" / "benchmarks.md",
+    "sweep-benchmark": ROOT / "docs" / "benchmarks.md",
+}
 
 
 def seed_case_block(results, limit=0.04, transient=2.0):
@@ -72,13 +84,21 @@ def block(text, name):
 def replace_block(text, name, content):
     """``text`` with block ``name`` replaced by ``content``."""
     if block(text, name) is None:
-        raise KeyError(f"README has no block {name!r}")
+        raise KeyError(f"no block {name!r} in the text")
     pattern = rf"(<!-- {name}:start -->\n).*?(\n<!-- {name}:end -->)"
     return re.sub(pattern, lambda m: m.group(1) + content + m.group(2), text, flags=re.S)
 
 
-def write_block(name, content, readme=ROOT / "README.md"):
-    readme.write_text(replace_block(readme.read_text(), name, content))
+def written_block(name):
+    """The content of block ``name`` as it stands in its file (:data:`BLOCK_FILES`; None if absent)."""
+    return block(BLOCK_FILES[name].read_text(), name)
+
+
+def write_block(name, content, path=None):
+    """Replace block ``name`` in ``path`` (default: its file in :data:`BLOCK_FILES`); return the path."""
+    path = Path(path) if path else BLOCK_FILES[name]
+    path.write_text(replace_block(path.read_text(), name, content))
+    return path
 
 
 def seed_results():
@@ -198,4 +218,4 @@ if __name__ == "__main__":
     write_block("seed-cases", seed_case_block(seed_results()))
     write_block("predictive", predictive_block())
     write_block("robustness", robustness_block())
-    print("README.md: seed-cases, predictive and robustness blocks written")
+    print("README.md: seed-cases block written; docs/findings.md: predictive and robustness blocks written")

@@ -150,7 +150,7 @@ def _cmd_bound(args):
 
 
 def _cmd_validate(args):
-    # builds and checks the runs without pandas, SciPy or numba (README: what validate imports)
+    # builds and checks the runs without pandas, SciPy or numba (docs/cli.md: what validate imports)
     from .checks import check_runs
     from .filters import select
     from .runner import flat_parameters, run_id
@@ -214,7 +214,7 @@ def parser():
         "--score",
         default=None,
         choices=["worst_rms", "priority", "mean_rms", "weighted"],
-        help="what ranks the comparison table, instead of the spec's [report] score (see the README)",
+        help="what ranks the comparison table, instead of the spec's [report] score (see docs/reports.md)",
     )
     rp.set_defaults(func=_cmd_report)
     b = sub.add_parser(

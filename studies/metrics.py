@@ -13,7 +13,7 @@ TRANSIENT = 2.0
 
 
 def run_metrics(res, transient=TRANSIENT, weights=None):
-    """Flat dict of metrics (see the README, "Metrics", for the formulas).
+    """Flat dict of metrics (see docs/metrics.md for the formulas).
 
     Computed over the samples the run reached, so a failed run keeps its
     metrics up to the failure.  ``weights`` (l,) are the servo row weights

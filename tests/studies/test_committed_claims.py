@@ -1,7 +1,7 @@
 """What the committed predictive studies must show (issue "Beyond per-step reduction").
 
 These tests read ``results/`` on purpose: they check that the committed reports hold the claims the
-README makes of them (``tests/reduction/test_mpc.py`` re-runs two grid points of the same claims,
+docs (docs/findings.md) make of them (``tests/reduction/test_mpc.py`` re-runs two grid points of the same claims,
 and ``benchmarks/mpc_grid.py`` the whole grid).
 """
 
