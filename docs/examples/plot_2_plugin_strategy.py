@@ -18,7 +18,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from dynamics import ArctanPath, PointTracking, two_link_arm
-from reduction import Reduction, ReductionStrategy, SeedClampPriority, ServoTask, simulate
+from reduction import Reduction, ReductionStrategy, RunSetup, SeedClampPriority, ServoTask, simulate
 
 
 class KeepHeaviest(ReductionStrategy):
@@ -37,19 +37,17 @@ class KeepHeaviest(ReductionStrategy):
 
 
 # %%
-# The seed arm and case C's scenario (SEED_CASES.md), with both strategies. A plugin
-# runs on the Python loop (the compiled one has kernels for the built-ins only); its
-# result says which engine ran.
+# The seed arm and case C's scenario (SEED_CASES.md) as one :class:`reduction.RunSetup`
+# (model, servo, initial state, step, gains, box, weights, ...), run with both
+# strategies. A plugin runs on the Python loop (the compiled one has kernels for the
+# built-ins only); the result says which engine ran.
 
 arm = two_link_arm()
 servo = PointTracking(arm.n, arm.point_names.index("end"), ArctanPath(speed=3.0))
 q0 = np.array([0, 0, -0.33623458, -0.21667097, -0.18752428, -0.588])
-scenario = dict(h=0.002, duration=10.0, P=25, D=10, limits=0.04, weights=[1.0, 2.0])
+setup = RunSetup(arm, servo, q0, h=0.002, duration=10.0, P=25, D=10, limits=0.04, weights=[1.0, 2.0])
 
-runs = {
-    "seed": simulate(arm, servo, q0, strategy=SeedClampPriority(), **scenario),
-    "keep-heaviest": simulate(arm, servo, q0, strategy=KeepHeaviest(), **scenario),
-}
+runs = {"seed": simulate(setup, SeedClampPriority()), "keep-heaviest": simulate(setup, KeepHeaviest())}
 late = runs["seed"].t >= 2.0
 for name, res in runs.items():
     s = 1e3 * np.abs(res.servo_error[late]).max(axis=0)
