@@ -12,16 +12,25 @@ about :data:`CHUNK_SECONDS` of work, at most :data:`MAX_CHUNK` items, and
 small enough that each worker still gets :data:`CHUNKS_PER_WORKER` chunks of
 what is left; so the cost of handing out a task stays a small share of
 short runs while long runs still go one at a time.
+
+No wait is unbounded: a chunk may take ``timeout`` (the run time limit) per
+item plus ``grace`` before its worker is killed, and a pool or cluster that
+has had no live worker for ``worker_wait`` seconds (:data:`WORKER_WAIT`) ends
+the sweep: what is unfinished is reported through ``fallback`` as
+``worker_died`` with the reason (:func:`give_up`), one line is logged, and
+the executor's ``lost`` holds the reason (later maps give up at once).
 """
 
 from __future__ import annotations
 
+import logging
 import multiprocessing as mp
 import os
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
-from functools import partial
+
+logger = logging.getLogger(__name__)
 
 #: Thread variables set to 1 so that workers do not oversubscribe the cores.
 THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
@@ -32,6 +41,9 @@ def single_thread_env():
     for var in THREAD_VARS:
         os.environ.setdefault(var, "1")
 
+
+#: Seconds a pool or cluster may have no live worker before the sweep ends.
+WORKER_WAIT = 60.0
 
 #: Work a chunk of items aims at (s), the most items in one, the chunks each worker gets of what is left.
 CHUNK_SECONDS, MAX_CHUNK, CHUNKS_PER_WORKER = 1.0, 16, 4
@@ -100,15 +112,18 @@ class LocalExecutor:
     chunk still going ``grace`` seconds after ``timeout`` times its items
     (one that does not let the worker's own time limit act) has its worker
     killed; a single item is then reported as ``timeout``, a chunk's items
-    are rerun one at a time to find the one that hangs.
+    are rerun one at a time to find the one that hangs.  Each new pool must
+    run a no-op within ``worker_wait`` seconds (twice in a row at most): a
+    pool that cannot start or keep workers ends the sweep (:func:`give_up`).
     """
 
     name = "local"
 
-    def __init__(self, workers, timeout=None, grace=30.0):
+    def __init__(self, workers, timeout=None, grace=30.0, worker_wait=WORKER_WAIT):
         single_thread_env()
         self.workers = workers
-        self.timeout, self.grace = timeout, grace
+        self.timeout, self.grace, self.worker_wait = timeout, grace, worker_wait
+        self.lost = None  # why the pool has no worker left (then every map gives up at once)
         self.tasks = self.reruns = 0  # chunks handed out, items rerun alone as suspects (so far)
         self._ctx = mp.get_context("forkserver")
         self._ctx.set_forkserver_preload(["studies._worker"])
@@ -121,7 +136,7 @@ class LocalExecutor:
         """Yield ``(item, fn(item))`` as the workers finish them (``fallback(item, status, message)`` if none can)."""
         self._pending, self._suspects, self._running = list(items)[::-1], [], {}
         self._chunker = Chunker(self.workers)
-        while self._pending or self._suspects or self._running:
+        while not self.lost and (self._pending or self._suspects or self._running):
             self._fill(fn)
             done, _ = wait(self._running, timeout=0.5, return_when=FIRST_COMPLETED)
             out = []
@@ -134,8 +149,20 @@ class LocalExecutor:
             if self._running and any(_broke(f) for f in done):  # the pool broke: a worker died
                 out += self._after_death(fallback)
             out += self._after_timeouts(fallback)
+            if self.lost:
+                yield from out
+                break
             self._fill(fn)  # the workers go on while the caller stores what came back
             yield from out
+        if self.lost:
+            yield from give_up(self._unfinished(), fallback, self.lost)
+
+    def _unfinished(self):
+        """The items not delivered yet (in flight, suspects, pending), which are then forgotten."""
+        items = [item for chunk, _ in self._running.values() for item in chunk]
+        items += self._suspects[::-1] + self._pending[::-1]
+        self._running, self._suspects, self._pending = {}, [], []
+        return items
 
     def _after_death(self, fallback):
         """Replace the broken pool; the items that were in flight become suspects (a lone one: ``worker_died``)."""
@@ -179,8 +206,16 @@ class LocalExecutor:
         return self.timeout is not None and time.monotonic() - t0 > self.timeout * n + self.grace
 
     def _replace_pool(self):
-        self._kill()
-        self._pool = self._new_pool()
+        """A new pool that runs a no-op within ``worker_wait`` s (two tries); if none does, ``lost`` says why."""
+        for _ in range(2):
+            self._kill()
+            self._pool = self._new_pool()
+            try:
+                self._pool.submit(os.getpid).result(timeout=self.worker_wait)
+                return
+            except (BrokenProcessPool, TimeoutError) as exc:
+                why = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+        self.lost = POOL_LOST.format(n=self.workers, wait=self.worker_wait, why=why)
 
     def _kill(self):
         """End the workers now (they are owned by this process alone) and the pool with them."""
@@ -193,10 +228,7 @@ class LocalExecutor:
         self._kill()
 
 
-#: How long to wait for a Dask scheduler given by address before saying none answers.
-SCHEDULER_TIMEOUT = "10s"
-
-#: Messages of the runs a local pool could not finish.
+#: Messages of the runs a local pool or a Dask cluster could not finish.
 WORKER_DIED = (
     "the worker process running this run died (os._exit, a signal or out of memory) while no other run was "
     "in flight; no result"
@@ -204,6 +236,44 @@ WORKER_DIED = (
 TIMED_OUT = (
     "the run was still going {grace:g} s after its time limit of {t:g} s (resources.timeout) and its worker was killed"
 )
+
+
+POOL_LOST = (
+    "the local pool cannot start or keep workers: a new pool of {n} ran nothing within {wait:g} s, twice ({why})"
+)
+CLUSTER_LOST = "the Dask cluster has lost all its workers: none came back within {wait:g} s"
+
+
+class WorkersLost(ConnectionError):
+    """A pool or cluster has no worker left, and the caller has no ``fallback`` to record what is unfinished."""
+
+
+def give_up(items, fallback, reason):
+    """Report each of ``items`` through ``fallback`` as ``worker_died`` because of ``reason``; log it in one line.
+
+    Parameters
+    ----------
+    items : list
+        What was not finished.
+    fallback : callable or None
+        ``fallback(item, status, message)``; None: raise instead.
+    reason : str
+        Why no worker is left.
+
+    Returns
+    -------
+    list of (item, result)
+
+    Raises
+    ------
+    WorkersLost
+        ``fallback`` is None.
+    """
+    logger.error(f"{reason}; the sweep ends, {len(items)} unfinished runs are recorded as worker_died")
+    if fallback is None:
+        raise WorkersLost(reason)
+    message = f"{reason}; the run did not finish"
+    return [(item, fallback(item, "worker_died", message)) for item in items]
 
 
 def _broke(future):
@@ -236,103 +306,13 @@ def worker_init(parent):
     threading.Thread(target=watch, daemon=True, name="servoreduce-parent-watch").start()
 
 
-class DaskExecutor:
-    """Run through ``dask.distributed``: a local cluster, or an existing scheduler.
+def __getattr__(name):
+    """:class:`DaskExecutor` lives in :mod:`studies.dask_executor`, imported only when asked for."""
+    if name == "DaskExecutor":
+        from .dask_executor import DaskExecutor
 
-    ``dask.distributed`` is imported when an executor is made, so the other
-    executors do not need it.
-
-    Parameters
-    ----------
-    workers : int or None
-        Workers of the local cluster started when no ``scheduler`` is given
-        (one thread each, on loopback).
-    scheduler : str or None
-        Address of a running scheduler (``tcp://host:8786``).
-    """
-
-    name = "dask"
-
-    def __init__(self, workers=None, scheduler=None):
-        from dask.distributed import Client, LocalCluster
-
-        single_thread_env()
-        self.tasks = 0  # chunks handed out so far
-        self._cluster = None
-        if scheduler:
-            try:
-                self.client = Client(scheduler, timeout=SCHEDULER_TIMEOUT)
-            except (OSError, TimeoutError) as exc:
-                from reduction.errors import SpecError
-
-                raise SpecError(f"--scheduler {scheduler}: no Dask scheduler answers there ({exc})") from None
-        else:
-            self._cluster = LocalCluster(
-                n_workers=workers or os.cpu_count() or 1,
-                threads_per_worker=1,
-                processes=True,
-                host="127.0.0.1",
-                dashboard_address=None,
-            )
-            self.client = Client(self._cluster)
-
-    def map_unordered(self, fn, items, fallback=None):
-        """Yield ``(item, fn(item))`` as the Dask workers finish them, handed out in chunks (:class:`Chunker`).
-
-        About two chunks per worker are in flight, submitted in batches.  A
-        chunk whose worker dies is retried by Dask on another worker
-        (``allowed_failures``, default 3); after that its items are
-        suspects, rerun one at a time with nothing else in flight (so no
-        other task shares the dying worker), and the one whose worker dies
-        again is reported through ``fallback(item, "worker_died", message)``.
-        """
-        from dask.distributed import as_completed as dask_as_completed
-
-        self._fn, self._pending, self._suspects, self._flight = fn, list(items)[::-1], [], {}
-        self._chunker = Chunker(max(1, sum(self.client.nthreads().values())))
-        self._running = dask_as_completed()
-        self._fill()
-        for fut in self._running:
-            chunk = self._flight.pop(fut.key)
-            try:
-                seconds, results = fut.result()
-            except Exception as exc:  # KilledWorker: the chunk took its workers down every time
-                if type(exc).__name__ != "KilledWorker":
-                    raise
-                out = self._after_death(chunk, exc, fallback)
-            else:
-                self._chunker.observe(seconds, len(chunk))
-                out = list(zip(chunk, results))
-            self._fill()
-            yield from out
-
-    def _after_death(self, chunk, exc, fallback):
-        """A chunk's items become suspects (rerun alone); a single item is ``worker_died``."""
-        if len(chunk) > 1:
-            self._suspects.extend(chunk[::-1])
-            return []
-        return [(chunk[0], _fallback(fallback, chunk[0], "worker_died", f"{WORKER_DIED} ({exc})"))]
-
-    def _fill(self):
-        """Submit chunks up to two per worker in one batch; while there are suspects, one alone when nothing runs."""
-        if self._suspects:
-            chunks = [] if self._flight else [[self._suspects.pop()]]
-        else:
-            chunks = []
-            while self._pending and len(self._flight) + len(chunks) < 2 * self._chunker.workers:
-                n = min(self._chunker.size(len(self._pending)), len(self._pending))
-                chunks.append([self._pending.pop() for _ in range(n)])
-        if chunks:
-            futures = self.client.map(partial(run_chunk, self._fn), chunks, pure=False)
-            self._flight.update((f.key, c) for f, c in zip(futures, chunks))
-            self._running.update(futures)
-            self.tasks += len(chunks)
-
-    def close(self):
-        """Close the client, and the local cluster if this executor started it."""
-        self.client.close()
-        if self._cluster is not None:
-            self._cluster.close()
+        return DaskExecutor
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def make_executor(kind="local", workers=None, scheduler=None, timeout=None):
@@ -348,8 +328,8 @@ def make_executor(kind="local", workers=None, scheduler=None, timeout=None):
     scheduler : str or None
         Address of a running Dask scheduler (``dask`` only).
     timeout : float or None
-        Per-run time limit (s) the local pool enforces by killing a worker
-        when a run ignores its own (see :class:`LocalExecutor`).
+        Per-run time limit (s) the pool or cluster enforces by killing a
+        worker when a run ignores its own (see :class:`LocalExecutor`).
 
     Returns
     -------
@@ -364,7 +344,9 @@ def make_executor(kind="local", workers=None, scheduler=None, timeout=None):
     if kind == "local":
         return SerialExecutor() if workers == 1 else LocalExecutor(workers, timeout)
     if kind == "dask":
-        return DaskExecutor(workers=workers, scheduler=scheduler)
+        from .dask_executor import DaskExecutor
+
+        return DaskExecutor(workers=workers, scheduler=scheduler, timeout=timeout)
     from reduction.errors import SpecError
 
     raise SpecError(f"--executor: expected 'local' or 'dask', got {kind!r}")

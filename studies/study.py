@@ -251,7 +251,9 @@ def _finish(out, store, spec, spec_path, scenarios, ids, origin, started, timing
     store.consolidate(keep=set(ids))
     timings["consolidate"] = time.perf_counter() - clock
     _write_manifest(store, spec, spec_path, scenarios, origin, started, timings)
-    if spec.bound.enabled:
+    if spec.bound.enabled and getattr(executor, "lost", None):
+        logger.warning(f"warning: no bound computed ({executor.lost}); `servoreduce bound {out}` computes it later")
+    elif spec.bound.enabled:
         from .bound import compute_bound
 
         compute_bound(out, log=log, executor=executor)

@@ -174,7 +174,7 @@ def test_a_plugin_class_that_cannot_be_made_is_refused_in_one_line(tmp_path, cap
 
 
 def test_an_unreachable_scheduler_is_one_line(tmp_path, capsys, monkeypatch):
-    monkeypatch.setattr("studies.executors.SCHEDULER_TIMEOUT", "1s")
+    monkeypatch.setattr("studies.dask_executor.SCHEDULER_TIMEOUT", "1s")
     spec = _sweep(tmp_path, ["seed"])
     args = ["run", str(spec), "--out", str(tmp_path / "o"), "--executor", "dask", "--scheduler", "tcp://127.0.0.1:9"]
     assert main([*args, "--quiet"]) == 2

@@ -107,7 +107,7 @@ def test_dask_local_cluster_gives_the_serial_results(tmp_path, serial_runs):
 
 
 def test_executors_import_without_dask():
-    """One module holds every executor; Dask is imported only when a Dask executor is made."""
+    """``studies.executors`` gives every executor; Dask is imported only when a Dask executor is made."""
     code = "import sys, studies.executors as e, studies.cli; print(e.DaskExecutor.name, 'dask' in sys.modules)"
     out = subprocess.run(
         [sys.executable, "-c", code],
