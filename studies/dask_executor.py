@@ -58,18 +58,20 @@ class DaskExecutor:
         chunks of at most ``m`` items has its worker restarted.  None: no limit.
     grace : float
         Seconds added to the time limit of a chunk.
-    worker_wait : float
-        Seconds the cluster may have no worker before the sweep ends.
+    worker_wait : float or None
+        Seconds the cluster may have no worker before the sweep ends
+        (None: :data:`studies.executors.WORKER_WAIT`).
     """
 
     name = "dask"
 
-    def __init__(self, workers=None, scheduler=None, timeout=None, grace=30.0, worker_wait=WORKER_WAIT):
+    def __init__(self, workers=None, scheduler=None, timeout=None, grace=30.0, worker_wait=None):
         import dask
         from dask.distributed import Client, LocalCluster
 
         single_thread_env()
-        self.timeout, self.grace, self.worker_wait = timeout, grace, worker_wait
+        self.timeout, self.grace = timeout, grace
+        self.worker_wait = WORKER_WAIT if worker_wait is None else worker_wait
         self.tasks = self.reruns = 0  # chunks handed out, items rerun alone as suspects (so far)
         self.lost = None  # why the cluster has no worker left (then every map gives up at once)
         self._cluster = None

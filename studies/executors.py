@@ -249,7 +249,7 @@ class WorkersLost(ConnectionError):
 
 
 def give_up(items, fallback, reason):
-    """Report each of ``items`` through ``fallback`` as ``worker_died`` because of ``reason``; log it in one line.
+    """Report each of ``items`` through ``fallback`` as ``worker_died`` because of ``reason``, in one log line.
 
     Parameters
     ----------
@@ -269,9 +269,9 @@ def give_up(items, fallback, reason):
     WorkersLost
         ``fallback`` is None.
     """
-    logger.error(f"{reason}; the sweep ends, {len(items)} unfinished runs are recorded as worker_died")
     if fallback is None:
         raise WorkersLost(reason)
+    logger.error(f"{reason}; the sweep ends, {len(items)} unfinished runs are recorded as worker_died")
     message = f"{reason}; the run did not finish"
     return [(item, fallback(item, "worker_died", message)) for item in items]
 

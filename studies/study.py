@@ -251,12 +251,8 @@ def _finish(out, store, spec, spec_path, scenarios, ids, origin, started, timing
     store.consolidate(keep=set(ids))
     timings["consolidate"] = time.perf_counter() - clock
     _write_manifest(store, spec, spec_path, scenarios, origin, started, timings)
-    if spec.bound.enabled and getattr(executor, "lost", None):
-        logger.warning(f"warning: no bound computed ({executor.lost}); `servoreduce bound {out}` computes it later")
-    elif spec.bound.enabled:
-        from .bound import compute_bound
-
-        compute_bound(out, log=log, executor=executor)
+    if spec.bound.enabled:
+        _bound(out, log, executor)
     try:
         build_report(out)
     except Exception as exc:  # the runs are stored: a failing report must not hide them
@@ -264,3 +260,16 @@ def _finish(out, store, spec, spec_path, scenarios, ids, origin, started, timing
             f"warning: the runs are stored in {out}, but its report failed ({type(exc).__name__}: {exc}); "
             f"`servoreduce --debug report {out}` shows why"
         )
+
+
+def _bound(out, log, executor):
+    """``bound.parquet`` at the end of a run, unless the executor has no worker left (then a warning says so)."""
+    from .bound import compute_bound
+    from .executors import WorkersLost
+
+    try:
+        if getattr(executor, "lost", None):
+            raise WorkersLost(executor.lost)
+        compute_bound(out, log=log, executor=executor)
+    except WorkersLost as exc:
+        logger.warning(f"warning: no bound computed ({exc}); `servoreduce bound {out}` computes it later")

@@ -155,7 +155,7 @@ def test_a_dask_cluster_that_loses_every_worker_for_good_ends_the_sweep(doom, ca
     items = _items(80)
     with dask.config.set(CLUSTER_CONFIG):
         cluster = LocalCluster(
-            2, threads_per_worker=1, host="127.0.0.1", dashboard_address=None, preload=[str(preload)]
+            n_workers=2, threads_per_worker=1, host="127.0.0.1", dashboard_address=None, preload=[str(preload)]
         )
     t0 = time.monotonic()
     try:

@@ -1,5 +1,7 @@
 """Plugins that exit, interrupt, kill their worker or never return: each is its run's status, the sweep goes on."""
 
+import logging
+
 import pandas as pd
 import pytest
 
@@ -180,3 +182,77 @@ def test_an_unreachable_scheduler_is_one_line(tmp_path, capsys, monkeypatch):
     assert main([*args, "--quiet"]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("error: --scheduler tcp://127.0.0.1:9: no Dask scheduler answers there") and "\n" not in err
+
+
+DOOMS = """
+import os, signal, time
+from pathlib import Path
+from distributed import get_client
+from reduction import Reduction, ReductionStrategy
+
+def keep_rows(task):
+    held, values = task.clamped()
+    return Reduction.keep_rows(held, values, task.priority[: int((~held).sum())], task.l)
+
+class KillsEveryWorker(ReductionStrategy):
+    \"\"\"Once the other runs are stored, kills every worker of the cluster; none restarts (the doom mark).\"\"\"
+    name = "dooms"
+    def reduce(self, task):
+        if task.t > 0.1:
+            deadline = time.monotonic() + 40  # within its time limit
+            while len(list(Path({out!r}).rglob("*{suffix}"))) < 2 and time.monotonic() < deadline:
+                time.sleep(0.1)
+            Path({doom!r}).touch()
+            pids = get_client().run(os.getpid)
+            for pid in sorted(pids.values(), key=lambda pid: pid == os.getpid()):  # its own worker last
+                os.kill(pid, signal.SIGKILL)
+        return keep_rows(task)
+
+class Naps(ReductionStrategy):
+    name = "naps"
+    def reduce(self, task):
+        if task.t > 0.1:
+            time.sleep(1000)
+        return keep_rows(task)
+
+class Dozes(Naps):
+    name = "dozes"
+"""
+
+
+def test_a_dask_cluster_that_loses_every_worker_ends_the_run_with_the_finished_runs_stored(
+    tmp_path, capsys, caplog, monkeypatch, warm_kernels
+):
+    import dask
+    from dask.distributed import LocalCluster
+
+    from studies.dask_executor import CLUSTER_CONFIG
+    from studies.parts import SUFFIX
+
+    doom, out = tmp_path / "doom", tmp_path / "o"
+    (tmp_path / "die_if_doomed.py").write_text(f"import os\nif os.path.exists({str(doom)!r}):\n    os._exit(4)\n")
+    spec = _sweep(tmp_path, ["seed", "none", "dooms", "naps", "dozes"], timeout=60.0)
+    (tmp_path / "hostile.py").write_text(DOOMS.format(doom=str(doom), out=str(out), suffix=SUFFIX))
+    spec.write_text(spec.read_text() + "[bound]\nenabled = true\n")  # not computed: no worker is left
+    monkeypatch.setattr("studies.dask_executor.WORKER_WAIT", 5.0)
+    preload = [str(tmp_path / "die_if_doomed.py")]  # imported by each worker as it starts: none lives after the doom
+    with dask.config.set(CLUSTER_CONFIG):
+        cluster = LocalCluster(
+            n_workers=2, threads_per_worker=1, host="127.0.0.1", dashboard_address=None, preload=preload
+        )
+    try:
+        args = ["run", str(spec), "--out", str(out), "--executor", "dask", "--scheduler", cluster.scheduler_address]
+        with caplog.at_level(logging.WARNING, logger="studies"):
+            assert main([*args, "--quiet"]) == 1
+    finally:
+        cluster.close(timeout=30)
+    runs = pd.read_parquet(out / "runs.parquet").set_index("strategy")
+    died = {"dooms": "worker_died", "naps": "worker_died", "dozes": "worker_died"}
+    assert runs["status"].to_dict() == {"seed": "ok", "none": "ok", **died}  # the finished runs are kept
+    lost = runs["message"].str.contains("the Dask cluster has lost all its workers: none came back within 5 s")
+    assert lost.sum() >= 1  # in flight: its worker died; queued: no worker was left to run it
+    assert "5 runs, 3 failed" in capsys.readouterr().out
+    lines = [r.getMessage() for r in caplog.records]
+    assert sum(f"the sweep ends, {lost.sum()} unfinished runs are recorded as worker_died" in m for m in lines) == 1
+    assert any(m.startswith("warning: no bound computed") for m in lines) and not (out / "bound.parquet").exists()
+    assert (out / "manifest.json").is_file()
