@@ -183,12 +183,13 @@ class DaskExecutor:
 
     def _await_workers(self):
         """Wait at most ``worker_wait`` s for a worker if there is none; if none comes, ``lost`` says so."""
-        if self.client.nthreads():
-            return
         try:
-            self.client.wait_for_workers(1, timeout=self.worker_wait)
+            if not self.client.nthreads():
+                self.client.wait_for_workers(1, timeout=self.worker_wait)
         except TimeoutError:
             self.lost = CLUSTER_LOST.format(wait=self.worker_wait)
+        except OSError as exc:  # the scheduler is gone too (CommClosedError)
+            self.lost = f"the Dask scheduler does not answer ({type(exc).__name__}: {exc})"
 
     def _unfinished(self):
         """The items not delivered yet (in flight, suspects, pending); their tasks are cancelled."""

@@ -199,7 +199,14 @@ class LocalExecutor:
         while queue and len(self._running) < limit:
             n = 1 if queue is self._suspects else self._chunker.size(len(queue))
             chunk = [queue.pop() for _ in range(min(n, len(queue)))]
-            self._running[self._pool.submit(run_chunk, fn, chunk)] = (chunk, time.monotonic())
+            try:
+                future = self._pool.submit(run_chunk, fn, chunk)
+            except BrokenProcessPool:  # a worker died since the last look: the chunks in flight will show it
+                queue.extend(chunk[::-1])
+                if not self._running:  # none will: a new pool now
+                    self._replace_pool()
+                return
+            self._running[future] = (chunk, time.monotonic())
             self.tasks += 1
 
     def _overdue(self, t0, n):

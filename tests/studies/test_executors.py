@@ -88,6 +88,16 @@ def test_a_chunked_pool_delivers_every_result_and_pins_a_worker_death_on_its_ite
     assert pool.reruns > 1  # the dead worker's chunk (and the other in flight) were in doubt, rerun one by one
 
 
+def test_a_pool_whose_idle_workers_died_is_replaced_before_it_is_given_work(pool):
+    for process in list(pool._pool._processes.values()):
+        process.kill()  # the OOM killer, between two sweeps
+    deadline = time.monotonic() + 60
+    while not pool._pool._broken and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert pool._pool._broken  # submitting to it raises BrokenProcessPool
+    assert _collect(pool, _items(10)) == {item: item[1] ** 2 for item in _items(10)}
+
+
 def test_a_chunk_that_hangs_is_killed_and_its_items_rerun_to_find_the_one(pool):
     pool.timeout, pool.grace = 1.0, 2.0  # an item alone is killed after 3 s, a chunk of n after n + 2 s
     try:
