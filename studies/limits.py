@@ -14,6 +14,7 @@ import ctypes
 import math
 import signal
 import threading
+import time
 from contextlib import contextmanager
 
 _STATE = {"interrupted": False}
@@ -40,13 +41,7 @@ def time_limit(seconds):
         yield
         return
     if threading.current_thread() is threading.main_thread():
-        previous = signal.signal(signal.SIGALRM, _alarm)
-        signal.setitimer(signal.ITIMER_REAL, seconds)
-        try:
-            yield
-        finally:
-            signal.setitimer(signal.ITIMER_REAL, 0)
-            signal.signal(signal.SIGALRM, previous)
+        yield from _alarm_limit(seconds)
         return
     ident = threading.get_ident()
     timer = threading.Timer(seconds, _raise_in, (ident,))
@@ -56,6 +51,29 @@ def time_limit(seconds):
         yield
     finally:
         timer.cancel()
+
+
+def _alarm_limit(seconds):
+    """The limit of :func:`time_limit` in the main thread, by ``SIGALRM``, nested in an alarm already set.
+
+    An alarm already set (a test's time limit, pytest-timeout's signal
+    method) that comes first is left alone; one that comes later is suspended
+    meanwhile and set again afterwards with the time it has left.
+    """
+    outer, interval = signal.getitimer(signal.ITIMER_REAL)
+    if outer and outer <= seconds:
+        yield
+        return
+    t0 = time.monotonic()
+    previous = signal.signal(signal.SIGALRM, _alarm)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
+        if outer:
+            signal.setitimer(signal.ITIMER_REAL, max(outer - (time.monotonic() - t0), 1e-3), interval)
 
 
 def _alarm(signum, frame):
