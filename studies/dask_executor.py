@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import os
 import time
+from concurrent.futures import CancelledError
 from functools import partial
 
 from .executors import (
@@ -129,21 +130,21 @@ class DaskExecutor:
             time.sleep(0.01)
         out = []
         for fut in done:
-            if fut.status == "finished":
-                try:
-                    seconds, results = fut.result(timeout=FETCH_WAIT)
-                except TimeoutError:  # its worker died since: Dask recomputes it, it stays in flight
-                    chunk, _, ahead = self._flight[fut]
-                    self._flight[fut] = chunk, time.monotonic(), ahead
-                    continue
-                chunk, _, _ = self._flight.pop(fut)
-                self._chunker.observe(seconds, len(chunk))
-                out += zip(chunk, results)
+            chunk, _, ahead = self._flight[fut]
+            try:
+                seconds, results = fut.result(timeout=FETCH_WAIT)
+            except TimeoutError:  # its worker died since it finished: Dask recomputes it, it stays in flight
+                self._flight[fut] = chunk, time.monotonic(), ahead
                 continue
-            exc = fut.exception(timeout=FETCH_WAIT) if fut.status == "error" else "the task was cancelled"
-            if fut.status == "error" and type(exc).__name__ != "KilledWorker":
-                raise exc
-            out += self._after_death(self._flight.pop(fut)[0], exc, fallback)
+            except Exception as exc:  # KilledWorker: its worker died while it ran (CancelledError: cancelled)
+                if not isinstance(exc, CancelledError) and type(exc).__name__ != "KilledWorker":
+                    raise
+                del self._flight[fut]
+                out += self._after_death(chunk, exc, fallback)
+                continue
+            del self._flight[fut]
+            self._chunker.observe(seconds, len(chunk))
+            out += zip(chunk, results)
         return out, not done
 
     def _after_death(self, chunk, exc, fallback):
