@@ -30,6 +30,10 @@ name = "qp"
 {bound}
 """
 
+#: The module fixture ``tiny`` (a study and its bound) takes 2.5 min on a loaded 2-core machine, paid by
+#: whichever of its tests runs first.
+pytestmark = pytest.mark.timeout(600)
+
 
 def write_spec(tmp_path, weights="", bound=""):
     spec = tmp_path / "tiny.toml"

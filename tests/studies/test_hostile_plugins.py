@@ -220,6 +220,7 @@ class Dozes(Naps):
 """
 
 
+@pytest.mark.timeout(600)  # 2 min on a loaded 2-core machine, kernels warmed included
 def test_a_dask_cluster_that_loses_every_worker_ends_the_run_with_the_finished_runs_stored(
     tmp_path, capsys, caplog, monkeypatch, warm_kernels
 ):

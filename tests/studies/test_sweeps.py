@@ -91,6 +91,7 @@ def serial_runs(tmp_path_factory):
 METRICS = ["s1_rms", "s2_max", "u1_peak", "u2_energy", "newton_mean"]
 
 
+@pytest.mark.timeout(600)  # 1-2 min on a loaded 2-core machine
 def test_local_pool_gives_the_serial_results(tmp_path, serial_runs):
     out = tmp_path / "out"
     assert main(["run", str(sweep_spec(tmp_path)), "--out", str(out), "-j", "2", "--quiet"]) == 0
@@ -99,6 +100,7 @@ def test_local_pool_gives_the_serial_results(tmp_path, serial_runs):
     pd.testing.assert_frame_equal(pooled[METRICS], serial_runs[METRICS])
 
 
+@pytest.mark.timeout(600)  # 1-2 min on a loaded 2-core machine
 def test_dask_local_cluster_gives_the_serial_results(tmp_path, serial_runs):
     out = tmp_path / "out"
     assert main(["run", str(sweep_spec(tmp_path)), "--out", str(out), "--executor", "dask", "-j", "2", "--quiet"]) == 0
@@ -120,6 +122,7 @@ def test_executors_import_without_dask():
     assert out.stdout.split() == ["dask", "False"]
 
 
+@pytest.mark.timeout(600)  # 1-2 min on a loaded 2-core machine
 def test_dask_existing_scheduler_on_loopback(tmp_path, serial_runs):
     from dask.distributed import LocalCluster
 
@@ -167,6 +170,7 @@ def _finished_parts(out):
 
 
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT], ids=["kill-9", "ctrl-c"])
+@pytest.mark.timeout(600)  # 2-2.5 min on a loaded 2-core machine
 def test_interrupted_sweep_keeps_finished_runs_and_resume_completes(tmp_path, serial_runs, sig):
     spec = sweep_spec(tmp_path)
     out = tmp_path / "out"
@@ -207,6 +211,7 @@ def test_interrupted_sweep_keeps_finished_runs_and_resume_completes(tmp_path, se
     pd.testing.assert_frame_equal(runs[METRICS], serial_runs[METRICS])
 
 
+@pytest.mark.timeout(600)  # 1-2 min on a loaded 2-core machine
 def test_rerun_of_a_changed_spec_drops_the_runs_it_no_longer_has(tmp_path):
     spec = sweep_spec(tmp_path, duration=0.5)
     out = tmp_path / "out"
