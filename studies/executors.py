@@ -244,7 +244,7 @@ TIMED_OUT = (
     "the run was still going {grace:g} s after its time limit of {t:g} s (resources.timeout) and its worker was killed"
 )
 
-
+#: Why a sweep ends before its runs: no worker is left (:func:`give_up`).
 POOL_LOST = (
     "the local pool cannot start or keep workers: a new pool of {n} ran nothing within {wait:g} s, twice ({why})"
 )
