@@ -9,7 +9,7 @@ Nothing here waits without a bound: the loop polls the chunks in flight
 after it finished is recomputed by Dask, and fetched again later), kills the
 worker of a chunk still going ``grace`` seconds past the time limit of its
 items and of the chunk queued ahead of it, and ends the sweep when the cluster
-has had no worker for ``worker_wait`` seconds (:func:`studies.executors.give_up`).
+has had no worker for ``worker_wait`` seconds (:func:`studies.chunks.give_up`).
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ import time
 from concurrent.futures import CancelledError
 from functools import partial
 
-from .executors import (
+from .chunks import (
     CLUSTER_LOST,
     TIMED_OUT,
     WORKER_DIED,
@@ -61,7 +61,7 @@ class DaskExecutor:
         Seconds added to the time limit of a chunk.
     worker_wait : float or None
         Seconds the cluster may have no worker before the sweep ends
-        (None: :data:`studies.executors.WORKER_WAIT`).
+        (None: :data:`studies.chunks.WORKER_WAIT`).
     """
 
     name = "dask"
@@ -104,7 +104,7 @@ class DaskExecutor:
         ``fallback(item, "worker_died", message)``; a single item that
         overruns its time limit as ``timeout``.  A cluster with no worker for
         ``worker_wait`` seconds ends the map: the unfinished items are
-        reported as ``worker_died`` (:func:`studies.executors.give_up`).
+        reported as ``worker_died`` (:func:`studies.chunks.give_up`).
         """
         self._fn, self._pending, self._suspects, self._flight = fn, list(items)[::-1], [], {}
         if not self.lost:
