@@ -5,9 +5,20 @@ nothing here knows of strategies or study specs (the closed loop is in
 
 from .builder import PlanarSystem
 from .ctc import CTCStep, StepResult
-from .errors import ParameterError, ServoreduceError, SpecError, StrategyError, UnknownNameError, WorkspaceError
+from .errors import (
+    MeasurementError,
+    ParameterError,
+    ServoreduceError,
+    SpecError,
+    StrategyError,
+    UnknownNameError,
+    WorkspaceError,
+)
+from .estimators import Estimator, EstimatorRun, make_estimator
+from .joints import Joint
 from .model import ConstrainedModel, NaturalCoordinateModel
 from .plant import Measurement, Plant, actuator_bounds, project
+from .sensors import Sensors, resolution_from_bits
 from .servo import ArctanPath, LinearServo, PointTracking, QuinticPath, SinusoidPath, make_path
 from .systems import assemble, five_bar, passive_elbow, three_link_arm, two_link_arm
 
@@ -15,6 +26,11 @@ __all__ = [
     "ArctanPath",
     "CTCStep",
     "ConstrainedModel",
+    "Estimator",
+    "EstimatorRun",
+    "Joint",
+    "MeasurementError",
+    "Sensors",
     "LinearServo",
     "Measurement",
     "NaturalCoordinateModel",
@@ -33,7 +49,9 @@ __all__ = [
     "actuator_bounds",
     "assemble",
     "five_bar",
+    "make_estimator",
     "make_path",
+    "resolution_from_bits",
     "passive_elbow",
     "project",
     "three_link_arm",

@@ -24,6 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from .errors import ParameterError
+from .joints import Joint
 from .model import NaturalCoordinateModel, bar_mass, bar_torque_tensor, fixed_coordinate_constraint, length_constraint
 
 
@@ -42,7 +43,7 @@ class PlanarSystem:
             raise ParameterError("gravity", f"expected a finite number (m/s^2) for {name}, got {gravity!r}")
         self.name, self.gravity = name, float(gravity)
         self.points, self.fixed, self.point_masses = [], {}, {}
-        self.bars, self.torques = [], []
+        self.bars, self.torques, self.encoders = [], [], []
 
     def point(self, name, fixed=None, mass=0.0):
         """Add a point; ``fixed=(x, y)`` (m) pins it to the ground; ``mass`` (kg)."""
@@ -68,6 +69,25 @@ class PlanarSystem:
         if reaction is not None and not set(self.bars[bar][:2]) & set(self.bars[reaction][:2]):
             raise ParameterError("torque", f"{name!r} of {self.name}: bars {bar} and {reaction} share no joint")
         self.torques.append((name, bar, reaction))
+
+    def encoder(self, name, bar, reaction=None):
+        """Declare an encoder on a passive joint of ``bar`` (against bar ``reaction``; None: ground).
+
+        Actuated joints carry their encoder already (:meth:`torque`); a
+        passive joint is measured only where declared here.
+        """
+        if reaction is not None and not set(self.bars[bar][:2]) & set(self.bars[reaction][:2]):
+            raise ParameterError("encoder", f"{name!r} of {self.name}: bars {bar} and {reaction} share no joint")
+        self.encoders.append((name, bar, reaction))
+
+    def joints(self):
+        """The :class:`~dynamics.joints.Joint` s an encoder reads: the actuated ones, then the declared passive ones."""
+        out = []
+        for kind, entries in ((True, self.torques), (False, self.encoders)):
+            for name, bar, reaction in entries:
+                ref = None if reaction is None else tuple(self.bars[reaction][:2])
+                out.append(Joint(name, tuple(self.bars[bar][:2]), ref, actuated=kind, measured=True))
+        return tuple(out)
 
     def build(self, reach=None, parameters=None):
         """The :class:`NaturalCoordinateModel` of the system.
@@ -108,6 +128,7 @@ class PlanarSystem:
             gravity_force=Q,
             input_names=tuple(t[0] for t in self.torques),
             point_names=tuple(self.points),
+            joints=self.joints(),
             reach=reach,
             name=self.name,
             parameters=dict(parameters or {}),

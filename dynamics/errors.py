@@ -66,6 +66,13 @@ class QPError(StrategyError):
         self.backend, self.problem, self.solution = backend, problem, solution
 
 
+class MeasurementError(ParameterError):
+    """A measurement the controller cannot use: encoder angles no configuration of the model has."""
+
+    def __init__(self, detail):
+        super().__init__("measurement", detail)
+
+
 class UnknownNameError(ServoreduceError, KeyError):
     """A registry lookup failed; the message lists the available names."""
 

@@ -110,6 +110,9 @@ class NaturalCoordinateModel(ConstrainedModel):
     input_names : tuple of str, length l
     point_names : tuple of str, length n // 2
         Names of the points whose (x, y) make up ``q``.
+    joints : tuple of Joint
+        The revolute joints an encoder reads (:mod:`dynamics.joints`):
+        every actuated one, and the passive ones the system declares.
     reach : callable or None
         ``reach(points) -> (ok, reason)`` for an end-point path ``points``
         (T, 2): ``ok`` (T,) bool and ``reason(k)`` a text for point k; used
@@ -125,6 +128,7 @@ class NaturalCoordinateModel(ConstrainedModel):
     gravity_force: np.ndarray
     input_names: tuple
     point_names: tuple
+    joints: tuple = ()
     reach: object = None
     name: str = "natural"
     parameters: dict = field(default_factory=dict)

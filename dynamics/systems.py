@@ -64,8 +64,9 @@ def passive_elbow(m1=0.2, m2=0.2, L1=0.4, L2=0.4, gravity=9.81):
     arm = PlanarSystem("passive_elbow", gravity)
     base, elbow, end = arm.point("base", fixed=(0.0, 0.0)), arm.point("elbow"), arm.point("end")
     bar1 = arm.bar(base, elbow, length=L1, mass=m1)
-    arm.bar(elbow, end, length=L2, mass=m2)
+    bar2 = arm.bar(elbow, end, length=L2, mass=m2)
     arm.torque("T1", bar1)
+    arm.encoder("elbow", bar2, reaction=bar1)  # a passive joint with an encoder: n - m = 2 angles fix q
 
     def reach(points, margin=1e-3):
         ok = np.abs(points[:, 0]) <= L1 * (1 - margin)

@@ -21,11 +21,18 @@ from .limits import RunTimeout, interrupted, time_limit
 from .metrics import path_metrics, run_metrics
 from .spec import StorageSpec, spec_field
 
+#: Measurement fields left out of a run's parameters while unset, so runs without sensors keep their ids.
+SENSOR_FIELDS = ("encoder_bits", "encoder_resolution", "encoder_noise", "estimator", "estimator_params")
+
 
 def scenario_params(scenario):
     """The resolved parameters of a run as a JSON-able dict (label excluded)."""
     params = scenario.model_dump(mode="json")
     params.pop("label")
+    meas = params["measurement"]
+    for key in SENSOR_FIELDS:
+        if meas[key] in (None, {}, 0.0):
+            del meas[key]
     return params
 
 
@@ -82,6 +89,28 @@ def check_lengths(sc, model, servo):
             raise SpecError(f"priority: expected distinct servo rows 0..{l - 1} (0-based), got {p}")
 
 
+def _measurement(m, model):
+    """The :class:`~dynamics.plant.Measurement` of a spec, or :class:`~dynamics.sensors.Sensors` with encoders."""
+    if not m.uses_sensors:
+        return Measurement(m.kind, m.noise, m.quantization, m.seed)
+    from dynamics.sensors import Sensors, resolution_from_bits
+
+    if m.encoder_bits is not None:
+        resolution = resolution_from_bits(m.encoder_bits)
+    else:
+        resolution = m.encoder_resolution
+    return Sensors(
+        model,
+        encoder_resolution=resolution,
+        encoder_noise=m.encoder_noise,
+        noise=m.noise,
+        quantization=m.quantization,
+        seed=m.seed,
+        estimator=m.estimator or "backward_difference",
+        estimator_params=dict(m.estimator_params),
+    )
+
+
 class BuiltRun(NamedTuple):
     """A scenario built: ``simulate(*build(scenario))`` runs it."""
 
@@ -118,9 +147,10 @@ def build(scenario):
     for name, arr in (("q", q0), ("y", y0)):
         if arr is not None and arr.shape != (model.n,):
             raise SpecError(f"initial_state.{name}: expected {model.n} numbers for {model.name}, got {arr.size}")
-    m = scenario.measurement
     with spec_field("measurement"):
-        measurement = Measurement(m.kind, m.noise, m.quantization, m.seed)
+        measurement = _measurement(scenario.measurement, model)
+        if hasattr(measurement, "check"):
+            measurement.check(scenario.h)
     with spec_field("strategy_params"):
         strategy = get_strategy(scenario.strategy)(**scenario.strategy_params)
     check_lengths(scenario, model, servo)

@@ -33,10 +33,47 @@ class Gains(_Frozen):
 
 
 class MeasurementSpec(_Frozen):
+    """What the controller reads: coordinates (``noise``, ``quantization``) or encoders, and an estimator.
+
+    ``encoder_bits`` (per revolution) or ``encoder_resolution`` (rad), one
+    number or one per measured joint, read the joint angles and reconstruct
+    the coordinates (:class:`dynamics.sensors.Sensors`); ``estimator`` names a
+    velocity estimator of :mod:`dynamics.estimators` with its
+    ``estimator_params``.  Unset, the run is the plain coordinate measurement.
+    """
+
     kind: Literal["backward_difference", "exact"] = "backward_difference"
     noise: float = Field(0.0, ge=0, description="position noise std, m")
     quantization: float = Field(0.0, ge=0, description="position quantization step, m")
     seed: int = 0
+    encoder_bits: int | list[int] | None = Field(None, description="encoder resolution, bits per revolution")
+    encoder_resolution: float | list[float] | None = Field(None, description="encoder quantum, rad")
+    encoder_noise: float = Field(0.0, ge=0, description="angle noise std, rad")
+    estimator: str | None = Field(None, description="velocity estimator (dynamics.estimators)")
+    estimator_params: dict[str, float | int | str] = Field(default_factory=dict)
+
+    @model_validator(mode="after")
+    def _sensors(self):
+        if self.encoder_bits is not None and self.encoder_resolution is not None:
+            raise ValueError("expected one of 'encoder_bits' or 'encoder_resolution', not both")
+        if self.kind == "exact" and (self.uses_sensors or self.encoder_noise):
+            raise ValueError("kind = 'exact' reads the plant's velocity: no encoders or estimator with it")
+        if self.estimator_params and self.estimator is None:
+            raise ValueError("'estimator_params' without an 'estimator'")
+        if self.encoder_noise and not self.has_encoders:
+            raise ValueError("'encoder_noise' without encoders ('encoder_bits' or 'encoder_resolution')")
+        if self.has_encoders and (self.noise or self.quantization):
+            raise ValueError("'noise' and 'quantization' are on coordinates; with encoders use 'encoder_noise'")
+        return self
+
+    @property
+    def has_encoders(self):
+        return self.encoder_bits is not None or self.encoder_resolution is not None
+
+    @property
+    def uses_sensors(self):
+        """Encoders or an estimator: the run reads through :class:`dynamics.sensors.Sensors`."""
+        return self.has_encoders or self.estimator is not None
 
 
 class InitialState(_Frozen):

@@ -23,6 +23,8 @@ class ControlOutput:
     message: str = ""
     status: str = "ok"
     servo_cost: float = 0.0
+    #: The step's predicted velocity ``y_i`` (n,) (m/s), None where the step failed.
+    y: np.ndarray | None = None
 
 
 class Controller:
@@ -76,7 +78,7 @@ class Controller:
             return failure
         self.u_prev = np.clip(out.u, self.lower, self.upper)
         cost = self.servo_cost(q0, y0, t, out) if out is not full else 0.0
-        return ControlOutput(out.u, held, iterations, rounds, True, servo_cost=cost)
+        return ControlOutput(out.u, held, iterations, rounds, True, servo_cost=cost, y=out.y)
 
     def _reduce(self, q0, y0, t, full):
         """The seed's loop: ask the strategy, solve the reduced step, again while a free torque leaves the box.

@@ -120,6 +120,8 @@ class RunSetup:
         put(self, "priority", priority)
         if isinstance(self.measurement, str):
             put(self, "measurement", Measurement(self.measurement))
+        if hasattr(self.measurement, "check"):
+            self.measurement.check(self.h)  # what needs the step (an estimator's cutoff below Nyquist)
         if not (isinstance(self.plant_substeps, int | np.integer) and self.plant_substeps >= 1):
             raise ParameterError("plant_substeps", f"expected an integer >= 1, got {self.plant_substeps!r}")
 

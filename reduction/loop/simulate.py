@@ -7,7 +7,7 @@ import time
 import numpy as np
 
 from dynamics import CTCStep, Plant, project
-from dynamics.errors import ParameterError
+from dynamics.errors import MeasurementError, ParameterError
 
 from ..base import ReductionStrategy, RunContext
 from .controller import Controller
@@ -108,8 +108,14 @@ def _python_loop(setup, strategy, preview, start):
     k_end = n_steps
     for k in range(n_steps):
         c0 = time.perf_counter()
-        qm, ym = meas.read(q[k], y[k], h, first=k == 0)
+        try:
+            qm, ym = meas.read(q[k], y[k], h, first=k == 0)
+        except MeasurementError as exc:
+            status, message, k_end = "measurement_failed", f"at t={t[k]:.6g} s: {exc}", k
+            break
         out = controller(qm, ym, t[k + 1])
+        if out.ok and hasattr(meas, "command"):
+            meas.command((out.y - ym) / h)  # the commanded acceleration, for a model-based estimator
         c1 = time.perf_counter()
         t_ctrl += c1 - c0
         held[k], iters[k], rounds[k], cost[k] = out.held, out.iterations, out.rounds, out.servo_cost
