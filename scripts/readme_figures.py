@@ -136,6 +136,14 @@ def _ratios(res):
     return np.array(out, dtype=float)
 
 
+def _best(values):
+    """The best variant of ``values`` (lower is better), or those that tie for it as the report shows them."""
+    from studies.report.values import ties_first
+
+    names = ties_first(values)
+    return "`" + names[0] + "`" if len(names) == 1 else ", ".join(f"`{v}`" for v in names) + " tie"
+
+
 def predictive_block(results=ROOT / "results"):
     """The Markdown table of what the committed predictive studies show."""
     from studies import report as rp
@@ -158,7 +166,7 @@ def predictive_block(results=ROOT / "results"):
             f"{r[j, 4].min():.2f}–{r[j, 4].max():.2f}",
         ),
         (
-            "mean gap to the bound (ISE ratio): `mpc`, best per-step (`" + per_step.idxmin() + "`), `seed`",
+            "mean gap to the bound (ISE ratio): `mpc`, best per-step (" + _best(per_step) + "), `seed`",
             f"{gaps['mpc']:.2f}, {per_step.min():.2f}, {gaps['seed']:.2f}",
         ),
         ("smallest gap of any run (the bound is never worse)", f"{res.ok['gap'].min():.3f}"),
@@ -169,7 +177,7 @@ def predictive_block(results=ROOT / "results"):
         best = tail[[v for v in tail.index if not v.startswith("mpc")]]
         rows.append(
             (
-                f"`{study}`: worst tail max ‖s‖ of `mpc`, of the best per-step strategy (`{best.idxmin()}`)",
+                f"`{study}`: worst tail max ‖s‖ of `mpc`, of the best per-step strategy ({_best(best)})",
                 f"{tail['mpc']:.2f} mm, {best.min():.2f} mm",
             )
         )
