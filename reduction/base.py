@@ -10,6 +10,7 @@ a :class:`Reduction`: the inputs to hold with their values and the matrix
 
 from __future__ import annotations
 
+import numbers
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -301,6 +302,11 @@ class ReductionStrategy:
         for key, allowed in self.choices.items():
             if key in params and params[key] not in allowed:
                 raise ParameterError(key, f"expected one of {list(allowed)}, got {params[key]!r}")
+        for key, value in params.items():
+            expected = _kind_mismatch(self.parameters[key], value)
+            if expected:
+                default = self.parameters[key]
+                raise ParameterError(key, f"expected {expected} (as the default {default!r}), got {value!r}")
         self.params = {**self.parameters, **params}
 
     def reset(self, run: RunContext) -> None:
@@ -337,3 +343,25 @@ class ReductionStrategy:
     def __repr__(self):
         args = ", ".join(f"{k}={v!r}" for k, v in self.params.items())
         return f"{type(self).__name__}({args})"
+
+
+def _kind_mismatch(default, value):
+    """What ``value`` should be, given the kind of its parameter's ``default``; empty if it is of that kind.
+
+    A bool default takes bools; a number default numbers that are not NaN (an
+    integer default integers); a string default strings; a list default lists
+    or tuples.  Other defaults (None, objects) take anything: the strategy checks.
+    """
+    if isinstance(default, bool):
+        return "" if isinstance(value, bool | np.bool_) else "true or false"
+    if isinstance(default, numbers.Integral):
+        ok = isinstance(value, numbers.Integral) and not isinstance(value, bool | np.bool_)
+        return "" if ok else "an integer"
+    if isinstance(default, numbers.Real):
+        ok = isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_) and not np.isnan(value)
+        return "" if ok else "a number"
+    if isinstance(default, str):
+        return "" if isinstance(value, str) else "a string"
+    if isinstance(default, list | tuple):
+        return "" if isinstance(value, list | tuple) else "a list"
+    return ""

@@ -37,6 +37,10 @@ PRIORITY_RATIO = 1e3
 MAX_COND = 1e8
 
 
+#: Most blocks a horizon may have (``horizon / block``): the default has 40; the QP has (K + 1) l variables.
+MAX_BLOCKS = 1000
+
+
 class MPC(ReductionStrategy):
     """LTV-MPC over a preview horizon; box QP in the block torques.
 
@@ -147,6 +151,17 @@ class MPC(ReductionStrategy):
         for key in ("horizon", "block"):
             if not (np.isfinite(p[key]) and p[key] > 0):
                 raise ParameterError(key, f"expected a positive number of seconds, got {p[key]!r}")
+        if p["block"] > p["horizon"]:
+            raise ParameterError("block", f"expected at most the horizon ({p['horizon']!r} s), got {p['block']!r} s")
+        if p["horizon"] / p["block"] > MAX_BLOCKS:
+            raise ParameterError(
+                "horizon",
+                f"horizon / block = {p['horizon'] / p['block']:.3g} blocks, more than {MAX_BLOCKS}: the condensed QP "
+                "would not fit a step; shorten the horizon or lengthen the block",
+            )
+        for key in ("q_v", "q_T", "r", "priority_ratio"):
+            if not (np.isfinite(p[key]) and p[key] >= 0):
+                raise ParameterError(key, f"expected a finite number >= 0, got {p[key]!r}")
         self._backend = make_backend(p["backend"])
         self._plan, self._means = None, None
 

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .base import BOUND_TOL, Reduction, ReductionStrategy, ServoTask
+from .errors import ParameterError
 from .lsq import RANK_TOL, null_space
 from .qp import BoxQP
 
@@ -227,6 +228,8 @@ class TaskScaling(ReductionStrategy):
 
     def __init__(self, **params):
         super().__init__(**params)
+        if not self.params["max_condition"] > 1:
+            raise ParameterError("max_condition", f"expected a number > 1, got {self.params['max_condition']!r}")
         self._fallback = BoxQP(backend=self.params["backend"])
 
     def reduce(self, task: ServoTask) -> Reduction:

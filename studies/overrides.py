@@ -21,11 +21,24 @@ PATH_TABLES = ("axes.product", "axes.zip")
 
 
 def parse_value(text):
-    """A TOML value (``0.03``, ``[0.02, 0.04]``, ``true``, ``"x"``), else ``text`` as a string."""
+    """A TOML value (``0.03``, ``[0.02, 0.04]``, ``true``, ``"x"``), else ``text`` as a string.
+
+    Raises
+    ------
+    SpecError
+        If ``text`` holds more than one value: a line break outside a string,
+        or TOML that also defines other keys or tables
+        (``'0.03\n[resources]\nmax_steps = 1'`` would set limits and drop the rest).
+    """
     try:
-        return tomllib.loads(f"v = {text}")["v"]
+        doc = tomllib.loads(f"v = {text}")
     except tomllib.TOMLDecodeError:
+        if "\n" in text or "\r" in text:
+            raise SpecError("expected one TOML value on one line") from None
         return text.strip()
+    if set(doc) != {"v"}:
+        raise SpecError(f"expected one TOML value, got more ({sorted(set(doc) - {'v'})} as well)")
+    return doc["v"]
 
 
 def _keys(path):
@@ -56,5 +69,8 @@ def apply_overrides(data, overrides):
             if not isinstance(node, dict):
                 where = ".".join(keys[: depth + 1])
                 raise SpecError(f"--set {item!r}: {where} is a {type(node).__name__}, not a table")
-        node[keys[-1]] = parse_value(text)
+        try:
+            node[keys[-1]] = parse_value(text)
+        except SpecError as exc:
+            raise SpecError(f"--set {item!r}: {exc}") from None
     return data

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import copy
 import itertools
+import math
 import re
 import tomllib
 from contextlib import contextmanager
@@ -202,6 +203,7 @@ class ResourceSpec(_Frozen):
 
     max_steps: int = Field(1_000_000, ge=1, description="controller steps of one run (duration / h)")
     max_stored: int = Field(20_000_000, ge=1, description="stored time-series values of one run")
+    max_runs: int = Field(1_000_000, ge=1, description="runs of the study (counted before they are expanded)")
     timeout: float = Field(600.0, gt=0, allow_inf_nan=True, description="wall-clock seconds of one run; inf: none")
 
 
@@ -356,6 +358,22 @@ def _grid(params):
     return [dict(zip(keys, combo)) for combo in itertools.product(*values)]
 
 
+def _check_run_count(spec):
+    """Refuse, before expanding anything, a study of more runs than ``[resources] max_runs``."""
+    count = max(1, len(spec.cases or ()))
+    for values in spec.axes.product.values():
+        count *= len(values) if isinstance(values, list) else 1
+    if spec.axes.zip:
+        count *= len(next(iter(spec.axes.zip.values())))
+    strategies = [math.prod(len(v) if isinstance(v, list) else 1 for v in e.params.values()) for e in spec.strategies]
+    count *= max(1, sum(strategies)) * spec.repeat
+    if count > spec.resources.max_runs:
+        raise SpecError(
+            f"the study has {count:.3g} runs (cases x axes x strategies x repeat), more than resources.max_runs = "
+            f"{spec.resources.max_runs}; narrow it, or raise [resources] max_runs if you mean it"
+        )
+
+
 def expand(spec):
     """All override dicts of a spec: cases x product axes x zip axes x strategies."""
     zipped = spec.axes.zip
@@ -369,6 +387,7 @@ def expand(spec):
                 raise SpecError(f"axes.{kind}.{name}: no such scenario field; expected a path under one of {known}")
             if not values:
                 raise SpecError(f"axes.{kind}.{name}: expected a non-empty list of values")
+    _check_run_count(spec)
     zip_rows = [dict(zip(zipped, row)) for row in zip(*zipped.values())] if zipped else [{}]
     prod_rows = _grid(spec.axes.product) if spec.axes.product else [{}]
     strat_rows = [{"strategy": e.name, "strategy_params": p} for e in spec.strategies for p in _grid(e.params)] or [{}]

@@ -41,7 +41,28 @@ BAD = [  # (--set item, what the one-line error must say)
     ('name=".."', "name: String should match pattern"),
     ("repeat=0", "repeat"),
     ("resources.timeout=0", "resources.timeout"),
+    ("scenario.limits=0.03\n[resources]\nmax_steps = 1", "expected one TOML value, got more (['resources'] as well)"),
+    ("scenario.limits=0.03\nrepeat = 2", "expected one TOML value, got more"),
 ]
+
+
+MPC = [  # mpc parameters that make no sense, as the strategies of the limits study
+    ("block = 2.0", "block: expected at most the horizon"),
+    ("horizon = 1e6", "blocks, more than 1000"),
+    ("q_v = -1.0", "q_v: expected a finite number >= 0"),
+    ("r = -1.0", "r: expected a finite number >= 0"),
+    ('warm_start = "no"', "warm_start: expected true or false"),
+    ("priority_ratio = -0.5", "priority_ratio: expected a finite number >= 0"),
+]
+LIMITS = str(ROOT / "studies" / "limits.toml")
+
+
+@pytest.mark.parametrize(("params", "says"), MPC, ids=[m[0] for m in MPC])
+def test_mpc_parameters_that_make_no_sense_are_refused(params, says, capsys):
+    item = f'strategies=[{{name = "mpc", params = {{{params}}}}}]'
+    assert main(["validate", LIMITS, "--set", item]) == 2
+    err = capsys.readouterr().err.strip()
+    assert says in err and err.startswith("error: ") and len(err.splitlines()) == 1, err
 
 
 @pytest.mark.parametrize(("item", "says"), BAD, ids=[b[0] for b in BAD])
@@ -53,6 +74,21 @@ def test_validate_and_run_refuse_with_the_field_named(item, says, tmp_path, caps
     assert main(["run", SEED, "--set", item, "--out", str(out), "--quiet"]) == 2
     assert says in capsys.readouterr().err
     assert not out.exists()  # nothing ran, nothing written
+
+
+def test_a_large_grid_is_refused_before_it_is_expanded(capsys):
+    """Seven axes of ten values: 3e7 runs, refused at once (counted, never expanded)."""
+    import time
+
+    axes = [f"axes.product.{p}=[{', '.join(str(0.01 * (k + 1)) for k in range(10))}]" for p in (
+        "limits", "trajectory.speed", "gains.P", "gains.D", "h", "duration", "system_params.m1"
+    )]  # fmt: skip
+    clock = time.perf_counter()
+    assert main(["validate", SEED, *[a for item in axes for a in ("--set", item)]]) == 2
+    assert time.perf_counter() - clock < 5.0
+    assert "3e+07 runs" in capsys.readouterr().err
+    assert main(["validate", SEED, "--set", "resources.max_runs=2"]) == 2  # the seed study has 3
+    assert "more than resources.max_runs = 2" in capsys.readouterr().err
 
 
 def test_an_explicit_resource_bound_lets_a_long_run_through(capsys):
