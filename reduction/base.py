@@ -44,6 +44,9 @@ class Preview:
     B_ref: np.ndarray
     h: float
 
+    def __post_init__(self):
+        _read_only(self)  # one preview is shared by the runs of a study (a worker's cache)
+
     def window(self, step: int, count: int) -> tuple[np.ndarray, np.ndarray]:
         """``u_ref`` (count, l) and ``B_ref`` (count, l, l) from ``step`` on, the last sample repeated past the end."""
         idx = np.minimum(np.arange(step, step + count), self.t.size - 1)
@@ -120,6 +123,9 @@ class ServoTask:
     D: float = 0.0
     step: int = 0
     preview: Preview | None = None
+
+    def __post_init__(self):
+        _read_only(self)  # a strategy reads the loop's arrays; writing into them would change the run
 
     @property
     def l(self) -> int:
@@ -328,11 +334,15 @@ class ReductionStrategy:
         if not isinstance(red, Reduction):
             raise StrategyError(f"{where}: returned {type(red).__name__}, expected a Reduction")
         held = np.asarray(red.held)
-        values = np.asarray(red.values, dtype=float)
-        S = np.asarray(red.S, dtype=float)
+        if held.dtype != np.bool_:
+            raise StrategyError(f"{where}: held must be booleans, got dtype {held.dtype}")
+        try:
+            values = np.asarray(red.values, dtype=float)
+            S = np.asarray(red.S, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise StrategyError(f"{where}: values and S must be numbers ({exc})") from None
         if held.shape != (l,) or values.shape != (l,):
             raise StrategyError(f"{where}: held and values must have shape ({l},), got {held.shape} and {values.shape}")
-        held = held.astype(bool)
         l_c = int((~held).sum())
         if S.shape != (l_c, l):
             raise StrategyError(f"{where}: S must have shape ({l_c}, {l}) for {l_c} free inputs, got {S.shape}")
@@ -343,6 +353,15 @@ class ReductionStrategy:
     def __repr__(self):
         args = ", ".join(f"{k}={v!r}" for k, v in self.params.items())
         return f"{type(self).__name__}({args})"
+
+
+def _read_only(record):
+    """Replace each array field of a frozen dataclass ``record`` by a read-only view of it."""
+    for name, value in vars(record).items():
+        if isinstance(value, np.ndarray) and value.flags.writeable:
+            view = value.view()
+            view.flags.writeable = False
+            object.__setattr__(record, name, view)
 
 
 def _kind_mismatch(default, value):

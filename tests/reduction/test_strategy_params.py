@@ -23,7 +23,7 @@ def test_every_built_in_takes_its_own_defaults(name):
         ("mpc", {"r": -1e-4}, r"^r: "),
         ("mpc", {"priority_ratio": -0.5}, r"^priority_ratio: "),
         ("mpc", {"q_T": float("nan")}, r"^q_T: expected a number"),
-        ("sns", {"max_condition": 0.5}, r"^max_condition: expected a number > 1"),
+        ("sns", {"max_condition": 0.5}, r"^max_condition: expected a number >= 1"),
         ("row-drop", {"priority": 1}, r"^priority: expected a list"),
         ("wls", {"form": 3}, r"^form: expected one of"),
     ],
