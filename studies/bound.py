@@ -38,7 +38,7 @@ from reduction.registry import get_strategy, load_plugin
 from .executors import SerialExecutor
 from .runner import build, cached_preview, flat_parameters, run_id, scenario_params
 from .spec import Scenario, from_manifest, parse_spec
-from .storage import MANIFEST, RUNS, _atomic_parquet
+from .storage import MANIFEST, RUNS, _atomic_parquet, read_manifest, read_runs
 
 logger = logging.getLogger(__name__)
 
@@ -71,12 +71,22 @@ def strategy_label(scenario):
 
 
 def study_scenarios(root):
-    """``(spec, {run_id: scenario})`` of a results folder, re-resolved from its manifest's spec."""
+    """``(spec, {run_id: scenario})`` of a results folder, re-resolved from its manifest's spec.
+
+    Raises
+    ------
+    SpecError
+        Naming the file, if ``runs.parquet`` or ``manifest.json`` is missing
+        or ``manifest.json`` is not a JSON object holding the spec.
+    """
     root = Path(root)
     path = root / MANIFEST
     if not path.is_file() or not (root / RUNS).is_file():
         raise SpecError(f"{root}: expected {RUNS} and {MANIFEST} written by 'servoreduce run'")
-    spec, scenarios = parse_spec(from_manifest(json.loads(path.read_text())["spec"]))
+    runs_spec = read_manifest(path).get("spec")
+    if not isinstance(runs_spec, dict):
+        raise SpecError(f"{path}: no spec recorded (key 'spec'); expected a manifest written by 'servoreduce run'")
+    spec, scenarios = parse_spec(from_manifest(runs_spec))
     for plugin in spec.plugins:
         load_plugin(plugin)
     return spec, {run_id(sc): sc for sc in scenarios}
@@ -206,7 +216,7 @@ def compute_bound(root, *, max_iter=None, tol=None, executor=None, log=None):
     log = log or logger.info
     root = Path(root)
     spec, scenarios = study_scenarios(root)
-    runs = pd.read_parquet(root / RUNS)
+    runs = read_runs(root / RUNS)
     points = grid_points(runs, scenarios)
     fn = partial(
         bound_point,

@@ -49,19 +49,20 @@ def filter_folder(root, out, filters):
     Raises
     ------
     SpecError
-        A key ``runs.parquet`` has no column for, no run left, or ``out`` is ``root``.
+        A key ``runs.parquet`` has no column for, no run left, ``out`` is ``root``, or a study file
+        does not read (named).
     """
     import json
     from pathlib import Path
 
     import pandas as pd
 
-    from .storage import MANIFEST, RUNS, TIMESERIES, atomic_write_text
+    from .storage import MANIFEST, RUNS, TIMESERIES, ResultStore, atomic_write_text, read_manifest, read_runs
 
     root, out = Path(root), Path(out)
     if out.resolve() == root.resolve():
         raise SpecError("--out: a filtered report needs a folder of its own, not the study's")
-    runs = pd.read_parquet(root / RUNS)
+    runs = read_runs(root / RUNS)
     wanted = parse_filters(filters)
     for key in wanted:
         if key not in runs:
@@ -73,11 +74,11 @@ def filter_folder(root, out, filters):
     runs[keep].to_parquet(out / RUNS, index=False)
     ids = set(runs.loc[keep, "run_id"])
     if (root / TIMESERIES).exists():
-        pd.read_parquet(root / TIMESERIES, filters=[("run_id", "in", sorted(ids))]).to_parquet(out / TIMESERIES)
+        ResultStore(root).timeseries(sorted(ids)).to_parquet(out / TIMESERIES)
     if (root / "bound.parquet").exists():
         bound = pd.read_parquet(root / "bound.parquet")
         bound[bound["run_ise"].map(lambda s: bool(ids & set(json.loads(s))))].to_parquet(out / "bound.parquet")
-    manifest = json.loads((root / MANIFEST).read_text()) if (root / MANIFEST).exists() else {}
+    manifest = read_manifest(root / MANIFEST) if (root / MANIFEST).exists() else {}
     manifest["report_filters"] = list(filters)
     atomic_write_text(out / MANIFEST, json.dumps(manifest, indent=2, default=str))
     return out

@@ -31,7 +31,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
-from dynamics.errors import ServoreduceError
+from dynamics.errors import ServoreduceError, SpecError
 
 from .parts import TIDY, find_parts, orphans, readable, records_frame, set_aside, tmp_name, write_part
 
@@ -69,6 +69,43 @@ def _atomic_parquet(table, path, compression="zstd"):
 
 
 logger = logging.getLogger(__name__)
+
+
+def read_manifest(path):
+    """``manifest.json`` as a dict.
+
+    Raises
+    ------
+    SpecError
+        Naming the file, if it is not UTF-8 JSON or not a JSON object (a list, a number).
+    """
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise SpecError(f"{path}: not JSON ({exc}); rerun the study with --resume to rewrite it") from None
+    if not isinstance(data, dict):
+        raise SpecError(
+            f"{path}: expected a JSON object (a manifest written by 'servoreduce run'), got a {type(data).__name__}"
+        )
+    return data
+
+
+def read_runs(path):
+    """``runs.parquet`` as a DataFrame.
+
+    Raises
+    ------
+    SpecError
+        Naming the file, if it is not a readable Parquet file or has no ``run_id`` column.
+    """
+    try:
+        runs = pd.read_parquet(path)
+    except (OSError, pa.ArrowException) as exc:
+        raise SpecError(f"{path}: not a readable Parquet file ({exc}); rerun the study with --resume") from None
+    if "run_id" not in runs.columns:
+        raise SpecError(f"{path}: no run_id column; expected the {RUNS} of a folder written by 'servoreduce run'")
+    return runs
 
 
 class _Batches:
@@ -109,9 +146,15 @@ class ResultStore:
         write_part(self.parts, record, timeseries)
 
     def finished_ids(self, ok_only=False):
-        """Ids of runs stored, consolidated or as parts (``ok_only``: those whose status is ``ok``)."""
+        """Ids of runs stored, consolidated or as parts (``ok_only``: those whose status is ``ok``).
+
+        If ``timeseries.parquet`` is there but unreadable, it is set aside
+        and the consolidated runs do not count as stored: ``--resume`` reruns
+        them (runs are deterministic), so the merge rebuilds the time series
+        of every run it keeps instead of leaving the file unreadable.
+        """
         status = {}
-        if self._study_file(RUNS):
+        if self._study_file(RUNS) and not self._timeseries_lost():
             old = pd.read_parquet(self.root / RUNS, columns=["run_id", "status"])
             status.update(zip(old["run_id"], old["status"]))
         status.update((p.run_id, p.record.get("status")) for p in find_parts(self.parts))  # a part is newer
@@ -171,6 +214,14 @@ class ResultStore:
         finally:
             tmp.unlink(missing_ok=True)
 
+    def _timeseries_lost(self):
+        """Whether ``timeseries.parquet`` is there but unreadable (then set aside, with a warning)."""
+        path = self.root / TIMESERIES
+        if not path.exists() or readable(path):
+            return False
+        set_aside(path, self.root / "corrupt", "is not a readable Parquet file; its runs are rerun to rebuild it")
+        return True
+
     def _study_file(self, name):
         """Whether the study file ``name`` is there and readable; an unreadable one is set aside (rerun the runs)."""
         path = self.root / name
@@ -182,12 +233,23 @@ class ResultStore:
         return pd.read_parquet(self.root / RUNS)
 
     def timeseries(self, run_ids=None):
-        """Tidy rows of ``run_ids`` (all if None; empty if no time series is stored)."""
+        """Tidy rows of ``run_ids`` (all if None; empty if no time series is stored).
+
+        Raises
+        ------
+        SpecError
+            Naming the file, if ``timeseries.parquet`` does not read.
+        """
         path = self.root / TIMESERIES
         if not path.exists():
             return pd.DataFrame(columns=["run_id", "t", "signal", "value"])
         filters = [("run_id", "in", list(run_ids))] if run_ids is not None else None
-        return pd.read_parquet(path, filters=filters)
+        try:
+            return pd.read_parquet(path, filters=filters)
+        except (OSError, pa.ArrowException) as exc:
+            raise SpecError(
+                f"{path}: not a readable Parquet file ({exc}); rerun the study with --resume to rebuild it"
+            ) from None
 
     def write_manifest(self, manifest):
         atomic_write_text(self.root / MANIFEST, json.dumps(manifest, indent=2, default=str))

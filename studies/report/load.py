@@ -2,20 +2,19 @@
 
 from __future__ import annotations
 
-import json
 import math
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import pandas as pd
-from pyarrow import ArrowException
 
 from dynamics.errors import SpecError
 
 from ..bound import gap_table, read_bound
+from ..parts import readable
 from ..spec import Scenario
-from ..storage import MANIFEST, RUNS, TIMESERIES, ResultStore
+from ..storage import MANIFEST, RUNS, TIMESERIES, ResultStore, read_manifest, read_runs
 from .score import Score, score_of
 from .values import clean, text
 from .variants import variant_names, variant_order
@@ -242,21 +241,22 @@ def load_results(root, score=None):
 
     Raises
     ------
-    FileNotFoundError
-        If there is no ``runs.parquet``.
     SpecError
-        If ``score`` (or the spec's) is not a known score.
+        Naming the file, before anything is drawn, if ``runs.parquet`` is
+        missing, unreadable or has no ``run_id`` column, if ``manifest.json``
+        is not a JSON object, or if ``timeseries.parquet`` is there but
+        unreadable: the report is not built without the time histories a
+        reader expects, and ``servoreduce run --resume`` rebuilds the file.
+        Also if ``score`` (or the spec's) is not a known score.
     """
     root = Path(root)
-    try:
-        runs = pd.read_parquet(root / RUNS)
-    except (OSError, ArrowException) as exc:
-        raise SpecError(f"{root / RUNS}: not a readable Parquet file ({exc}); rerun the study with --resume") from None
-    try:
-        manifest = json.loads((root / MANIFEST).read_text()) if (root / MANIFEST).exists() else {}
-    except (ValueError, UnicodeDecodeError):  # the report says what it lacks: no provenance
-        manifest = {}
-    spec = manifest.get("spec") or {}
+    runs = read_runs(root / RUNS)
+    manifest = read_manifest(root / MANIFEST) if (root / MANIFEST).exists() else {}
+    if (root / TIMESERIES).exists() and not readable(root / TIMESERIES):
+        raise SpecError(
+            f"{root / TIMESERIES}: not a readable Parquet file; rerun the study with --resume to rebuild it"
+        )
+    spec = manifest.get("spec") if isinstance(manifest.get("spec"), dict) else {}
     bound = read_bound(root)
     runs = gap_table(runs, bound) if bound is not None else runs.copy()
     for col, default in (("label", ""), ("message", ""), ("strategy", "none"), ("status", "ok")):

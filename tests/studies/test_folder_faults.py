@@ -138,9 +138,78 @@ def test_a_corrupt_study_file_is_one_line_for_report_and_set_aside_by_resume(see
     assert main(["run", SEED, "--out", str(tmp_path), "--resume", "--quiet"]) == 0  # recomputed, the bad file kept
     assert len(pd.read_parquet(tmp_path / "runs.parquet")) == 3
     assert [p.name.split(".")[0] for p in (tmp_path / "corrupt").iterdir()] == ["runs"]
-    (tmp_path / "manifest.json").write_text('{"study": ')  # truncated JSON: the report says it lacks a manifest
+    (tmp_path / "manifest.json").unlink()  # no manifest at all: the report says it lacks one
     assert main(["report", str(tmp_path)]) == 0
     assert "No manifest.json" in (tmp_path / "report.md").read_text()
+
+
+def _copy_study(seed_study, folder):
+    folder.mkdir()
+    for name in ("runs.parquet", "timeseries.parquet", "manifest.json"):
+        shutil.copy(seed_study / name, folder / name)
+    return folder
+
+
+def _truncate(path):
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+
+
+@pytest.mark.parametrize(
+    "damage, name, what",
+    [
+        ("not-json", "manifest.json", "not JSON"),
+        ("json-list", "manifest.json", "expected a JSON object"),
+        ("foreign-runs", "runs.parquet", "no run_id column"),
+        ("corrupt-timeseries", "timeseries.parquet", "not a readable Parquet file"),
+    ],
+)
+def test_report_on_a_damaged_study_file_is_one_line_naming_it(seed_study, tmp_path, capsys, damage, name, what):
+    folder = _copy_study(seed_study, tmp_path / "study")
+    if damage == "not-json":
+        (folder / name).write_text('{"study": ')
+    elif damage == "json-list":
+        (folder / name).write_text("[1, 2]")
+    elif damage == "foreign-runs":
+        pd.DataFrame({"x": [1.0, 2.0]}).to_parquet(folder / name)
+    else:
+        _truncate(folder / name)
+    for argv in (["report", str(folder)], ["report", str(folder), "--filter", "label=A", "--out", str(tmp_path / "f")]):
+        assert main(argv) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.startswith(f"error: {folder / name}: {what}") and "\n" not in err, err
+    assert not (folder / "report.md").exists()  # refused before anything is drawn
+
+
+@pytest.mark.parametrize("damage", ["truncated-runs", "foreign-runs", "not-json", "json-list"])
+def test_bound_on_a_damaged_study_file_is_one_line_naming_it(seed_study, tmp_path, capsys, damage):
+    folder = _copy_study(seed_study, tmp_path / "study")
+    name = "runs.parquet" if damage.endswith("runs") else "manifest.json"
+    if damage == "truncated-runs":
+        _truncate(folder / name)
+    elif damage == "foreign-runs":
+        pd.DataFrame({"x": [1.0]}).to_parquet(folder / name)
+    else:
+        (folder / name).write_text('{"spec": ' if damage == "not-json" else '["spec"]')
+    assert main(["bound", str(folder), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"error: {folder / name}: ") and "\n" not in err and "Error" not in err, err
+    assert not (folder / "bound.parquet").exists()
+
+
+def test_resume_over_an_unreadable_timeseries_rebuilds_it(seed_study, tmp_path, capsys):
+    folder = _copy_study(seed_study, tmp_path / "study")
+    before = pd.read_parquet(folder / "timeseries.parquet")
+    _truncate(folder / "timeseries.parquet")
+    assert main(["run", SEED, "--out", str(folder), "--resume", "--quiet"]) == 0
+    after = pd.read_parquet(folder / "timeseries.parquet")  # readable again, every run's rows back
+    key = ["run_id", "signal", "t"]
+    pd.testing.assert_frame_equal(
+        after.sort_values(key).reset_index(drop=True), before.sort_values(key).reset_index(drop=True)
+    )
+    assert [p.name.split(".")[0] for p in (folder / "corrupt").iterdir()] == ["timeseries"]  # the bad file kept
+    assert "timeseries.parquet is not a readable Parquet file; its runs are rerun" in capsys.readouterr().out
+    assert main(["report", str(folder)]) == 0
 
 
 def test_one_writer_per_folder(tmp_path, capsys):
