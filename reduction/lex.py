@@ -140,6 +140,20 @@ class Lexicographic(ReductionStrategy):
         name = self.params["backend"]
         self._backend = None if name == "active-set" else make_backend(name)
 
+    def check_rows(self, l):
+        """Check ``levels`` and ``priority`` against ``l`` servo rows (before a run; :func:`studies.runner.build`).
+
+        Raises
+        ------
+        ParameterError
+            On ``levels`` if not one level per row, on ``priority`` if not
+            every row once.
+        """
+        if self.params["levels"]:
+            level_groups(self.params["levels"], l)
+        elif self.params["priority"] and len(self.params["priority"]) != l:
+            raise ParameterError("priority", f"expected the {l} servo rows 0..{l - 1}, got {self.params['priority']}")
+
     def groups(self, task):
         """The row groups of the levels for ``task``."""
         if self.params["levels"]:

@@ -17,6 +17,7 @@ from reduction import ReductionStrategy, RunSetup, simulate
 from reduction.loop.preview import nominal_preview
 from reduction.registry import get_strategy, load_plugin, strategy_identity
 
+from .checks import check_initial_q
 from .limits import RunTimeout, interrupted, time_limit
 from .metrics import path_metrics, run_metrics
 from .spec import StorageSpec, spec_field
@@ -121,6 +122,9 @@ class BuiltRun(NamedTuple):
 def build(scenario):
     """The run of a scenario: its :class:`~reduction.loop.setup.RunSetup` and strategy.
 
+    A strategy with a ``check_rows(l)`` method (:class:`reduction.lex.Lexicographic`)
+    has its per-row parameters checked against the ``l`` servo rows here.
+
     Returns
     -------
     BuiltRun
@@ -147,6 +151,8 @@ def build(scenario):
     for name, arr in (("q", q0), ("y", y0)):
         if arr is not None and arr.shape != (model.n,):
             raise SpecError(f"initial_state.{name}: expected {model.n} numbers for {model.name}, got {arr.size}")
+    if init.q is not None:
+        check_initial_q(model, q0)
     with spec_field("measurement"):
         measurement = _measurement(scenario.measurement, model)
         if hasattr(measurement, "check"):
@@ -154,6 +160,9 @@ def build(scenario):
     with spec_field("strategy_params"):
         strategy = get_strategy(scenario.strategy)(**scenario.strategy_params)
     check_lengths(scenario, model, servo)
+    if hasattr(strategy, "check_rows"):  # per-row parameters (lex levels) need the system's servo rows
+        with spec_field("strategy_params"):
+            strategy.check_rows(servo.G.shape[0])
     setup = RunSetup(
         model,
         servo,

@@ -43,6 +43,28 @@ BAD = [  # (--set item, what the one-line error must say)
     ("resources.timeout=0", "resources.timeout"),
     ("scenario.limits=0.03\n[resources]\nmax_steps = 1", "expected one TOML value, got more (['resources'] as well)"),
     ("scenario.limits=0.03\nrepeat = 2", "expected one TOML value, got more"),
+    (  # all zeros: the constraint Jacobian loses rank (once stored as "LinAlgError: singular matrix")
+        "scenario.initial_state.q=[0.0, 0.0, 0.0, 0.0, 0.0, 0.0]",
+        "initial_state.q: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0] is a singular configuration of two_link",
+    ),
+    (  # 10 mm off the seed's start (once run and failed as newton_failed)
+        "scenario.initial_state.q=[0.0, 0.0, -0.32623458, -0.21667097, -0.18752428, -0.588]",
+        "initial_state.q: [0.0, 0.0, -0.32623458, -0.21667097, -0.18752428, -0.588] violates the constraints of "
+        "two_link by 0.00858 (m), more than 1e-06 m",
+    ),
+    ("report.weights=[1.0, 2.0, 3.0]", "report.weights: expected 2 weights (one per servo row of two_link), got 3"),
+    (
+        'override_builtins=["nope"]',
+        "override_builtins: 'nope' names no built-in strategy; the built-ins are ['lex', 'mpc', 'none', ",
+    ),
+    (
+        'strategies=[{ name = "lex", params = { levels = [[1, 2, 3]] } }]',
+        "strategy_params.levels: expected 2 positive level numbers (one per servo row), got [1, 2, 3]",
+    ),
+    (
+        'strategies=[{ name = "lex", params = { priority = [[1, 0, 2]] } }]',
+        "strategy_params.priority: expected the 2 servo rows 0..1, got [1, 0, 2]",
+    ),
 ]
 
 
