@@ -229,7 +229,8 @@ class TaskScaling(ReductionStrategy):
     def __init__(self, **params):
         super().__init__(**params)
         if not self.params["max_condition"] >= 1:
-            raise ParameterError("max_condition", f"expected a number >= 1 (a condition number), got {self.params['max_condition']!r}")
+            got = self.params["max_condition"]
+            raise ParameterError("max_condition", f"expected a number >= 1 (a condition number), got {got!r}")
         self._fallback = BoxQP(backend=self.params["backend"])
 
     def reduce(self, task: ServoTask) -> Reduction:
