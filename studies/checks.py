@@ -4,13 +4,15 @@
 known); :func:`check_runs` checks what depends on the resolved system: it
 builds every distinct run's model, path, initial state and strategy exactly
 as a worker would (:func:`studies.runner.build`, which checks the lengths
-against the system with :func:`studies.runner.check_lengths`: ``limits`` per input,
-``weights`` and ``priority`` per servo row, ``q``/``y`` per coordinate; a given ``q`` on the constraints with
-:func:`check_initial_q`; a strategy's per-row parameters with its ``check_rows``), that every number that
-must be finite is, ``[report] weights`` per servo row, ``override_builtins`` naming built-ins, the
-resource bounds of ``[resources]``, the stored signal names and the
-``[report]`` names.  Each error is a :class:`SpecError` naming the run, the
-field path, the value and what is expected.
+against the system with :func:`studies.runner.check_lengths`: ``limits``
+per input, ``weights`` and ``priority`` per servo row, ``q``/``y`` per
+coordinate; a given ``q`` on the constraints with
+:func:`studies.initial_state.check_initial_q`; a strategy's per-row
+parameters with its ``check_rows``), that every number that must be finite
+is, ``[report] weights`` per servo row, ``override_builtins`` naming
+built-ins, the resource bounds of ``[resources]``, the stored signal names
+and the ``[report]`` names.  Each error is a :class:`SpecError` naming the
+run, the field path, the value and what is expected.
 """
 
 from __future__ import annotations
@@ -25,8 +27,6 @@ from dynamics.errors import ServoreduceError, SpecError
 SIGNALS = ("s", "u", "u_cmd", "held", "servo_cost", "q", "y", "newton_iterations")
 #: Fields whose numbers may be infinite (``limits = inf``: no limit).
 MAY_BE_INFINITE = ("limits",)
-#: Largest distance (m) of a given ``initial_state.q`` from the constraints: round-off is projected, more refused.
-Q0_TOL = 1e-6
 
 
 def check_runs(spec, scenarios, every=None):
@@ -132,41 +132,6 @@ def _check_report_weights(weights, setup):
         raise SpecError(
             f"report.weights: expected {l} weights (one per servo row of {setup.model.name}), got {len(weights)}: "
             f"{list(weights)}"
-        )
-
-
-def check_initial_q(model, q):
-    """A given ``initial_state.q`` on the constraints of ``model``, up to :data:`Q0_TOL`, and not singular there.
-
-    The loop projects the start onto ``phi(q) = 0`` (:func:`dynamics.project`);
-    a start that needs more than round-off (the bundled specs' 8-digit values
-    are ~1e-9 m off) is a wrong start, and one where the constraint Jacobian
-    loses rank cannot be projected.  The distance is the minimum-norm
-    Gauss-Newton step onto the constraints (m), computed with numpy alone
-    (``validate`` loads no SciPy).
-
-    Raises
-    ------
-    SpecError
-        On ``initial_state.q``, naming the value and the violation.
-    """
-    import numpy as np
-
-    phi = np.atleast_1d(np.asarray(model.constraints(q), dtype=float))
-    if phi.size == 0 or not np.isfinite(q).all():
-        return
-    J = np.atleast_2d(model.constraint_jacobian(q))
-    if np.linalg.matrix_rank(J) < J.shape[0]:
-        raise SpecError(
-            f"initial_state.q: {list(map(float, q))} is a singular configuration of {model.name} (the constraint "
-            "Jacobian loses rank there); give a consistent start, or initial_state.offset to have one assembled"
-        )
-    off = float(np.max(np.abs(J.T @ np.linalg.solve(J @ J.T, phi))))
-    if not off <= Q0_TOL:
-        raise SpecError(
-            f"initial_state.q: {list(map(float, q))} violates the constraints of {model.name} by {off:.3g} (m), "
-            f"more than {Q0_TOL:g} m; give a consistent start (8 digits suffice), or initial_state.offset to have "
-            "one assembled"
         )
 
 

@@ -17,7 +17,7 @@ from reduction import ReductionStrategy, RunSetup, simulate
 from reduction.loop.preview import nominal_preview
 from reduction.registry import get_strategy, load_plugin, strategy_identity
 
-from .checks import check_initial_q
+from .initial_state import check_initial_q
 from .limits import RunTimeout, interrupted, time_limit
 from .metrics import path_metrics, run_metrics
 from .spec import StorageSpec, spec_field
