@@ -20,11 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._linalg import solve
-
-#: Newton tolerance on the residual's infinity norm (N and m/s^2 rows).
-TOL = 1e-9
-#: Newton iteration limit per step.
-MAX_ITER = 25
+from .tolerances import MAX_ITER, TOL
 
 
 def no_convergence_message(max_iter, t, start):

@@ -14,9 +14,7 @@ import numpy as np
 
 from ._linalg import solve
 from .errors import ParameterError
-
-#: Gauss-Newton iterations of the position projection.
-PROJECTION_ITER = 3
+from .tolerances import PROJECTION_ITER
 
 
 class Plant:

@@ -18,9 +18,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from dynamics.errors import ParameterError, StrategyError
-
-#: Slack (N m) below which a torque counts as within its bound.
-BOUND_TOL = 1e-9
+from dynamics.tolerances import BOUND_TOL
 
 
 @dataclass(frozen=True, eq=False)
@@ -271,7 +269,8 @@ class ReductionStrategy:
     answer (shapes, finiteness, ``l_c`` rows), raising
     :class:`~dynamics.errors.StrategyError` that names the strategy.
     ``handles_limits = False`` declares a strategy that leaves every limit to
-    the actuator (the core then does not call it).
+    the actuator (the core then does not call it).  :meth:`kernel` names the
+    compiled kernel that computes the same reduction, if there is one.
 
     Beyond the per-step contract, a strategy may declare (class attributes):
 
@@ -320,6 +319,26 @@ class ReductionStrategy:
 
     def reduce(self, task: ServoTask) -> Reduction:  # pragma: no cover - abstract
         raise NotImplementedError
+
+    def kernel(self, l: int):
+        """The compiled kernel that computes exactly this strategy's :meth:`reduce`, or None.
+
+        The compiled closed loop runs a strategy only through the kernel it
+        names here (:class:`~reduction.kernel_call.KernelCall`); None (the
+        default, and what a built-in answers for a subclass or for a
+        parameter its kernel does not honour) runs the Python loop under
+        ``engine = "auto"`` and is refused under ``"compiled"``.
+
+        Parameters
+        ----------
+        l : int
+            Number of inputs (servo rows) of the run.
+
+        Returns
+        -------
+        KernelCall or None
+        """
+        return None
 
     def __call__(self, task: ServoTask) -> Reduction:
         try:

@@ -5,10 +5,11 @@ from __future__ import annotations
 import numpy as np
 
 from dynamics.errors import ParameterError, StrategyError
+from dynamics.tolerances import ACTIVE_TOL
 
 from .base import Reduction, ReductionStrategy, ServoTask
 from .lsq import box_lsq
-from .qp import ACTIVE_TOL, make_backend
+from .qp import make_backend
 
 #: Weight ratio between consecutive levels when a level cannot be fixed by equality.
 WEIGHT_RATIO = 1e3

@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from dynamics.tolerances import KKT_TOL
+
 #: Relative singular-value threshold of the null-space and rank computations.
 RANK_TOL = 1e-10
 
@@ -99,7 +101,7 @@ def box_lsq(A, c, w, lb, ub, u0, E=None, d=None, max_iter=None):
         side = np.where(u >= ub, 1.0, -1.0)
         lam = np.where(at & ~pinned, -side * g, np.inf)
         j = int(np.argmin(lam))
-        tol = 1e-12 * scale * (1.0 + np.abs(u).max() + np.abs(r).max() / np.sqrt(scale))
+        tol = KKT_TOL * scale * (1.0 + np.abs(u).max() + np.abs(r).max() / np.sqrt(scale))
         if lam[j] >= -tol:
             return u, it, True
         at[j] = False

@@ -15,6 +15,8 @@ import time
 
 import numpy as np
 
+from dynamics.tolerances import ACTIVE_TOL
+
 from .base import BOUND_TOL, Reduction, ReductionStrategy, RunContext, ServoTask
 from .errors import ParameterError, QPError, StrategyError
 from .mpc_model import (
@@ -29,8 +31,6 @@ from .mpc_model import (
 from .qp import BACKEND_MODULES as _KNOWN_BACKENDS
 from .qp import make_backend
 
-#: Distance (N m) within which a planned torque counts as at its bound.
-ACTIVE_TOL = 1e-7
 #: Weight ratio of the priority row over the others when the levels cannot be separated exactly.
 PRIORITY_RATIO = 1e3
 #: Largest condition number of ``S B_free`` accepted for ``output = "reduce"``.

@@ -7,8 +7,10 @@ from itertools import combinations
 import numpy as np
 
 from dynamics.errors import ParameterError
+from dynamics.tolerances import COST_TIE, MAX_COND_ROWS
 
 from .base import Reduction, ReductionStrategy, ServoTask
+from .kernel_call import ROW_BEST, ROW_PRIO, KernelCall, declared_by
 
 
 class RowDrop(ReductionStrategy):
@@ -47,6 +49,19 @@ class RowDrop(ReductionStrategy):
             return Reduction.keep_rows(held, values, order[:l_c], task.l)
         return Reduction.keep_rows(held, values, self._best_rows(task, held, values, l_c), task.l)
 
+    def kernel(self, l):
+        """:data:`~reduction.kernel_call.ROW_BEST` or ``ROW_PRIO`` with its order (None: the run's priority).
+
+        None for a ``priority`` of another length than ``l`` (the Python
+        strategy raises the error).
+        """
+        order = tuple(int(i) for i in self.params["priority"])
+        if not declared_by(self, RowDrop) or len(order) not in (0, l):
+            return None
+        if self.params["mode"] == "best":
+            return KernelCall(ROW_BEST)
+        return KernelCall(ROW_PRIO, order=order or None)
+
     @staticmethod
     def _best_rows(task, held, values, l_c):
         B, free = task.B, ~held
@@ -58,12 +73,12 @@ class RowDrop(ReductionStrategy):
             du[held] = du_H
             if l_c:
                 B_RF = B[np.ix_(R, np.nonzero(free)[0])]
-                if np.linalg.cond(B_RF) > 1e12:
+                if np.linalg.cond(B_RF) > MAX_COND_ROWS:
                     continue
                 du[free] = np.linalg.solve(B_RF, -B[np.ix_(R, np.nonzero(held)[0])] @ du_H)
             r = B @ du
             dropped = np.setdiff1d(np.arange(task.l), R)
             cost = float(np.sum(task.weights[dropped] * r[dropped] ** 2))
-            if cost < best_cost - 1e-15:
+            if cost < best_cost - COST_TIE:
                 best, best_cost = rows, cost
         return list(best)

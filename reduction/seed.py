@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from .base import Reduction, ReductionStrategy, ServoTask
+from .kernel_call import IGNORE, SEED, KernelCall, declared_by
 
 
 class IgnoreLimits(ReductionStrategy):
@@ -16,6 +17,10 @@ class IgnoreLimits(ReductionStrategy):
 
     def reduce(self, task: ServoTask) -> Reduction:
         return Reduction.keep_all(task.l)
+
+    def kernel(self, l):
+        """:data:`~reduction.kernel_call.IGNORE` (the loop never asks it to reduce)."""
+        return KernelCall(IGNORE) if declared_by(self, IgnoreLimits) else None
 
 
 class SeedClampPriority(ReductionStrategy):
@@ -35,3 +40,7 @@ class SeedClampPriority(ReductionStrategy):
         held, values = task.clamped()
         l_c = int((~held).sum())
         return Reduction.keep_rows(held, values, task.priority[:l_c], task.l)
+
+    def kernel(self, l):
+        """:data:`~reduction.kernel_call.SEED`."""
+        return KernelCall(SEED) if declared_by(self, SeedClampPriority) else None

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import Reduction, ReductionStrategy, ServoTask
+from dynamics.tolerances import KKT_TOL, MAX_ACTIVE_SET_ITER
 
-#: Iteration limit of the active-set loop (each adds or releases one bound).
-MAX_ACTIVE_SET_ITER = 100
+from .base import Reduction, ReductionStrategy, ServoTask
+from .kernel_call import WLS_AS, WLS_RED, KernelCall, declared_by
 
 
 def wls_reduction(task, held, values):
@@ -51,6 +51,12 @@ class WeightedLeastSquares(ReductionStrategy):
             held, values = self._active_set(task)
         return wls_reduction(task, held, values)
 
+    def kernel(self, l):
+        """:data:`~reduction.kernel_call.WLS_AS` or ``WLS_RED``, by ``form``."""
+        if not declared_by(self, WeightedLeastSquares):
+            return None
+        return KernelCall(WLS_AS if self.params["form"] == "active-set" else WLS_RED)
+
     @staticmethod
     def _redistributed(task):
         held, values = task.clamped()
@@ -89,7 +95,7 @@ class WeightedLeastSquares(ReductionStrategy):
             side = np.where(u >= up, 1.0, -1.0)
             lam = np.where(held & ~fixed, -side * g, np.inf)
             j = int(np.argmin(lam))
-            if lam[j] >= -1e-12 * (1 + np.abs(g).max()):
+            if lam[j] >= -KKT_TOL * (1 + np.abs(g).max()):
                 break
             held[j] = False
         return held, u

@@ -78,7 +78,7 @@ def _check_override(names):
 
 def _check_compiled(sc, setup):
     """``engine = "compiled"``: every run must have kernels (:func:`reduction.loop.engine.choose`)."""
-    from reduction.loop.engine import choose
+    from reduction.loop.choice import choose
     from reduction.registry import get_strategy
 
     choose("compiled", setup, get_strategy(sc.strategy)(**sc.strategy_params))

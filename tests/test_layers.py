@@ -20,6 +20,8 @@ LAYERS = (
 RANK = {"dynamics": 0, "reduction": 1, "reduction.loop.compiled": 2, "reduction.loop": 3, "reduction.offline": 3}
 RANK |= {"studies": 4, "servoreduce": 5}
 TOPS = ("dynamics", "reduction", "studies", "servoreduce")
+#: What of :mod:`dynamics` a strategy module may import: the exceptions and the shared tolerances.
+STRATEGY_MAY_IMPORT = ("dynamics.errors", "dynamics.tolerances")
 
 
 def layer(module):
@@ -86,10 +88,10 @@ def test_the_compiled_physics_is_used_through_its_face(path):
 
 @pytest.mark.parametrize("path", sorted((ROOT / "reduction").rglob("*.py")), ids=lambda p: str(p.relative_to(ROOT)))
 def test_strategies_see_only_the_task(path):
-    """Strategy modules (the ``reduction`` layer) are algebra on ServoTask: of the physics only its exceptions."""
+    """Strategy modules (the ``reduction`` layer) are algebra on ServoTask: of the physics, errors and tolerances."""
     if layer(module_name(path)) != "reduction" or path.name == "__init__.py" and path.parent.name == "reduction":
         pytest.skip("closed loop, offline optimum, or the package's re-exports")
-    bad = [m for m in imports(path) if m.split(".")[0] == "dynamics" and m != "dynamics.errors"]
+    bad = [m for m in imports(path) if m.split(".")[0] == "dynamics" and m not in STRATEGY_MAY_IMPORT]
     assert not bad, f"{path.relative_to(ROOT)} imports {bad}"
 
 

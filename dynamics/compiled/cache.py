@@ -26,8 +26,13 @@ def index_path(dispatcher):
 
 
 def dispatchers(*modules):
-    """The cached numba kernels (dispatchers) defined in ``modules``."""
-    return [obj for m in modules for obj in vars(m).values() if isinstance(obj, CPUDispatcher)]
+    """The cached numba kernels (dispatchers) defined in ``modules`` (not those they import)."""
+    return [
+        obj
+        for m in modules
+        for obj in vars(m).values()
+        if isinstance(obj, CPUDispatcher) and getattr(obj.py_func, "__module__", m.__name__) == m.__name__
+    ]
 
 
 def source_digest(modules):
@@ -44,7 +49,7 @@ def source_digest(modules):
     return hashlib.sha256(b"".join(open(inspect.getfile(m), "rb").read() for m in modules)).hexdigest()
 
 
-def forget_stale(modules):
+def forget_stale(modules, sources=()):
     """Remove the cache index of every kernel in ``modules`` built from other sources than the current ones.
 
     Parameters
@@ -52,8 +57,12 @@ def forget_stale(modules):
     modules : sequence of module
         The modules whose kernels call one another; the digest covers all
         their source files.
+    sources : sequence of module
+        Further modules the kernels read or call whose own kernels are kept
+        in step elsewhere (their indexes are left alone; their sources enter
+        the digest).
     """
-    digest = source_digest(modules)
+    digest = source_digest([*modules, *sources])
     for kernel in dispatchers(*modules):
         index = index_path(kernel)
         if index is None:

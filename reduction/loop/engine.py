@@ -1,19 +1,13 @@
-"""Which closed loop runs a simulation: the compiled one where it applies, the Python one otherwise.
+"""The compiled closed loop packed and run: :func:`run_compiled` (the choice is :mod:`.choice`'s).
 
-``engine = "auto"`` runs the compiled loop (:mod:`reduction.loop.compiled.loop`) when
-everything in the run has kernels: natural-coordinate models
-(:class:`~dynamics.model.NaturalCoordinateModel`, the plant's too), linear
-servo constraints (:class:`~dynamics.servo.LinearServo`), a
-:class:`~dynamics.plant.Measurement`, and no strategy or a built-in
-per-step one (``none``, ``seed``, ``row-drop``, ``wls``, ``qp``); anything
-else (plugins, ``lex``, ``sns``, ``mpc``, the offline optimum, other models)
-runs the Python loop, which stays the reference.  ``"compiled"`` insists
-(and says why it cannot), ``"python"`` never compiles.
-
-In the compiled loop ``qp`` solves its box QP with its own exact active-set
-method whatever ``backend`` names: only the active set enters the reduction
-(held inputs sit at their bounds, ``S = B_F^T W``), and the backends agree
-with it to their tolerance.  Compare backends with ``engine = "python"``.
+The compiled loop runs a strategy through the kernel its
+:meth:`~reduction.base.ReductionStrategy.kernel` names (None: the Python loop,
+which stays the reference; :func:`~reduction.loop.choice.choose` decides,
+numba-free).  ``qp`` has a kernel for its default backend, ``"active-set"``,
+the exact primal active-set method whose NumPy reference is
+:mod:`reduction.qp.active_set_backend`; ``qp`` with another backend runs the
+Python loop under ``engine = "auto"`` and is refused under ``"compiled"``.
+The records the kernels exchange are :mod:`.compiled.records`'s.
 """
 
 from __future__ import annotations
@@ -22,113 +16,60 @@ import time
 
 import numpy as np
 
-from dynamics import LinearServo, Measurement, NaturalCoordinateModel, compiled
+from dynamics import compiled, tolerances
 from dynamics.compiled import forget_stale, model_data, newton_message, newton_work
-from dynamics.ctc import MAX_ITER, TOL
-from dynamics.errors import ParameterError
-from dynamics.plant import PROJECTION_ITER
+from dynamics.tolerances import MAX_ITER, PROJECTION_ITER, TOL
 
-from ..qp import BoxQP
-from ..rowdrop import RowDrop
-from ..seed import IgnoreLimits, SeedClampPriority
-from ..wls import WeightedLeastSquares
+from .. import kernel_call
+from .choice import ENGINES, choose, compiled_reason, kernel_of
 from .compiled import loop as _loop
 from .compiled import lsq as _lsq_kernels
+from .compiled import records
 from .compiled import strategies as sk
+from .compiled.records import BoundsK, GainsK, MeasureK, OutputK, ServoK, pack_call, pack_task
 from .result import LoopOutput
 
-ENGINES = ("auto", "compiled", "python")
-#: The modules of the compiled loop's kernels, which call into one another.
-KERNEL_MODULES = (compiled.lu, compiled.inplace, compiled.ctc, _lsq_kernels, sk, _loop)
+__all__ = ["ENGINES", "KERNEL_MODULES", "choose", "compiled_reason", "kernel_reduce", "run_compiled"]
+
+#: The modules of the compiled loop's kernels, which call into one another, and what they read
+#: (their files are :data:`reduction.loop.choice.KERNEL_SOURCES` ``["compiled"]``).
+KERNEL_MODULES = (
+    tolerances, compiled.lu, compiled.inplace, compiled.ctc, kernel_call, records, _lsq_kernels, sk, _loop,
+)  # fmt: skip
 forget_stale(KERNEL_MODULES)  # before any kernel's first call: a cached one built from older sources compiles anew
 
 
-def strategy_code(strategy, l):
-    """``(code, order, rho)`` of :func:`~reduction.loop.compiled.loop.run_loop` for a strategy, or why it has no kernel.
-
-    Returns
-    -------
-    tuple or str
-        ``order`` is None where the run's priority applies (``row-drop``
-        with ``mode = "priority"`` and no ``priority`` of its own).
-    """
-    order = np.arange(l, dtype=np.int64)
-    if strategy is None or type(strategy) is IgnoreLimits:
-        return 0, order, 0.0
-    kind, params = type(strategy), strategy.params
-    if kind is SeedClampPriority:
-        return sk.SEED, order, 0.0
-    if kind is RowDrop and params["mode"] == "best":
-        return sk.ROW_BEST, order, 0.0
-    if kind is RowDrop and len(params["priority"]) in (0, l):
-        return sk.ROW_PRIO, (np.asarray(params["priority"], dtype=np.int64) if params["priority"] else None), 0.0
-    if kind is WeightedLeastSquares:
-        return (sk.WLS_AS if params["form"] == "active-set" else sk.WLS_RED), order, 0.0
-    if kind is BoxQP:
-        return sk.QP, order, float(params["regularization"])
-    return f"strategy {strategy.name!r} ({kind.__module__}.{kind.__name__})"
-
-
-def compiled_reason(setup, strategy):
-    """Why the compiled loop cannot run this setup and strategy, or None if it can."""
-    for what, obj, cls in (
-        ("model", setup.model, NaturalCoordinateModel),
-        ("plant model", setup.plant, NaturalCoordinateModel),
-        ("servo constraints", setup.servo, LinearServo),
-        ("measurement", setup.measurement, Measurement),
-    ):
-        if type(obj) is not cls:
-            return f"{what} {type(obj).__name__} (it needs {cls.__name__})"
-    code = strategy_code(strategy, setup.model.l)
-    return code if isinstance(code, str) else None
-
-
-def choose(engine, setup, strategy):
-    """``"compiled"`` or ``"python"`` for ``engine`` in :data:`ENGINES`.
+def kernel_reduce(strategy, task):
+    """``strategy``'s kernel on one task: the :class:`~reduction.base.Reduction` the compiled loop would use.
 
     Parameters
     ----------
-    engine : str
-    setup : RunSetup
     strategy : ReductionStrategy or None
+    task : ServoTask
+
+    Returns
+    -------
+    Reduction or None
+        None where the QP kernel found no solution.
 
     Raises
     ------
-    ParameterError
-        For an unknown engine, or ``"compiled"`` where it does not apply.
+    ValueError
+        If the strategy names no kernel.
     """
-    if engine not in ENGINES:
-        raise ParameterError("engine", f"expected one of {list(ENGINES)}, got {engine!r}")
-    if engine == "python":
-        return "python"
-    reason = compiled_reason(setup, strategy)
-    if reason is None:
-        return "compiled"
-    if engine == "compiled":
-        raise ParameterError("engine", f"the compiled loop has no kernels for the {reason}; use 'auto' or 'python'")
-    return "python"
+    from ..base import Reduction
 
-
-def loop_work(n, m, l, m_plant):
-    """Work arrays of :func:`reduction.loop.compiled.loop.run_loop` (allocated once per run)."""
-    plant = (
-        np.empty((m_plant, n)),
-        np.empty((n, l)),
-        np.empty((n, m_plant)),
-        np.empty((m_plant, m_plant)),
-        np.empty(n),
-        np.empty(m_plant),
-        np.empty(m_plant, dtype=np.int64),
-    )
-    vec = [np.empty(k) for k in (n, n, n, n, m, l, n, m, l)]  # qm, ym, q_last, fy, flam, fu, ry, rlam, ru
-    reduction = (np.zeros(l, dtype=np.bool_), np.zeros(l), np.zeros((l, l)))
-    previous = (np.zeros(l, dtype=np.bool_), np.zeros(l), np.zeros((l, l)))
-    B, X, u_prev, u_clip = np.empty((l, l)), np.empty((n + m, l)), np.zeros(l), np.empty(l)
-    return (newton_work(n, m, l), np.empty((9, n)), plant, *vec, B, X, u_prev, u_clip, reduction, previous)
+    call = kernel_of(strategy, task.l)
+    if call is None:
+        raise ValueError(f"strategy {strategy!r} has no kernel")
+    l_c, held, values, S = sk.reduce_task(pack_call(call, task.priority), pack_task(task))
+    return None if l_c < 0 else Reduction(held, values, S)
 
 
 def run_compiled(setup, strategy, start):
     """The closed loop of :func:`reduction.simulate` by :func:`~reduction.loop.compiled.loop.run_loop`.
+
+    The strategy must name a kernel (:func:`~reduction.loop.choice.choose` checked).
 
     Parameters
     ----------
@@ -146,9 +87,9 @@ def run_compiled(setup, strategy, start):
     T = n_steps + 1
     t = np.arange(T) * h
     r, rd, rdd = setup.servo.reference(t[1:])
-    servo_tab = (np.ascontiguousarray(setup.servo.G, dtype=float), r, -rd, -rdd)
+    servo_tab = ServoK(np.ascontiguousarray(setup.servo.G, dtype=float), r, -rd, -rdd)
     noise = meas.rng.normal(0.0, meas.noise, (n_steps, n)) if meas.noise else np.empty((0, n))
-    out = (
+    out = OutputK(
         np.full((T, n), np.nan),
         np.full((T, n), np.nan),
         np.full((T, l), np.nan),
@@ -157,13 +98,12 @@ def run_compiled(setup, strategy, start):
         np.zeros(T, dtype=np.int64),
         np.zeros(T),
     )
-    out[0][0], out[1][0] = start
+    out.q[0], out.y[0] = start
     priority = np.asarray(setup.priority, dtype=np.int64)
-    code, order, rho = strategy_code(strategy, l)
-    code = (code, priority if order is None else order, rho)
-    gains = (h, setup.P, setup.D, TOL, MAX_ITER, int(setup.plant_substeps), PROJECTION_ITER)
-    bounds = (np.array(setup.lower), np.array(setup.upper), np.array(setup.weights), priority)
-    w = loop_work(n, m, l, plant_model.m)
+    call = pack_call(kernel_of(strategy, l), priority)
+    gains = GainsK(h, setup.P, setup.D, TOL, MAX_ITER, int(setup.plant_substeps), PROJECTION_ITER)
+    bounds = BoundsK(np.array(setup.lower), np.array(setup.upper), np.array(setup.weights), priority)
+    w = records.loop_work(newton_work(n, m, l), n, m, l, plant_model.m)
     clock = time.perf_counter()
     stage, k_end, newton_out, (calls, qp) = _loop.run_loop(
         model_data(model),
@@ -171,8 +111,8 @@ def run_compiled(setup, strategy, start):
         servo_tab,
         gains,
         bounds,
-        code,
-        (noise, float(meas.quantization), meas.kind == "exact"),
+        call,
+        MeasureK(noise, float(meas.quantization), meas.kind == "exact"),
         out,
         w,
     )

@@ -53,7 +53,7 @@ def simulate(
         A numerical failure ends the run early with its status and message;
         the arrays hold the samples up to it.
     """
-    from .engine import choose, run_compiled  # numba: imported by the first run, not by `validate`
+    from .choice import choose
 
     if not isinstance(setup, RunSetup):
         raise ParameterError("setup", f"expected a RunSetup, got {type(setup).__name__}")
@@ -77,6 +77,8 @@ def simulate(
     y0 = np.zeros(setup.model.n) if setup.y0 is None else setup.y0
     start = project(setup.plant, np.array(setup.q0), np.array(y0))
     if chosen == "compiled":
+        from .engine import run_compiled  # numba: imported by the first compiled run, not by `validate`
+
         out = run_compiled(setup, strategy, start)
     else:
         out = _python_loop(setup, strategy, preview, start)

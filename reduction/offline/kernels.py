@@ -24,14 +24,17 @@ basis; ``tests/reduction/test_offline.py`` checks one against the other.
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 from numba import njit
 
-from dynamics import Plant
+from dynamics import Plant, tolerances
+from dynamics.compiled import forget_stale, kernels
 from dynamics.compiled import input_matrix_dense as _input_matrix
 from dynamics.compiled import phi_q_dense as _phi_q
 from dynamics.compiled import plant_step_dense as plant_step
-from dynamics.plant import PROJECTION_ITER
+from dynamics.tolerances import PROJECTION_ITER
 
 #: Relative step of the finite-difference linearization.
 FD_STEP = 1e-6
@@ -227,6 +230,11 @@ def linearize(qs, ys, U, dt, substeps, M_inv, A, b, c, E, Q, iterations):
 
 
 # --- the map objects ---------------------------------------------------------
+
+
+#: This module's kernels call :mod:`dynamics.compiled.kernels`'s: a cached one built against older sources
+#: compiles anew (numba watches the defining file only).
+forget_stale([sys.modules[__name__]], sources=[kernels, tolerances])
 
 
 def plant_map(plant_model, substeps, h, analytic=True):

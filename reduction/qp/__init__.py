@@ -6,6 +6,8 @@ part of its identity in run ids).  The QP backends are one module each:
 * :mod:`.base`: :class:`QPProblem`, :class:`QPSolution` and the checks,
   :class:`QPBackend` (the interface);
 * :mod:`.backends`: :func:`available_backends`, :func:`make_backend`;
+* :mod:`.active_set_backend`: the exact primal active-set method in NumPy
+  (the default, and the Python reference of the compiled kernel);
 * :mod:`.osqp_backend`, :mod:`.clarabel_backend`, :mod:`.cvxpy_backend`,
   :mod:`.daqp_backend`: one backend each, importing its library.
 """
@@ -15,8 +17,10 @@ from __future__ import annotations
 import numpy as np
 
 from dynamics.errors import QPError, StrategyError
+from dynamics.tolerances import ACTIVE_TOL
 
 from ..base import Reduction, ReductionStrategy, ServoTask
+from ..kernel_call import QP, KernelCall, declared_by
 from ..wls import wls_reduction
 from .backends import BACKEND_MODULES, available_backends, make_backend, unavailable_backends
 from .base import CHECK_EPS, EPS, QPBackend, QPProblem, QPSolution
@@ -36,9 +40,6 @@ __all__ = [
     "servo_qp",
     "unavailable_backends",
 ]
-
-#: Distance (N m) within which a QP solution counts as at its bound.
-ACTIVE_TOL = 1e-7
 
 
 def servo_qp(task, regularization):
@@ -76,22 +77,37 @@ class BoxQP(ReductionStrategy):
     A backend failure (:class:`~dynamics.errors.QPError`, or a returned
     solution not found) raises :class:`~dynamics.errors.StrategyError`.
 
+    The default backend, ``"active-set"`` (:mod:`.active_set_backend`), is the
+    exact method of the compiled kernel, which the compiled loop runs for it;
+    any other backend runs the Python loop (``engine = "auto"``) or is
+    refused (``"compiled"``): the backends agree to their tolerance, not
+    exactly.  The backend is made at the first solve (its library imported
+    then, not by ``servoreduce validate``).
+
     Parameters
     ----------
-    backend : {"osqp", "clarabel", "cvxpy", "daqp"}
+    backend : {"active-set", "osqp", "clarabel", "cvxpy", "daqp"}
     regularization : float
         ``rho`` ((m/s^2)^2 per (N m)^2), small: it only breaks ties.
     """
 
     name = "qp"
-    parameters = {"backend": "osqp", "regularization": 1e-6}
-    choices = {"backend": ("osqp", "clarabel", "cvxpy", "daqp")}
+    parameters = {"backend": "active-set", "regularization": 1e-6}
+    choices = {"backend": ("active-set", "osqp", "clarabel", "cvxpy", "daqp")}
 
     def __init__(self, **params):
         super().__init__(**params)
-        self._backend = make_backend(self.params["backend"])
+        self._backend = None
+
+    def kernel(self, l):
+        """:data:`~reduction.kernel_call.QP` with ``rho`` for ``backend = "active-set"``, else None."""
+        if not declared_by(self, BoxQP) or self.params["backend"] != "active-set":
+            return None
+        return KernelCall(QP, rho=float(self.params["regularization"]))
 
     def reduce(self, task: ServoTask) -> Reduction:
+        if self._backend is None:
+            self._backend = make_backend(self.params["backend"])
         P, q = servo_qp(task, float(self.params["regularization"]))
         # later rounds: the nonlinear step pushed these out; hold them too
         fixed, fixed_values = task.clamped() if task.round else (task.held, task.held_values)

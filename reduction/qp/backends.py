@@ -14,6 +14,7 @@ from dynamics.errors import ParameterError
 
 #: ``{name: (module, class)}`` of every backend this package provides.
 BACKEND_MODULES = {
+    "active-set": ("active_set_backend", "ActiveSetBackend"),
     "osqp": ("osqp_backend", "OSQPBackend"),
     "clarabel": ("clarabel_backend", "ClarabelBackend"),
     "cvxpy": ("cvxpy_backend", "CvxpyBackend"),

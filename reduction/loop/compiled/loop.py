@@ -20,10 +20,12 @@ import numpy as np
 from numba import njit
 
 from dynamics.compiled import CONVERGED, lu_apply, lu_factor, newton, plant_step, sensitivity
+from dynamics.tolerances import BOUND_TOL
 
-from ...base import BOUND_TOL
+from ...kernel_call import IGNORE, QP
 from .lsq import scatter_free
-from .strategies import QP, reduce_step
+from .records import TaskK
+from .strategies import reduce_step
 
 FULL_FAILED, REDUCED_FAILED, STRATEGY_FAILED, PLANT_FAILED, SINGULAR_TASK, SINGULAR_PLANT = 1, 2, 3, 4, 5, 6
 
@@ -37,41 +39,42 @@ def _outside(u, lower, upper, held):
 
 
 @njit(cache=True)
-def _same(held, values, S, l_c, p_held, p_values, p_S, p_lc):
-    """:meth:`Reduction.same_as`."""
+def _same(red, l_c, prev, p_lc):
+    """:meth:`Reduction.same_as` of two :data:`~reduction.loop.compiled.records.ReductionK` (``l_c`` rows each)."""
     if l_c != p_lc:
         return False
-    for j in range(held.size):
-        if held[j] != p_held[j] or (held[j] and values[j] != p_values[j]):
+    for j in range(red.held.size):
+        if red.held[j] != prev.held[j] or (red.held[j] and red.values[j] != prev.values[j]):
             return False
     for i in range(l_c):
-        for j in range(held.size):
-            if S[i, j] != p_S[i, j]:
+        for j in range(red.held.size):
+            if red.S[i, j] != prev.S[i, j]:
                 return False
     return True
 
 
 @njit(cache=True)
-def _identity(held, S, l_c):
+def _identity(red, l_c):
     """:attr:`Reduction.is_identity`."""
-    l = held.size
-    if l_c != l or held.any():
+    l = red.held.size
+    if l_c != l or red.held.any():
         return False
     for i in range(l):
         for j in range(l):
-            if S[i, j] != (1.0 if i == j else 0.0):
+            if red.S[i, j] != (1.0 if i == j else 0.0):
                 return False
     return True
 
 
 @njit(cache=True)
-def _predict(full, X, B, held, values, S, l_c, start):
+def _predict(w, red, l_c):
     """:meth:`dynamics.ctc.CTCStep.predicted_start`: the reduced solve's start from the linear prediction.
 
-    ``full = (y, lam, u)`` of the full step, ``start = (y, lam, u)`` written.
+    From the full step ``(w.fy, w.flam, w.fu)`` and its sensitivity ``w.X``,
+    ``w.B``; the start written into ``(w.ry, w.rlam, w.ru)``.
     """
-    fy, flam, fu = full
-    ry, rlam, ru = start
+    fy, flam, fu, ry, rlam, ru = w.fy, w.flam, w.fu, w.ry, w.rlam, w.ru
+    X, B, held, values, S = w.X, w.B, red.held, red.values, red.S
     n, m, l = fy.size, flam.size, fu.size
     du = np.zeros(l)
     for j in range(l):
@@ -116,87 +119,87 @@ def _servo_cost(R, nm, weights):
 
 
 @njit(cache=True)
-def _measure(q, y, qm, ym, q_last, k, h, noise, quantization, exact):
-    """:meth:`dynamics.plant.Measurement.read` with the step's noise row ``noise[k]`` drawn beforehand."""
+def _measure(q, y, k, h, meas, w):
+    """:meth:`dynamics.plant.Measurement.read` into ``w.qm``, ``w.ym`` (``meas.noise[k]`` drawn beforehand)."""
+    qm, ym, q_last = w.qm, w.ym, w.q_last
     for i in range(q.size):
         v = q[i]
-        if noise.shape[0]:
-            v = v + noise[k, i]
-        if quantization:
-            v = np.round(v / quantization) * quantization
+        if meas.noise.shape[0]:
+            v = v + meas.noise[k, i]
+        if meas.quantization:
+            v = np.round(v / meas.quantization) * meas.quantization
         qm[i] = v
-        ym[i] = y[i] if (exact or k == 0) else (v - q_last[i]) / h
+        ym[i] = y[i] if (meas.exact or k == 0) else (v - q_last[i]) / h
         q_last[i] = v
 
 
 @njit(cache=True)
-def _rounds(k, qm, ym, model, servo, gains, bounds, strategy, out, w, counts):
+def _rounds(k, model, servo, gains, bounds, call, out, w, counts):
     """The seed's rounds at step ``k`` (:meth:`reduction.Controller._reduce`): ask, solve reduced, repeat.
 
     Returns ``(stage, newton, reduced)``: a failure's stage (0 if none) and
-    Newton outcome, and whether a reduced solve's torque (in ``w``'s ``ru``)
-    is the step's.
+    Newton outcome, and whether a reduced solve's torque (in ``w.ru``) is
+    the step's.
     """
-    h, P, D, tol, max_iter, _, _ = gains
-    lower, upper, weights, priority = bounds
-    code, order, rho = strategy
-    _, _, _, held_out, iters, rounds_out, cost = out
-    nw, _, _, _, _, _, fy, flam, fu, ry, rlam, ru, B, X, u_prev, _, red, prev = w
-    hr, vr, Sr = red
-    p_held, p_values, p_S = prev
+    g, b, red, prev = gains, bounds, w.reduction, w.previous
+    qm, ym, fy, flam, fu, ry, rlam, ru = w.qm, w.ym, w.fy, w.flam, w.fu, w.ry, w.rlam, w.ru
     l, nm = fu.size, fy.size + flam.size
-    if not sensitivity(qm, ym, fy, flam, fu, h, P, D, model, servo, nw, B, X):
+    if not sensitivity(qm, ym, fy, flam, fu, g.h, g.P, g.D, model, servo, w.newton, w.B, w.X):
         return SINGULAR_TASK, (0, 0, 0.0), False
     has_prev, p_lc, reduced, trial, n_rounds = False, -1, False, fu, 0
     for n_rounds in range(1, l + 1):
-        task = (B, fu, trial, lower, upper, weights, priority, u_prev, held_out[k], trial, n_rounds - 1)
+        held0 = out.held[k]
+        task = TaskK(w.B, fu, trial, b.lower, b.upper, b.weights, b.priority, w.u_prev, held0, trial, n_rounds - 1)
         counts[0] += 1
-        l_c = reduce_step(code, order, rho, task, hr, vr, Sr)
+        l_c = reduce_step(call, task, red)
         if l_c < 0:
-            rounds_out[k], cost[k] = n_rounds, 0.0
-            return STRATEGY_FAILED, (0, iters[k], 0.0), False
-        counts[1] += int(code == QP)
-        if (has_prev and _same(hr, vr, Sr, l_c, p_held, p_values, p_S, p_lc)) or (
-            not has_prev and _identity(hr, Sr, l_c)
-        ):
+            out.rounds[k], out.cost[k] = n_rounds, 0.0
+            return STRATEGY_FAILED, (0, out.iterations[k], 0.0), False
+        counts[1] += int(call.code == QP)
+        if (has_prev and _same(red, l_c, prev, p_lc)) or (not has_prev and _identity(red, l_c)):
             break
-        _predict((fy, flam, fu), X, B, hr, vr, Sr, l_c, (ry, rlam, ru))
-        free = ~hr
-        status, it, res = newton(qm, ym, ry, rlam, ru, free, Sr, l_c, True, h, P, D, model, servo, tol, max_iter, nw)
-        iters[k] += it
-        held_out[k, :] = hr
+        _predict(w, red, l_c)
+        free = ~red.held
+        status, it, res = newton(
+            qm, ym, ry, rlam, ru, free, red.S, l_c, True, g.h, g.P, g.D, model, servo, g.tol, g.max_iter, w.newton
+        )
+        out.iterations[k] += it
+        out.held[k, :] = red.held
         if status != CONVERGED:
-            rounds_out[k], cost[k] = n_rounds, 0.0
+            out.rounds[k], out.cost[k] = n_rounds, 0.0
             return REDUCED_FAILED, (status, it, res), False
-        p_held[:] = hr
-        p_values[:] = vr
-        p_S[:l_c] = Sr[:l_c]
+        prev.held[:] = red.held
+        prev.values[:] = red.values
+        prev.S[:l_c] = red.S[:l_c]
         has_prev, p_lc, reduced, trial = True, l_c, True, ru
-        cost[k] = _servo_cost(nw[0], nm, weights)
-        if not _outside(ru, lower, upper, hr):
+        out.cost[k] = _servo_cost(w.newton[0], nm, b.weights)
+        if not _outside(ru, b.lower, b.upper, red.held):
             break
-    rounds_out[k] = n_rounds
+    out.rounds[k] = n_rounds
     return 0, (0, 0, 0.0), reduced
 
 
 @njit(cache=True)
-def run_loop(model, plant_model, servo_tab, gains, bounds, strategy, meas, out, w):
+def run_loop(model, plant_model, servo_tab, gains, bounds, call, meas, out, w):
     """Run the closed loop; the trajectories are written into ``out``.
 
     Parameters
     ----------
     model, plant_model : tuple
         The controller's and the plant's model data (:func:`dynamics.compiled.inplace.model_data`).
-    servo_tab : tuple ``(G (l, n), r, c_s, bias (K, l))``
+    servo_tab : ServoK
         Servo terms of every step, row k at ``t_{k+1}``.
-    gains : tuple ``(h, P, D, tol, max_iter, substeps, projection_iter)``
-    bounds : tuple ``(lower, upper, weights (l,), priority (l,) int)``
-    strategy : tuple ``(code, order (l,) int, rho)``; code 0: no strategy.
-    meas : tuple ``(noise (K, n) or (0, n), quantization, exact)``
-    out : tuple ``(q, y (K+1, n), u_cmd, held (K+1, l), iters, rounds (K+1,) int, cost (K+1,))``
-        ``q[0]``, ``y[0]`` hold the (projected) initial state.
-    w : tuple
-        Work arrays (:func:`reduction.loop.engine.loop_work`).
+    gains : GainsK
+    bounds : BoundsK
+    call : CallK
+        The strategy's kernel (:mod:`reduction.kernel_call`); code ``IGNORE``: no reduction.
+    meas : MeasureK
+    out : OutputK
+        ``out.q[0]``, ``out.y[0]`` hold the (projected) initial state.
+    w : WorkK
+        Work arrays (:func:`reduction.loop.compiled.records.loop_work`).
+
+    The records are :mod:`reduction.loop.compiled.records`'s.
 
     Returns
     -------
@@ -207,45 +210,42 @@ def run_loop(model, plant_model, servo_tab, gains, bounds, strategy, meas, out, 
     newton : ``(code, iterations, residual)`` of a failed Newton solve
     counts : ``(strategy_calls, qp_solves)``
     """
-    G, R_tab, C_tab, BIAS_tab = servo_tab
-    h, P, D, tol, max_iter, substeps, proj_iter = gains
-    lower, upper = bounds[0], bounds[1]
-    code = strategy[0]
-    noise, quantization, exact = meas
-    q, y, u_cmd, held_out, iters, _, _ = out
-    nw, rk, pw, qm, ym, q_last, fy, flam, fu, _, _, ru, _, _, u_prev, u_clip, red, _ = w
-    S = red[2]  # unused by the full step
-    l, K = lower.size, R_tab.shape[0]
+    g, q, y = gains, out.q, out.y
+    fy, flam, fu = w.fy, w.flam, w.fu
+    S = w.reduction.S  # unused by the full step
+    l, K = bounds.lower.size, servo_tab.r.shape[0]
     free_all = np.ones(l, dtype=np.bool_)
     counts = np.zeros(2, dtype=np.int64)  # strategy calls, QP solves
     guess = False
     for k in range(K):
-        servo = (G, R_tab[k], C_tab[k], BIAS_tab[k])
-        _measure(q[k], y[k], qm, ym, q_last, k, h, noise, quantization, exact)
+        servo = (servo_tab.G, servo_tab.r[k], servo_tab.c_s[k], servo_tab.bias[k])
+        _measure(q[k], y[k], k, g.h, meas, w)
         if not guess:
-            fy[:] = ym
+            fy[:] = w.ym
             flam[:] = 0.0
             fu[:] = 0.0
-        status, it, res = newton(qm, ym, fy, flam, fu, free_all, S, l, False, h, P, D, model, servo, tol, max_iter, nw)
-        held_out[k, :] = False
-        iters[k] = it
+        status, it, res = newton(
+            w.qm, w.ym, fy, flam, fu, free_all, S, l, False, g.h, g.P, g.D, model, servo, g.tol, g.max_iter, w.newton
+        )
+        out.held[k, :] = False
+        out.iterations[k] = it
         if status != CONVERGED:
             return FULL_FAILED, k, (status, it, res), (counts[0], counts[1])
         guess = True
         u_out = fu
-        if code and _outside(fu, lower, upper, held_out[k]):
-            stage, newton_out, reduced = _rounds(k, qm, ym, model, servo, gains, bounds, strategy, out, w, counts)
+        if call.code != IGNORE and _outside(fu, bounds.lower, bounds.upper, out.held[k]):
+            stage, newton_out, reduced = _rounds(k, model, servo, gains, bounds, call, out, w, counts)
             if stage:
                 return stage, k, newton_out, (counts[0], counts[1])
             if reduced:
-                u_out = ru
-        u_cmd[k] = u_out
+                u_out = w.ru
+        out.u_cmd[k] = u_out
         for j in range(l):
-            u_clip[j] = min(max(u_out[j], lower[j]), upper[j])
-        u_prev[:] = u_clip
+            w.u_clip[j] = min(max(u_out[j], bounds.lower[j]), bounds.upper[j])
+        w.u_prev[:] = w.u_clip
         q[k + 1] = q[k]
         y[k + 1] = y[k]
-        if not plant_step(q[k + 1], y[k + 1], u_clip, h, substeps, plant_model, proj_iter, rk, pw):
+        if not plant_step(q[k + 1], y[k + 1], w.u_clip, g.h, g.substeps, plant_model, g.projection_iter, w.rk, w.plant):
             return SINGULAR_PLANT, k, (0, 0, 0.0), (counts[0], counts[1])
         if not (np.all(np.isfinite(q[k + 1])) and np.all(np.isfinite(y[k + 1]))):
             return PLANT_FAILED, k, (0, 0, 0.0), (counts[0], counts[1])

@@ -19,6 +19,7 @@ import numpy as np
 from numba import njit
 
 from dynamics.compiled import lu_apply, lu_factor
+from dynamics.tolerances import KKT_TOL
 
 
 @njit(cache=True)
@@ -178,7 +179,7 @@ def box_qp(P, q, lb, ub):
                 mu = g[j] if x[j] <= lb[j] else -g[j]
                 if mu < mu_min:
                     j_min, mu_min = j, mu
-        if j_min < 0 or mu_min >= -1e-12 * (1.0 + absmax(g)):
+        if j_min < 0 or mu_min >= -KKT_TOL * (1.0 + absmax(g)):
             return x
         at[j_min] = False
     return np.empty(0)

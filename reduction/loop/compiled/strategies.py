@@ -6,19 +6,24 @@ reference (``tests/reduction/test_engines.py`` runs both):
 ========  =================================================  ==================
 code      strategy                                           Python reference
 ========  =================================================  ==================
+IGNORE    ``none`` (never asked: the loop leaves the step)   :mod:`reduction.seed`
 SEED      clamp, keep rows by priority                       :mod:`reduction.seed`
 ROW_PRIO  ``row-drop`` with ``mode = "priority"``            :mod:`reduction.rowdrop`
 ROW_BEST  ``row-drop`` with ``mode = "best"``                :mod:`reduction.rowdrop`
 WLS_AS    ``wls`` with ``form = "active-set"``               :mod:`reduction.wls`
 WLS_RED   ``wls`` with ``form = "redistributed"``            :mod:`reduction.wls`
-QP        ``qp``: the box QP by a primal active-set method   :mod:`reduction.qp`
+QP        ``qp`` with ``backend = "active-set"``              :mod:`reduction.qp`
 ========  =================================================  ==================
 
-A kernel writes the reduction into ``held`` (l,), ``values`` (l,) and the
-first ``l_c`` rows of ``S`` (l, l), and returns ``l_c`` (or -1 when the QP
-method does not converge).  ``task`` is the tuple
-``(B, u_star, u_trial, lower, upper, weights, priority, u_prev, held0,
-held_values, round)`` of :class:`reduction.base.ServoTask`'s fields.
+The codes are :mod:`reduction.kernel_call`'s: a strategy names its kernel
+(:meth:`reduction.base.ReductionStrategy.kernel`).  A kernel reads the task
+(:data:`~reduction.loop.compiled.records.TaskK`, ``task.held`` being what
+earlier rounds held), writes the reduction into ``red``
+(:data:`~reduction.loop.compiled.records.ReductionK`: ``held`` (l,),
+``values`` (l,), the first ``l_c`` rows of ``S`` (l, l)) and returns
+``l_c`` (or -1 when the QP method does not converge).  :func:`reduce_task`
+reduces one task, for the known-answer tests of both engines
+(``tests/reduction/test_known_answers.py``).
 """
 
 from __future__ import annotations
@@ -27,26 +32,31 @@ import numpy as np
 from numba import njit
 
 from dynamics.compiled import lu_apply, lu_factor
+from dynamics.tolerances import ACTIVE_TOL, BOUND_TOL, COST_TIE, KKT_TOL, MAX_ACTIVE_SET_ITER, MAX_COND_ROWS
 
-from ...base import BOUND_TOL
+from ...kernel_call import IGNORE, QP, ROW_BEST, ROW_PRIO, SEED, WLS_AS, WLS_RED
 from .lsq import absmax, box_qp, gram, matvec, min_norm_lstsq, scatter_free, singular_values
+from .records import ReductionK
 
-SEED, ROW_PRIO, ROW_BEST, WLS_AS, WLS_RED, QP = 1, 2, 3, 4, 5, 6
-#: Distance (N m) within which a QP solution counts as at its bound (as :data:`reduction.qp.ACTIVE_TOL`).
-ACTIVE_TOL = 1e-7
-#: Iteration limit of the active-set loops (as :data:`reduction.wls.MAX_ACTIVE_SET_ITER`).
-MAX_ACTIVE_SET_ITER = 100
 EPS = np.finfo(np.float64).eps
 
 
 @njit(cache=True)
-def reduce_step(code, order, rho, task, held, values, S):
-    """Dispatch to the kernel of strategy ``code``; ``order`` (l,) rows for ``ROW_PRIO``, ``rho`` for ``QP``."""
-    B, _, u_trial, _, _, weights, priority, _, _, _, _ = task
+def reduce_step(call, task, red):
+    """Reduce ``task`` by the kernel ``call.code`` into ``red``; returns ``l_c`` (-1: the QP failed).
+
+    ``call.order`` (l,): the rows of ``ROW_PRIO``; ``call.rho``: the ``QP`` regularization.
+    """
+    held, values, S = red.held, red.values, red.S
+    code = call.code
+    if code == IGNORE:
+        held[:] = False
+        values[:] = 0.0
+        return _keep_rows(np.arange(held.size), held.size, S)
     if code == SEED or code == ROW_PRIO or code == ROW_BEST:
-        _clamped(task, u_trial, held, values)
+        _clamped(task, task.u_trial, held, values)
         l_c = _count_free(held)
-        rows = priority if code == SEED else order
+        rows = task.priority if code == SEED else call.order
         if code == ROW_BEST:
             rows = _best_rows(task, held, values, l_c)
         return _keep_rows(rows, l_c, S)
@@ -54,10 +64,21 @@ def reduce_step(code, order, rho, task, held, values, S):
         _redistributed(task, held, values)
     elif code == WLS_AS:
         _active_set(task, held, values)
-    else:
-        if not _qp(task, rho, held, values):
+    elif code == QP:
+        if not _qp(task, call.rho, held, values):
             return -1
-    return _wls_S(B, weights, held, S)
+    else:
+        return -1
+    return _wls_S(task.B, task.weights, held, S)
+
+
+@njit(cache=True)
+def reduce_task(call, task):
+    """One task reduced: ``(l_c, held (l,), values (l,), S (l_c, l))`` (``l_c = -1``: the QP failed)."""
+    l = task.u_star.size
+    red = ReductionK(np.zeros(l, dtype=np.bool_), np.zeros(l), np.zeros((l, l)))
+    l_c = reduce_step(call, task, red)
+    return l_c, red.held, red.values, red.S[: max(l_c, 0)].copy()
 
 
 @njit(cache=True)
@@ -77,10 +98,10 @@ def _violating(u, held, lower, upper, j):
 @njit(cache=True)
 def _clamped(task, u, held, values):
     """:meth:`ServoTask.clamped`: hold besides ``held0`` every free input of ``u`` violating its bounds."""
-    _, _, _, lower, upper, _, _, _, held0, held_values, _ = task
+    lower, upper, held0 = task.lower, task.upper, task.held
     for j in range(u.size):
         held[j] = held0[j] or _violating(u, held0, lower, upper, j)
-        values[j] = held_values[j] if held0[j] else min(max(u[j], lower[j]), upper[j])
+        values[j] = task.held_values[j] if held0[j] else min(max(u[j], lower[j]), upper[j])
 
 
 @njit(cache=True)
@@ -111,9 +132,9 @@ def _wls_S(B, weights, held, S):
 @njit(cache=True)
 def _best_rows(task, held, values, l_c):
     """``row-drop`` ``mode = "best"``: the l_c rows whose linearized step leaves the least weighted error."""
-    B, u_star, _, _, _, weights, priority, _, _, _, _ = task
+    B, u_star, weights = task.B, task.u_star, task.weights
     l = held.size
-    best, best_cost = priority[:l_c].copy(), np.inf
+    best, best_cost = task.priority[:l_c].copy(), np.inf
     rows, kept = np.arange(l_c), np.zeros(l, dtype=np.bool_)
     B_RF, du, r = np.empty((l_c, l_c)), np.empty(l), np.empty(l)
     piv = np.empty(l_c, dtype=np.int64)
@@ -132,7 +153,7 @@ def _best_rows(task, held, values, l_c):
                         c += 1
                 r[a] = -s
             sv = singular_values(B_RF)
-            ok = sv.min() > 0 and sv.max() / sv.min() <= 1e12  # np.linalg.cond, inf for a singular matrix
+            ok = sv.min() > 0 and sv.max() / sv.min() <= MAX_COND_ROWS  # np.linalg.cond, inf for a singular matrix
             if ok and lu_factor(B_RF, l_c, piv):
                 lu_apply(B_RF, l_c, piv, r)
                 scatter_free(held, r, du)
@@ -147,7 +168,7 @@ def _best_rows(task, held, values, l_c):
                     for j in range(l):
                         e += B[d, j] * du[j]
                     cost += weights[d] * e * e
-            if cost < best_cost - 1e-15:
+            if cost < best_cost - COST_TIE:
                 best, best_cost = rows.copy(), cost
         if not _next_combination(rows, l):
             break
@@ -172,7 +193,7 @@ def _next_combination(rows, l):
 @njit(cache=True)
 def _predicted(task, held, values):
     """:meth:`ServoTask.predicted`: least-squares torque (l,) of the linearized task with ``held`` fixed."""
-    B, u_star, _, _, _, weights, _, _, _, _, _ = task
+    B, u_star, weights = task.B, task.u_star, task.weights
     l = held.size
     u, f = np.empty(l), 0
     for j in range(l):
@@ -201,8 +222,8 @@ def _predicted(task, held, values):
 @njit(cache=True)
 def _redistributed(task, held, values):
     """``wls`` ``form = "redistributed"``: clamp, re-solve the least squares for the others, repeat."""
-    _, _, u_trial, lower, upper, _, _, _, _, _, _ = task
-    _clamped(task, u_trial, held, values)
+    lower, upper = task.lower, task.upper
+    _clamped(task, task.u_trial, held, values)
     for _ in range(held.size):
         u = _predicted(task, held, values)
         new = False
@@ -217,13 +238,13 @@ def _redistributed(task, held, values):
 @njit(cache=True)
 def _active_set(task, held, values):
     """``wls`` ``form = "active-set"`` (Haerkegaard): see :meth:`reduction.wls.WeightedLeastSquares._active_set`."""
-    B, u_star, u_trial, lo, up, weights, _, _, held0, held_values, _ = task
+    u_trial, lo, up, held0 = task.u_trial, task.lower, task.upper, task.held
     l = held.size
     u = np.empty(l)
     for j in range(l):
-        u[j] = held_values[j] if held0[j] else min(max(u_trial[j], lo[j]), up[j])
+        u[j] = task.held_values[j] if held0[j] else min(max(u_trial[j], lo[j]), up[j])
         held[j] = held0[j] or u[j] != u_trial[j]
-    BWB = gram(B, weights)
+    BWB = gram(task.B, task.weights)
     for _ in range(MAX_ACTIVE_SET_ITER):
         p = _predicted(task, held, u)
         for j in range(l):
@@ -240,14 +261,14 @@ def _active_set(task, held, values):
             u[block] = up[block] if p[block] > 0 else lo[block]
             held[block] = True
             continue
-        g = matvec(BWB, u, u_star)
+        g = matvec(BWB, u, task.u_star)
         j_min, lam_min = -1, np.inf
         for j in range(l):
             if held[j] and not held0[j]:
                 lam = -(1.0 if u[j] >= up[j] else -1.0) * g[j]
                 if lam < lam_min:
                     j_min, lam_min = j, lam
-        if j_min < 0 or lam_min >= -1e-12 * (1 + absmax(g)):
+        if j_min < 0 or lam_min >= -KKT_TOL * (1 + absmax(g)):
             break
         held[j_min] = False
     values[:] = u
@@ -256,16 +277,16 @@ def _active_set(task, held, values):
 @njit(cache=True)
 def _qp(task, rho, held, values):
     """``qp``: solve the box QP exactly, hold the inputs at a bound, ``S = B_F^T W`` (:class:`reduction.qp.BoxQP`)."""
-    B, u_star, u_trial, lower, upper, weights, _, u_prev, held0, held_values, rnd = task
+    lower, upper = task.lower, task.upper
     l = held.size
-    P = gram(B, weights)  # 2 (B^T W B + rho I), q = -2 (B^T W B u* + rho u_prev)
-    q = matvec(P, u_star, np.zeros(l))
-    fixed, fixed_values = held0.copy(), held_values.copy()
-    if rnd:
-        _clamped(task, u_trial, fixed, fixed_values)
+    P = gram(task.B, task.weights)  # 2 (B^T W B + rho I), q = -2 (B^T W B u* + rho u_prev)
+    q = matvec(P, task.u_star, np.zeros(l))
+    fixed, fixed_values = task.held.copy(), task.held_values.copy()
+    if task.round:
+        _clamped(task, task.u_trial, fixed, fixed_values)
     lb, ub = np.empty(l), np.empty(l)
     for i in range(l):
-        q[i] = -2 * (q[i] + rho * u_prev[i])
+        q[i] = -2 * (q[i] + rho * task.u_prev[i])
         for j in range(l):
             P[i, j] = 2 * (P[i, j] + (rho if i == j else 0.0))
         lb[i] = fixed_values[i] if fixed[i] else lower[i]

@@ -1,0 +1,29 @@
+"""The tolerances and iteration limits shared by the physics, the strategies and their kernels.
+
+One home, imported by the Python reference and by the compiled kernels alike
+(numba reads module-level numbers as compile-time constants), and part of
+the kernel cache digest (:data:`dynamics.compiled.MODULES`,
+:data:`reduction.loop.engine.KERNEL_MODULES`) and of a run's kernel digest
+(:func:`reduction.loop.choice.kernel_digest`): editing a number here
+recompiles the kernels that read it and changes the ids of the runs that
+used them.  Pure numbers, no imports.
+"""
+
+#: Newton tolerance on the CTC residual's infinity norm (N and m/s^2 rows).
+TOL = 1e-9
+#: Newton iteration limit per step.
+MAX_ITER = 25
+#: Gauss-Newton iterations of the plant's position projection.
+PROJECTION_ITER = 3
+#: Slack (N m) below which a torque counts as within its bound.
+BOUND_TOL = 1e-9
+#: Distance (N m) within which a QP solution counts as at its bound.
+ACTIVE_TOL = 1e-7
+#: Iteration limit of the ``wls`` active-set loop (each adds or releases one bound).
+MAX_ACTIVE_SET_ITER = 100
+#: Relative size of the most negative bound multiplier still taken as zero by the active-set methods.
+KKT_TOL = 1e-12
+#: Cost decrease below which ``row-drop`` ``mode = "best"`` keeps the earlier row set ((m/s^2)^2).
+COST_TIE = 1e-15
+#: Largest condition number of a row-drop block ``B_RF`` taken as regular.
+MAX_COND_ROWS = 1e12

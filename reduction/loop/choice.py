@@ -1,0 +1,131 @@
+"""Which closed loop a run takes, and which kernel sources it runs, decided without numba.
+
+``engine = "auto"`` runs the compiled loop (:mod:`reduction.loop.compiled.loop`)
+when everything in the run has kernels: natural-coordinate models
+(:class:`~dynamics.model.NaturalCoordinateModel`, the plant's too), linear
+servo constraints (:class:`~dynamics.servo.LinearServo`), a
+:class:`~dynamics.plant.Measurement`, and no strategy or one whose
+:meth:`~reduction.base.ReductionStrategy.kernel` names a kernel.  Anything
+else runs the Python loop, which stays the reference.  ``"compiled"``
+insists (and says why it cannot), ``"python"`` never compiles.
+
+The choice reads types and the strategy's declaration only: ``servoreduce
+validate`` decides each run's engine, and :func:`kernel_digest` hashes the
+kernel source files by path, without importing numba.  A run's id covers the
+digest of the kernels its engine runs (:func:`studies.runner.run_id`).
+"""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+import dynamics
+from dynamics import LinearServo, Measurement, NaturalCoordinateModel
+from dynamics.errors import ParameterError
+
+from ..kernel_call import IGNORE, KernelCall
+
+ENGINES = ("auto", "compiled", "python")
+_DYNAMICS, _REDUCTION = Path(dynamics.__file__).parent, Path(__file__).resolve().parents[1]
+#: The source files of the kernels each engine runs (the compiled ones' order: as ``engine.KERNEL_MODULES``).
+KERNEL_SOURCES = {
+    # the Python loop calls the dense kernels (CTC residual, plant step) for natural-coordinate models
+    "python": (_DYNAMICS / "tolerances.py", _DYNAMICS / "compiled" / "kernels.py"),
+    "compiled": (
+        _DYNAMICS / "tolerances.py",
+        _DYNAMICS / "compiled" / "lu.py",
+        _DYNAMICS / "compiled" / "inplace.py",
+        _DYNAMICS / "compiled" / "ctc.py",
+        _REDUCTION / "kernel_call.py",
+        _REDUCTION / "loop" / "compiled" / "records.py",
+        _REDUCTION / "loop" / "compiled" / "lsq.py",
+        _REDUCTION / "loop" / "compiled" / "strategies.py",
+        _REDUCTION / "loop" / "compiled" / "loop.py",
+    ),
+}
+
+
+def kernel_of(strategy, l):
+    """The :class:`~reduction.kernel_call.KernelCall` of ``strategy`` (``IGNORE`` for None), or None."""
+    if strategy is None:
+        return KernelCall(IGNORE)
+    return strategy.kernel(l)
+
+
+def compiled_reason(setup, strategy):
+    """Why the compiled loop cannot run this setup and strategy, or None if it can.
+
+    Parameters
+    ----------
+    setup : RunSetup
+    strategy : ReductionStrategy or None
+
+    Returns
+    -------
+    str or None
+    """
+    for what, obj, cls in (
+        ("model", setup.model, NaturalCoordinateModel),
+        ("plant model", setup.plant, NaturalCoordinateModel),
+        ("servo constraints", setup.servo, LinearServo),
+        ("measurement", setup.measurement, Measurement),
+    ):
+        if type(obj) is not cls:
+            return f"{what} {type(obj).__name__} (it needs {cls.__name__})"
+    if kernel_of(strategy, setup.model.l) is None:
+        kind = type(strategy)
+        params = ", ".join(f"{k}={v!r}" for k, v in strategy.params.items())
+        return f"strategy {strategy.name!r} ({kind.__module__}.{kind.__name__}) with {params or 'no parameters'}"
+    return None
+
+
+def choose(engine, setup, strategy):
+    """``"compiled"`` or ``"python"`` for ``engine`` in :data:`ENGINES`.
+
+    Parameters
+    ----------
+    engine : str
+    setup : RunSetup
+    strategy : ReductionStrategy or None
+
+    Returns
+    -------
+    str
+
+    Raises
+    ------
+    ParameterError
+        For an unknown engine, or ``"compiled"`` where it does not apply.
+    """
+    if engine not in ENGINES:
+        raise ParameterError("engine", f"expected one of {list(ENGINES)}, got {engine!r}")
+    if engine == "python":
+        return "python"
+    reason = compiled_reason(setup, strategy)
+    if reason is None:
+        return "compiled"
+    if engine == "compiled":
+        raise ParameterError("engine", f"the compiled loop has no kernel for the {reason}; use 'auto' or 'python'")
+    return "python"
+
+
+def kernel_digest(chosen):
+    """SHA-256 (16 hex digits) of the kernel sources engine ``chosen`` runs (:data:`KERNEL_SOURCES`).
+
+    Parameters
+    ----------
+    chosen : {"compiled", "python"}
+
+    Returns
+    -------
+    str
+        ``"nosource"`` where a file cannot be read (a frozen install).
+    """
+    h = hashlib.sha256()
+    try:
+        for path in KERNEL_SOURCES[chosen]:
+            h.update(path.read_bytes())
+    except OSError:
+        return "nosource"
+    return h.hexdigest()[:16]

@@ -1,0 +1,104 @@
+"""The named records the compiled loop and its strategy kernels exchange (numba-free).
+
+Namedtuples, field for field with the Python objects they stand for, so a
+kernel reads ``task.held[j]`` or ``w.B``, never a slot by position (numba
+compiles attribute access on a namedtuple to the same code as an index).
+Shapes: n coordinates, m constraints, l inputs (= servo rows), K steps;
+``m_p`` the plant model's constraints.
+
+* :data:`TaskK`: :class:`reduction.base.ServoTask`'s per-step fields
+  (``B`` (l, l), ``u_star``, ``u_trial``, ``lower``, ``upper``, ``weights``,
+  ``u_prev``, ``held_values`` (l,); ``priority`` (l,) int; ``held`` (l,)
+  bool; ``round`` int); :func:`pack_task` makes one from a ``ServoTask``;
+* :data:`ReductionK`: :class:`reduction.base.Reduction` in work arrays
+  (``held`` (l,) bool, ``values`` (l,), ``S`` (l, l) whose first ``l_c``
+  rows are the reduction);
+* :data:`CallK`: :class:`reduction.kernel_call.KernelCall` packed
+  (``code``, ``order`` (l,) int, ``rho``); :func:`pack_call`;
+* :data:`GainsK`, :data:`BoundsK`, :data:`ServoK`, :data:`MeasureK`,
+  :data:`OutputK`, :data:`WorkK`: the closed loop's gains, torque box,
+  servo table, measurement, trajectories and work arrays
+  (:func:`reduction.loop.compiled.loop.run_loop`).
+"""
+
+from __future__ import annotations
+
+from collections import namedtuple
+
+import numpy as np
+
+TaskK = namedtuple("TaskK", "B u_star u_trial lower upper weights priority u_prev held held_values round")
+ReductionK = namedtuple("ReductionK", "held values S")
+CallK = namedtuple("CallK", "code order rho")
+#: ``h`` (s), ``P`` (1/s^2), ``D`` (1/s), Newton ``tol`` and ``max_iter``, plant ``substeps``, ``projection_iter``.
+GainsK = namedtuple("GainsK", "h P D tol max_iter substeps projection_iter")
+#: ``lower``, ``upper`` (l,) N m, ``weights`` (l,), ``priority`` (l,) int.
+BoundsK = namedtuple("BoundsK", "lower upper weights priority")
+#: ``G`` (l, n); per step k (at ``t_{k+1}``): ``r`` (K, l) m, ``c_s = -r'`` (K, l) m/s, ``bias = -r''`` (K, l) m/s^2.
+ServoK = namedtuple("ServoK", "G r c_s bias")
+#: ``noise`` (K, n) or (0, n) m, ``quantization`` m, ``exact`` (velocities measured exactly).
+MeasureK = namedtuple("MeasureK", "noise quantization exact")
+#: ``q``, ``y`` (K+1, n); ``u_cmd`` (K+1, l) N m; ``held`` (K+1, l) bool;
+#: ``iterations``, ``rounds`` (K+1,) int; ``cost`` (K+1,) (m/s^2)^2.
+OutputK = namedtuple("OutputK", "q y u_cmd held iterations rounds cost")
+#: Work of :func:`dynamics.compiled.inplace.accelerations`: ``Phi`` (m_p, n), ``H`` (n, l), ``W`` (n, m_p),
+#: ``S`` (m_p, m_p), ``f`` (n,), ``rhs`` (m_p,), ``piv`` (m_p,) int.
+PlantWorkK = namedtuple("PlantWorkK", "Phi H W S f rhs piv")
+#: The loop's work arrays (:func:`loop_work`).
+WorkK = namedtuple("WorkK", "newton rk plant qm ym q_last fy flam fu ry rlam ru B X u_prev u_clip reduction previous")
+
+
+def pack_task(task):
+    """A :class:`~reduction.base.ServoTask` as a :data:`TaskK` of contiguous arrays.
+
+    Parameters
+    ----------
+    task : ServoTask
+
+    Returns
+    -------
+    TaskK
+    """
+    f = np.ascontiguousarray
+    return TaskK(
+        f(task.B, dtype=float),
+        f(task.u_star, dtype=float),
+        f(task.u_trial, dtype=float),
+        f(task.lower, dtype=float),
+        f(task.upper, dtype=float),
+        f(task.weights, dtype=float),
+        np.asarray(task.priority, dtype=np.int64),
+        f(task.u_prev, dtype=float),
+        f(task.held, dtype=np.bool_),
+        f(task.held_values, dtype=float),
+        int(task.round),
+    )
+
+
+def pack_call(call, priority):
+    """A :class:`~reduction.kernel_call.KernelCall` as a :data:`CallK`; ``order`` None takes ``priority`` (l,)."""
+    order = priority if call.order is None else call.order
+    return CallK(int(call.code), np.asarray(order, dtype=np.int64), float(call.rho))
+
+
+def reduction_work(l):
+    """A zeroed :data:`ReductionK` for l inputs."""
+    return ReductionK(np.zeros(l, dtype=np.bool_), np.zeros(l), np.zeros((l, l)))
+
+
+def loop_work(newton, n, m, l, m_plant):
+    """The :data:`WorkK` of one run (allocated once); ``newton``: :func:`dynamics.compiled.newton_work`."""
+    plant = PlantWorkK(
+        np.empty((m_plant, n)),
+        np.empty((n, l)),
+        np.empty((n, m_plant)),
+        np.empty((m_plant, m_plant)),
+        np.empty(n),
+        np.empty(m_plant),
+        np.empty(m_plant, dtype=np.int64),
+    )
+    qm, ym, q_last, fy, flam, fu, ry, rlam, ru = (np.empty(k) for k in (n, n, n, n, m, l, n, m, l))
+    return WorkK(
+        newton, np.empty((9, n)), plant, qm, ym, q_last, fy, flam, fu, ry, rlam, ru,
+        np.empty((l, l)), np.empty((n + m, l)), np.zeros(l), np.empty(l), reduction_work(l), reduction_work(l),
+    )  # fmt: skip
