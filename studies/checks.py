@@ -62,7 +62,7 @@ def check_runs(spec, scenarios, every=None):
         except ServoreduceError as exc:  # raised by the layers below for a value they cannot use
             raise SpecError(f"{where}: {exc}") from None
     every = scenarios if every is None else every
-    _check_report(spec, every, [run_id(sc) for sc in every])
+    _check_report(spec, every, [run_id(sc, spec.engine) for sc in every])
 
 
 def _check_override(names):

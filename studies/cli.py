@@ -153,7 +153,7 @@ def _cmd_validate(args):
     # builds and checks the runs without pandas, SciPy or numba (docs/cli.md: what validate imports)
     from .checks import check_runs
     from .filters import select
-    from .runner import flat_parameters, run_id
+    from .runner import flat_parameters, run_engine, run_id
     from .spec import check_strategies, load_spec
     from .table import run_matrix, varying_columns
 
@@ -161,7 +161,11 @@ def _cmd_validate(args):
     scenarios = select(every, args.filter)
     check_strategies(scenarios, [*spec.plugins, *args.plugin], spec.override_builtins)
     check_runs(spec, scenarios, every)
-    rows = [{"run_id": run_id(s), **flat_parameters(s)} for s in scenarios]
+    # the engine each run will take (a column where it varies: e.g. qp's backends other than active-set)
+    rows = [
+        {"run_id": run_id(s, spec.engine), **flat_parameters(s), "engine": run_engine(s, spec.engine)}
+        for s in scenarios
+    ]
     print(f"{spec.name}: {len(rows)} runs")
     print(run_matrix(rows, varying_columns(rows), args.rows))
     return 0

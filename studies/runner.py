@@ -61,8 +61,22 @@ def run_name(scenario, rid=None):
     return f"{head} limits={limits}" + (f" ({rid[:8]})" if rid else "")
 
 
-def run_id(scenario):
-    """Deterministic id: hash of the resolved parameters and the strategy's identity."""
+def run_id(scenario, engine="auto"):
+    """Deterministic id: hash of the resolved parameters, the strategy's identity and the kernels that run.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    engine : {"auto", "compiled", "python"}
+        The study's engine; the id covers the digest of the kernel sources
+        of the engine the run takes (:func:`run_kernels`), so editing a
+        kernel changes the ids of exactly the runs that ran it.
+
+    Returns
+    -------
+    str
+        16 hex digits.
+    """
     payload = scenario_params(scenario)
     try:
         cls = get_strategy(scenario.strategy)
@@ -70,8 +84,54 @@ def run_id(scenario):
         payload["strategy_params"] = {**cls.parameters, **scenario.strategy_params}  # defaults spelled out or not
     except ServoreduceError:
         payload["strategy_identity"] = scenario.strategy
+    payload["kernels"] = run_kernels(scenario, engine)
     text = json.dumps(payload, sort_keys=True, allow_nan=True)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+#: The parts of a run the engine choice reads, by (system, system_params, trajectory).
+_LOOP_PARTS = {}
+
+
+def run_engine(scenario, engine="auto"):
+    """The closed loop a scenario's run takes, ``"compiled"`` or ``"python"``, decided without numba.
+
+    None where it cannot be decided: the scenario does not build, or
+    ``engine = "compiled"`` has no kernel for it (the run is then invalid).
+    """
+    from reduction.loop.choice import LoopParts, choose
+
+    key = json.dumps([scenario.system, scenario.system_params, scenario.trajectory], sort_keys=True)
+    try:
+        if key not in _LOOP_PARTS:
+            system = get_system(scenario.system)
+            model = system.build(**scenario.system_params)
+            traj = dict(scenario.trajectory)
+            servo = system.servo(model, make_path(traj.pop("kind"), **traj))
+            _LOOP_PARTS[key] = LoopParts(model, model, servo, Measurement())  # the plant: the model's class
+        cls = get_strategy(scenario.strategy)
+        if cls.kernel is ReductionStrategy.kernel:  # names no kernel: no instance needed to know
+            return choose(engine, _LOOP_PARTS[key], _NoKernel())
+        return choose(engine, _LOOP_PARTS[key], cls(**scenario.strategy_params))
+    except ServoreduceError:
+        return None
+
+
+class _NoKernel(ReductionStrategy):
+    """Stands for a strategy that names no kernel (not built: its constructor may import a library)."""
+
+    name = "without a kernel"
+
+
+def run_kernels(scenario, engine="auto"):
+    """``{"engine", "digest"}`` of the kernels a scenario's run executes (:func:`reduction.loop.choice.kernel_digest`).
+
+    Recorded in ``runs.parquet`` as column ``kernels`` (the digest) and in the run id.
+    """
+    from reduction.loop.choice import kernel_digest
+
+    chosen = run_engine(scenario, engine)
+    return {"engine": chosen, "digest": None if chosen is None else kernel_digest(chosen)}
 
 
 def check_lengths(sc, model, servo):
@@ -232,8 +292,9 @@ def execute(scenario, storage=None, plugins=(), timeout=None, override=(), engin
     (a worker process starts without them; ``override``: the built-ins
     they may replace); ``timeout`` (s) ends the run as
     status ``timeout`` (:func:`studies.limits.time_limit`); ``engine``: the
-    closed loop (:mod:`reduction.loop.engine`), recorded as column ``engine``
-    (not part of the run id: both give the same run).  A plugin's
+    closed loop (:mod:`reduction.loop.choice`), recorded as column ``engine``
+    with the digest of the kernel sources that ran as column ``kernels``
+    (both part of the run id: :func:`run_id`).  A plugin's
     ``sys.exit`` or ``KeyboardInterrupt`` is its run's ``error``, not the
     sweep's end (unless this process was interrupted: see
     :func:`studies.limits.interrupted`).
@@ -250,8 +311,8 @@ def execute(scenario, storage=None, plugins=(), timeout=None, override=(), engin
     wall0 = time.perf_counter()
     for p in plugins:
         load_plugin(p, override)
-    rid = run_id(scenario)
-    record = {"run_id": rid, **flat_parameters(scenario)}
+    rid = run_id(scenario, engine)
+    record = {"run_id": rid, **flat_parameters(scenario), "kernels": run_kernels(scenario, engine)["digest"]}
     try:
         with time_limit(timeout):
             setup, strategy = build(scenario)
@@ -287,9 +348,10 @@ def _failed(record, status, message, wall0):
     return record, empty_timeseries()
 
 
-def failed_run(scenario, status, message):
+def failed_run(scenario, status, message, engine="auto"):
     """The stored result of a run that could not report one itself (its worker died, it hung)."""
-    record = {"run_id": run_id(scenario), **flat_parameters(scenario), "status": status, "message": message}
+    record = {"run_id": run_id(scenario, engine), **flat_parameters(scenario), "status": status, "message": message}
+    record["kernels"] = run_kernels(scenario, engine)["digest"]
     return {**record, "wall_time": float("nan")}, empty_timeseries()
 
 

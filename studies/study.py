@@ -148,7 +148,7 @@ def run_study(
         with folder_lock(out):  # one writer per folder, from before the stored runs are read
             store = ResultStore(out)
             started = _dt.datetime.now(_dt.UTC).isoformat()
-            ids = [run_id(sc) for sc in scenarios]
+            ids = [run_id(sc, spec.engine) for sc in scenarios]
             todo = _todo(scenarios, ids, store.finished_ids(ok_only=retry_failed) if resume else set(), log)
             timings = {"expand": time.perf_counter() - clock}
             clock = time.perf_counter()
@@ -161,7 +161,7 @@ def run_study(
                 engine=spec.engine,
             )
             try:
-                _execute_all(executor, fn, todo, store, progress, log, skipped=len(scenarios) - len(todo))
+                _execute_all(executor, fn, todo, store, progress, log, len(scenarios) - len(todo), spec.engine)
             except KeyboardInterrupt:
                 executor.close()  # no worker goes on computing
                 store.consolidate()  # the finished runs in the study's files: `report` and `--resume` read them
@@ -225,15 +225,18 @@ def _plugin_files(plugins):
     return out
 
 
-def _execute_all(executor, fn, todo, store, progress, log, skipped):
-    """Run ``fn`` over ``todo`` on ``executor``, storing each run as it finishes, with a progress bar."""
+def _execute_all(executor, fn, todo, store, progress, log, skipped, engine):
+    """Run ``fn`` over ``todo`` on ``executor``, storing each run as it finishes, with a progress bar.
+
+    ``skipped``: runs already stored; ``engine``: the study's (for the record of a run whose worker died).
+    """
     if progress and todo and not kernels_cached():
         logger.warning(COMPILING)  # the bar would sit at 0 meanwhile
     bar = tqdm(total=len(todo), disable=not progress, unit="run", dynamic_ncols=True)
     failed = 0
     bar.set_postfix(failed=failed, skipped=skipped)
     try:
-        for sc, (record, ts) in executor.map_unordered(fn, todo, fallback=failed_run):
+        for sc, (record, ts) in executor.map_unordered(fn, todo, fallback=partial(failed_run, engine=engine)):
             store.save_run(record, ts)
             failed += record["status"] != "ok"
             bar.update()

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import hashlib
 from pathlib import Path
+from typing import NamedTuple
 
 import dynamics
 from dynamics import LinearServo, Measurement, NaturalCoordinateModel
@@ -46,6 +47,23 @@ KERNEL_SOURCES = {
 }
 
 
+class LoopParts(NamedTuple):
+    """What :func:`choose` reads of a run's setup: the types of its parts (a :class:`RunSetup` has them too).
+
+    Attributes
+    ----------
+    model, plant : ConstrainedModel
+        The controller's and the plant's model.
+    servo : ServoConstraints
+    measurement : Measurement
+    """
+
+    model: object
+    plant: object
+    servo: object
+    measurement: object
+
+
 def kernel_of(strategy, l):
     """The :class:`~reduction.kernel_call.KernelCall` of ``strategy`` (``IGNORE`` for None), or None."""
     if strategy is None:
@@ -58,7 +76,7 @@ def compiled_reason(setup, strategy):
 
     Parameters
     ----------
-    setup : RunSetup
+    setup : RunSetup or LoopParts
     strategy : ReductionStrategy or None
 
     Returns
@@ -86,7 +104,7 @@ def choose(engine, setup, strategy):
     Parameters
     ----------
     engine : str
-    setup : RunSetup
+    setup : RunSetup or LoopParts
     strategy : ReductionStrategy or None
 
     Returns
