@@ -151,6 +151,34 @@ def test_auto_falls_back_to_python_and_compiled_says_why():
         simulate(kw, engine="numba")
 
 
+def test_a_parameter_the_kernel_does_not_honour_runs_python_or_is_refused():
+    """``qp`` with a library backend: its own solver, not the kernel's active set; a subclass: its own ``reduce``."""
+    kw = study_setup("seed_cases", 0.03, duration=0.1)
+    assert simulate(kw, strategy=get_strategy("qp")()).engine == "compiled"
+    assert simulate(kw, strategy=get_strategy("qp")(backend="daqp")).engine == "python"
+    with pytest.raises(ParameterError, match=r"engine: .*strategy 'qp' .*backend='daqp'"):
+        simulate(kw, strategy=get_strategy("qp")(backend="daqp"), engine="compiled")
+
+    class Seed2(get_strategy("seed")):
+        def reduce(self, task):
+            return super().reduce(task)
+
+    assert simulate(kw, strategy=Seed2()).engine == "python"
+    with pytest.raises(ParameterError, match="engine: .*Seed2"):
+        simulate(kw, strategy=Seed2(), engine="compiled")
+
+
+def test_the_compiled_kernel_modules_are_the_hashed_sources():
+    """The cache digest (``KERNEL_MODULES``) and a run's kernel digest (``KERNEL_SOURCES``) name the same files."""
+    import inspect
+    from pathlib import Path
+
+    from reduction.loop.choice import KERNEL_SOURCES
+    from reduction.loop.engine import KERNEL_MODULES
+
+    assert [Path(inspect.getfile(m)).resolve() for m in KERNEL_MODULES] == list(KERNEL_SOURCES["compiled"])
+
+
 def test_a_reduced_solve_starts_from_the_linear_prediction(mid_run_state):
     """Both loops start a reduced solve at ``w* - X du`` with ``S B du = 0``: second-order close, fewer iterations."""
     from dynamics import CTCStep

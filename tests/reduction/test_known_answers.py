@@ -3,17 +3,24 @@
 Each task is small enough to solve by hand: a 2x2 ``B`` with one bound active
 and a 3x3 ``B`` where redistribution and the active-set optimum part ways;
 the box optimum is also found by enumerating every active set.
+
+One table, two engines: every task of this file (:data:`TASKS`) also runs
+through each strategy's compiled kernel on the same packed task
+(:func:`reduction.loop.engine.kernel_reduce`), which must give the Python
+strategy's held set, values and ``S``.
 """
 
+import dataclasses
 import itertools
 
 import numpy as np
 import pytest
 
 from reduction import Reduction, ServoTask
+from reduction.loop.engine import kernel_reduce
 from reduction.registry import make_strategy
 
-QP_BACKENDS = ["osqp", "clarabel", "cvxpy"]
+QP_BACKENDS = ["active-set", "osqp", "clarabel", "cvxpy"]
 
 
 def task(B, u_star, limit=1.0, priority=None):
@@ -153,3 +160,90 @@ def test_seed_on_3x3_with_one_violator_keeps_the_first_two_rows():
     red = make_strategy("seed")(task(B3, [0.2, -3.2, 0.5]))
     np.testing.assert_array_equal(red.held, [False, True, False])
     np.testing.assert_array_equal(red.S, [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+
+
+# --- one table, two engines ---
+
+#: Every strategy variant with a kernel.
+KERNEL_VARIANTS = [
+    ("none", {}),
+    ("seed", {}),
+    ("row-drop", {}),
+    ("row-drop", {"mode": "priority"}),
+    ("wls", {}),
+    ("wls", {"form": "redistributed"}),
+    ("qp", {}),
+    ("qp", {"regularization": 1e-3}),
+]
+
+
+def later_round(t, held, values, u_trial):
+    """``t`` at round 1: ``held`` at ``values`` by the first round, ``u_trial`` the reduced solve's torque."""
+    l = t.l
+    return dataclasses.replace(
+        t,
+        held=np.asarray(held, bool),
+        held_values=np.asarray(values, float),
+        u_trial=np.asarray(u_trial, float),
+        u_prev=np.linspace(-0.5, 0.5, l),
+        round=1,
+    )
+
+
+#: The hand-built tasks of this file, and later rounds of them.
+TASKS = {
+    "2x2 inside": task(B2, [0.5, -0.3]),
+    "2x2": task(B2, U2),
+    "2x2 priority (1, 0)": task(B2, U2, priority=(1, 0)),
+    "2x2 round 1": later_round(task(B2, U2), [True, False], [1.0, 0.0], [1.0, 2.3]),
+    "3x3": task(B3, U3),
+    "3x3 one violator": task(B3, [0.2, -3.2, 0.5]),
+    "3x3 priority (2, 0, 1)": task(B3, U3, priority=(2, 0, 1)),
+    "3x3 round 1": later_round(task(B3, [0.2, -3.2, 0.5]), [False, True, False], [0.0, -1.0, 0.0], [1.4, -1.0, 0.3]),
+    "3x3 wide box": task(B3, U3, limit=2.0),
+}
+
+
+@pytest.mark.parametrize("name, params", KERNEL_VARIANTS, ids=[f"{n}{p or ''}" for n, p in KERNEL_VARIANTS])
+@pytest.mark.parametrize("key", TASKS)
+def test_the_kernel_gives_the_python_strategys_answer(name, params, key):
+    t = TASKS[key]
+    strategy = make_strategy(name, **params)
+    py, kc = strategy(t), kernel_reduce(strategy, t)
+    np.testing.assert_array_equal(kc.held, py.held)
+    np.testing.assert_allclose(kc.values[kc.held], py.values[py.held], rtol=0, atol=1e-9)
+    assert kc.S.shape == py.S.shape
+    np.testing.assert_allclose(kc.S, py.S, rtol=0, atol=1e-12)
+
+
+def test_the_table_exercises_every_kernel_path():
+    """Not only trivial answers: held inputs, dropped rows and later rounds occur, and the strategies differ."""
+    answers = {(n, str(p), k): make_strategy(n, **p)(t) for n, p in KERNEL_VARIANTS for k, t in TASKS.items()}
+    assert sum(r.held.any() for r in answers.values()) > len(answers) // 2
+    assert any(r.held.all() for r in answers.values())
+    assert not answers["row-drop", "{}", "2x2"].same_as(answers["seed", "{}", "2x2"])
+    assert not answers["wls", "{}", "3x3"].same_as(answers["wls", str({"form": "redistributed"}), "3x3"])
+
+
+class ClampAll(make_strategy("seed").__class__):
+    """A plugin that subclasses ``seed`` and changes its algorithm."""
+
+    name = "clamp-all"
+
+    def reduce(self, task):
+        return Reduction.keep_rows(np.ones(task.l, bool), np.clip(task.u_trial, task.lower, task.upper), [], task.l)
+
+
+def test_a_subclass_does_not_inherit_its_parents_kernel():
+    assert make_strategy("seed").kernel(2) is not None
+    assert ClampAll().kernel(2) is None
+    with pytest.raises(ValueError, match="no kernel"):
+        kernel_reduce(ClampAll(), TASKS["2x2"])
+
+
+@pytest.mark.parametrize(
+    "name, params",
+    [("qp", {"backend": b}) for b in QP_BACKENDS[1:]] + [("lex", {}), ("sns", {}), ("mpc", {})],
+)
+def test_strategies_and_parameters_without_kernel_name_none(name, params):
+    assert make_strategy(name, **params).kernel(3) is None

@@ -149,11 +149,11 @@ def random_box_qp(seed, k, p_scale, x_scale):
     return P, q, lb, ub
 
 
-#: Backends that must solve every problem: active set (daqp) and polished ADMM (osqp) end on the
-#: exact active set.  The interior-point ones (clarabel, cvxpy over Clarabel, tolerances 1e-10)
+#: Backends that must solve every problem: the active sets (active-set, daqp) and polished ADMM
+#: (osqp) end on the exact active set.  The interior-point ones (clarabel, cvxpy over Clarabel, tolerances 1e-10)
 #: decline a few (QPError: almost solved, insufficient progress, infeasible with ``lb == ub``,
 #: residual just above 1e-6): 0.1-2 % of these problems, measured over 6,000.
-ALWAYS = ("daqp", "osqp")
+ALWAYS = ("active-set", "daqp", "osqp")
 #: Largest share of the problems of :func:`test_interior_point_backends_seldom_decline` declined.
 MAX_DECLINED = 0.05
 SCALES = dict(p_scale=st.sampled_from([1.0, 1e2, 1e4, 1e6]), x_scale=st.sampled_from([1e-2, 0.1, 1.0, 10.0]))
@@ -171,7 +171,7 @@ def solve_or_decline(P, q, lb, ub, k):
 
 
 def test_every_backend_is_available():
-    assert set(available_backends()) == {"osqp", "clarabel", "cvxpy", "daqp"}, unavailable_backends()
+    assert set(available_backends()) == {"active-set", "osqp", "clarabel", "cvxpy", "daqp"}, unavailable_backends()
 
 
 @settings(max_examples=150, deadline=None, derandomize=True)
@@ -227,7 +227,8 @@ def test_backend_whose_library_does_not_import_is_unavailable_with_the_reason(mo
     assert "nolib" not in available_backends()
     assert "ModuleNotFoundError" in unavailable_backends()["nolib"]
     with pytest.raises(
-        ParameterError, match=r"expected one of \['clarabel', 'cvxpy', 'daqp', 'osqp'\].*nolib unavailable"
+        ParameterError,
+        match=r"expected one of \['active-set', 'clarabel', 'cvxpy', 'daqp', 'osqp'\].*nolib unavailable",
     ):
         make_backend("nolib")
 
