@@ -15,10 +15,15 @@ here, never from the submodules:
 * :mod:`.cache`: numba's on-disk cache kept in step with the sources
   (:func:`forget_stale`).
 
+The tolerances and iteration limits the kernels use (Newton's, the
+projection's, the strategies' bounds) are :mod:`dynamics.tolerances`'s, one
+home for the Python code and the kernels alike.
+
 The generic model-interface code of :mod:`dynamics` stays the reference of
 every kernel here (``tests/dynamics/test_kernels.py``, ``test_inplace.py``).
 """
 
+from .. import tolerances
 from . import cache, ctc, inplace, kernels, lu
 from .cache import dispatchers, forget_stale, index_path, source_digest
 from .ctc import CONVERGED, newton, newton_message, newton_work, sensitivity
@@ -28,8 +33,9 @@ from .kernels import _phi_q as phi_q_dense
 from .kernels import plant_step as plant_step_dense
 from .lu import lu_apply, lu_factor
 
-#: The modules of the compiled physics whose kernels call one another (their sources form one cache digest).
-MODULES = (lu, inplace, ctc, kernels)
+#: The modules of the compiled physics whose kernels call one another, and the tolerances they are handed
+#: (their sources form one cache digest; the compiled loop's is :data:`reduction.loop.engine.KERNEL_MODULES`).
+MODULES = (tolerances, lu, inplace, ctc, kernels)
 
 __all__ = [
     "CONVERGED",

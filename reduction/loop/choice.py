@@ -124,7 +124,7 @@ def choose(engine, setup, strategy):
     if reason is None:
         return "compiled"
     if engine == "compiled":
-        raise ParameterError("engine", f"the compiled loop has no kernel for the {reason}; use 'auto' or 'python'")
+        raise ParameterError("engine", f"the compiled loop has no kernels for the {reason}; use 'auto' or 'python'")
     return "python"
 
 

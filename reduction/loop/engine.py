@@ -89,16 +89,7 @@ def run_compiled(setup, strategy, start):
     r, rd, rdd = setup.servo.reference(t[1:])
     servo_tab = ServoK(np.ascontiguousarray(setup.servo.G, dtype=float), r, -rd, -rdd)
     noise = meas.rng.normal(0.0, meas.noise, (n_steps, n)) if meas.noise else np.empty((0, n))
-    out = OutputK(
-        np.full((T, n), np.nan),
-        np.full((T, n), np.nan),
-        np.full((T, l), np.nan),
-        np.zeros((T, l), dtype=np.bool_),
-        np.zeros(T, dtype=np.int64),
-        np.zeros(T, dtype=np.int64),
-        np.zeros(T),
-    )
-    out.q[0], out.y[0] = start
+    out = _outputs(T, n, l, start)
     priority = np.asarray(setup.priority, dtype=np.int64)
     call = pack_call(kernel_of(strategy, l), priority)
     gains = GainsK(h, setup.P, setup.D, TOL, MAX_ITER, int(setup.plant_substeps), PROJECTION_ITER)
@@ -137,6 +128,21 @@ def run_compiled(setup, strategy, start):
         strategy_calls=int(calls),
         qp_solves=int(qp),
     )
+
+
+def _outputs(T, n, l, start):
+    """The :data:`~reduction.loop.compiled.records.OutputK` of a run of T samples, ``start = (q0, y0)`` at 0."""
+    out = OutputK(
+        np.full((T, n), np.nan),
+        np.full((T, n), np.nan),
+        np.full((T, l), np.nan),
+        np.zeros((T, l), dtype=np.bool_),
+        np.zeros(T, dtype=np.int64),
+        np.zeros(T, dtype=np.int64),
+        np.zeros(T),
+    )
+    out.q[0], out.y[0] = start
+    return out
 
 
 def _outcome(stage, newton_out, t, strategy):

@@ -102,13 +102,15 @@ def test_systems_and_strategies_list(capsys):
 
 
 def test_engine_is_recorded_and_the_python_reference_gives_the_same_runs(seed_out, tmp_path):
-    """``--engine python``: the same run ids (the engine is not in a run id) and metrics; ``engine`` says which ran."""
+    """``--engine python``: the same metrics; ``engine`` and ``kernels`` say which ran, and the ids differ by them."""
     out = tmp_path / "python"
     assert main(["run", SEED, "--out", str(out), "--quiet", "-j", "1", "--engine", "python"]) == 0
-    auto = pd.read_parquet(seed_out / "runs.parquet").set_index("run_id").sort_index()
-    ref = pd.read_parquet(out / "runs.parquet").set_index("run_id").sort_index()
-    assert list(auto.index) == list(ref.index)
+    auto = pd.read_parquet(seed_out / "runs.parquet").set_index("label").sort_index()
+    ref = pd.read_parquet(out / "runs.parquet").set_index("label").sort_index()
+    assert list(auto.index) == list(ref.index) == ["A", "B", "C"]
     assert set(auto["engine"]) == {"compiled"} and set(ref["engine"]) == {"python"}
+    assert auto["kernels"].nunique() == ref["kernels"].nunique() == 1 and set(auto["kernels"]) != set(ref["kernels"])
+    assert set(auto["run_id"]).isdisjoint(ref["run_id"])  # a run id covers the kernels that ran
     for col in ("s1_rms", "s2_rms", "s1_max", "s2_max", "u1_time_at_limit", "ise"):
         np.testing.assert_allclose(auto[col], ref[col], rtol=1e-7, atol=1e-12, err_msg=col)
     assert json.loads((out / "manifest.json").read_text())["overrides"] == ["engine=python"]

@@ -116,4 +116,4 @@ def test_a_backend_without_kernel_is_refused_under_compiled(tmp_path, capsys):
     path = spec_file(tmp_path)
     assert main(["validate", str(path), "--set", "engine=compiled"]) != 0
     err = capsys.readouterr().err
-    assert "strategy 'qp'" in err and "backend='osqp'" in err and "no kernel" in err
+    assert "strategy 'qp'" in err and "backend='osqp'" in err and "no kernels for" in err
