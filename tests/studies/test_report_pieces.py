@@ -60,8 +60,9 @@ def test_variants_are_named_from_the_stored_defaults_never_the_installed_strateg
     for name in ("get_strategy", "registered", "make_strategy"):
         monkeypatch.setattr(f"reduction.registry.{name}", forbidden)
     res = rp.load_results(_strategies_copy(variants_study, tmp_path))
+    # qp's default backend (active-set) is not among the study's: every qp variant names its backend
     assert res.variants == ("none", "seed", "row-drop", "row-drop[mode=priority]", "wls", "wls[form=redistributed]",
-                            "qp", "qp[backend=clarabel]", "qp[backend=cvxpy]")  # fmt: skip
+                            "qp[backend=clarabel]", "qp[backend=cvxpy]", "qp[backend=osqp]")  # fmt: skip
 
     def other_default(m):  # as if the study had run when clarabel was qp's default
         m["strategy_defaults"]["qp"]["backend"] = "clarabel"
