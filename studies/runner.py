@@ -89,7 +89,7 @@ def run_id(scenario, engine="auto"):
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-#: The parts of a run the engine choice reads, by (system, system_params, trajectory).
+#: The parts of a run the engine choice reads, by (system, system_params, trajectory, sensors or not).
 _LOOP_PARTS = {}
 
 
@@ -101,14 +101,16 @@ def run_engine(scenario, engine="auto"):
     """
     from reduction.loop.choice import LoopParts, choose
 
-    key = json.dumps([scenario.system, scenario.system_params, scenario.trajectory], sort_keys=True)
+    sensors = scenario.measurement.uses_sensors
+    key = json.dumps([scenario.system, scenario.system_params, scenario.trajectory, sensors], sort_keys=True)
     try:
         if key not in _LOOP_PARTS:
             system = get_system(scenario.system)
             model = system.build(**scenario.system_params)
             traj = dict(scenario.trajectory)
             servo = system.servo(model, make_path(traj.pop("kind"), **traj))
-            _LOOP_PARTS[key] = LoopParts(model, model, servo, Measurement())  # the plant: the model's class
+            meas = _measurement(scenario.measurement, model) if sensors else Measurement()  # its type is what counts
+            _LOOP_PARTS[key] = LoopParts(model, model, servo, meas)  # the plant: the model's class
         cls = get_strategy(scenario.strategy)
         if cls.kernel is ReductionStrategy.kernel:  # names no kernel: no instance needed to know
             return choose(engine, _LOOP_PARTS[key], _NoKernel())
