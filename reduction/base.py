@@ -10,7 +10,6 @@ a :class:`Reduction`: the inputs to hold with their values and the matrix
 
 from __future__ import annotations
 
-import numbers
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -19,6 +18,8 @@ from numpy.typing import ArrayLike
 
 from dynamics.errors import ParameterError, StrategyError
 from dynamics.tolerances import BOUND_TOL
+
+from .guards import kind_mismatch, read_only
 
 
 @dataclass(frozen=True, eq=False)
@@ -43,7 +44,7 @@ class Preview:
     h: float
 
     def __post_init__(self):
-        _read_only(self)  # one preview is shared by the runs of a study (a worker's cache)
+        read_only(self)  # one preview is shared by the runs of a study (a worker's cache)
 
     def window(self, step: int, count: int) -> tuple[np.ndarray, np.ndarray]:
         """``u_ref`` (count, l) and ``B_ref`` (count, l, l) from ``step`` on, the last sample repeated past the end."""
@@ -123,7 +124,7 @@ class ServoTask:
     preview: Preview | None = None
 
     def __post_init__(self):
-        _read_only(self)  # a strategy reads the loop's arrays; writing into them would change the run
+        read_only(self)  # a strategy reads the loop's arrays; writing into them would change the run
 
     @property
     def l(self) -> int:
@@ -308,7 +309,7 @@ class ReductionStrategy:
             if key in params and params[key] not in allowed:
                 raise ParameterError(key, f"expected one of {list(allowed)}, got {params[key]!r}")
         for key, value in params.items():
-            expected = _kind_mismatch(self.parameters[key], value)
+            expected = kind_mismatch(self.parameters[key], value)
             if expected:
                 default = self.parameters[key]
                 raise ParameterError(key, f"expected {expected} (as the default {default!r}), got {value!r}")
@@ -372,34 +373,3 @@ class ReductionStrategy:
     def __repr__(self):
         args = ", ".join(f"{k}={v!r}" for k, v in self.params.items())
         return f"{type(self).__name__}({args})"
-
-
-def _read_only(record):
-    """Replace each array field of a frozen dataclass ``record`` by a read-only view of it."""
-    for name, value in vars(record).items():
-        if isinstance(value, np.ndarray) and value.flags.writeable:
-            view = value.view()
-            view.flags.writeable = False
-            object.__setattr__(record, name, view)
-
-
-def _kind_mismatch(default, value):
-    """What ``value`` should be, given the kind of its parameter's ``default``; empty if it is of that kind.
-
-    A bool default takes bools; a number default numbers that are not NaN (an
-    integer default integers); a string default strings; a list default lists
-    or tuples.  Other defaults (None, objects) take anything: the strategy checks.
-    """
-    if isinstance(default, bool):
-        return "" if isinstance(value, bool | np.bool_) else "true or false"
-    if isinstance(default, numbers.Integral):
-        ok = isinstance(value, numbers.Integral) and not isinstance(value, bool | np.bool_)
-        return "" if ok else "an integer"
-    if isinstance(default, numbers.Real):
-        ok = isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_) and not np.isnan(value)
-        return "" if ok else "a number"
-    if isinstance(default, str):
-        return "" if isinstance(value, str) else "a string"
-    if isinstance(default, list | tuple):
-        return "" if isinstance(value, list | tuple) else "a list"
-    return ""
