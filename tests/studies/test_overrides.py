@@ -99,7 +99,7 @@ def test_python_access_to_a_results_folder_and_a_run_plot(tmp_path):
     argv += ["--filter", "strategy=seed,qp", "--filter", "limits=0.02", "--filter", "trajectory.speed=5"]
     assert main(argv) == 0
     res = studies.load(out)
-    assert sorted(res.runs["variant"]) == ["qp", "seed"]
+    assert sorted(res.runs["variant"]) == ["qp[backend=osqp]", "seed"]  # limits.toml names qp's backend
     wide = res.signals()
     assert set(wide.index.get_level_values("run_id")) == set(res.runs["run_id"])
     assert {"variant", "s1", "u1", "held1"} <= set(wide.columns)

@@ -8,6 +8,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 import pytest
@@ -20,10 +21,10 @@ from studies.spec import SpecError, parse_spec
 Q0 = "[0.0, 0.0, -0.33623458, -0.21667097, -0.18752428, -0.588]"
 
 
-def sweep_spec(tmp_path, name="sweep", duration=5.2, extra=""):
+def sweep_spec(tmp_path, name="sweep", duration=5.2, extra="", head=""):
     path = tmp_path / f"{name}.toml"
     path.write_text(
-        f'name = "{name}"\n[scenario]\nduration = {duration}\nlimits = 0.04\n'
+        f'name = "{name}"\n{head}[scenario]\nduration = {duration}\nlimits = 0.04\n'
         f'trajectory = {{ kind = "arctan", speed = 3.0 }}\ninitial_state = {{ q = {Q0} }}\n'
         '[axes.product]\nlimits = [0.03, 0.05]\n"trajectory.speed" = [2.0, 3.0]\n'
         '[[strategies]]\nname = "seed"\n'
@@ -172,7 +173,9 @@ def _finished_parts(out):
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT], ids=["kill-9", "ctrl-c"])
 @pytest.mark.timeout(600)  # 2-2.5 min on a loaded 2-core machine
 def test_interrupted_sweep_keeps_finished_runs_and_resume_completes(tmp_path, serial_runs, sig):
-    spec = sweep_spec(tmp_path)
+    # the Python loop: a compiled run takes ~20 ms, so the other five could all finish between
+    # seeing three parts and the signal; at ~0.3 s a run the interruption always catches some in flight
+    spec = sweep_spec(tmp_path, head='engine = "python"\n')
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "studies.cli", "run", str(spec), "--out", str(out), "-j", "2", "--quiet"]
     proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
@@ -207,8 +210,18 @@ def test_interrupted_sweep_keeps_finished_runs_and_resume_completes(tmp_path, se
     # resume: only the missing runs are computed, the result equals an uninterrupted sweep
     log = subprocess.run([*cmd[:-1], "--resume", "--verbose"], capture_output=True, text=True, check=True).stdout
     assert log.count("skip") == len(kept_ids)
-    runs = pd.read_parquet(out / "runs.parquet").set_index("run_id").sort_index()
-    pd.testing.assert_frame_equal(runs[METRICS], serial_runs[METRICS])
+    runs = pd.read_parquet(out / "runs.parquet")
+    assert (runs["engine"] == "python").all()
+    resumed, serial = by_grid_point(runs), by_grid_point(serial_runs.reset_index())
+    # the serial runs are compiled: trajectories equal to 1e-9, Newton counts within one at < 1 % of steps
+    pd.testing.assert_frame_equal(resumed.drop(columns="newton_mean"), serial.drop(columns="newton_mean"), rtol=1e-7)
+    np.testing.assert_allclose(resumed["newton_mean"], serial["newton_mean"], atol=0.01)
+
+
+def by_grid_point(runs):
+    """METRICS indexed by the run's parameters, not its id (an id covers the engine's kernels)."""
+    key = ["limits", "trajectory.speed", "strategy", "strategy_params.form"]
+    return runs.set_index(key).sort_index()[METRICS]
 
 
 @pytest.mark.timeout(600)  # 1-2 min on a loaded 2-core machine
