@@ -84,7 +84,7 @@ def test_a_chunked_pool_delivers_every_result_and_pins_a_worker_death_on_its_ite
     pool.tasks = pool.reruns = 0
     out = _collect(pool, items)
     assert out == {item: ("worker_died" if item[0] == "kill" else item[1] ** 2) for item in items}
-    assert pool.tasks < 40  # several items a task
+    assert pool.tasks - pool.reruns < 40  # first runs: several items a task (each rerun is a task of one)
     assert pool.reruns > 1  # the dead worker's chunk (and the other in flight) were in doubt, rerun one by one
 
 
@@ -108,7 +108,7 @@ def test_a_chunk_that_hangs_is_killed_and_its_items_rerun_to_find_the_one(pool):
     finally:
         pool.timeout, pool.grace = None, 30.0
     assert out == {item: ("timeout" if item[0] == "hang" else item[1] ** 2) for item in items}
-    assert pool.tasks < 40 and pool.reruns > 1  # it hung inside a chunk of several
+    assert pool.tasks - pool.reruns < 40 and pool.reruns > 1  # it hung inside a chunk of several
     assert time.monotonic() - t0 < 60
 
 
@@ -120,7 +120,7 @@ def test_dask_chunks_deliver_every_result_and_pin_a_worker_death_on_its_item():
     finally:
         executor.close()
     assert out == {item: ("worker_died" if item[0] == "kill" else item[1] ** 2) for item in items}
-    assert executor.tasks < 50  # chunks, and the killer's chunk again one item a task
+    assert executor.tasks - executor.reruns < 40  # first runs: chunks (each rerun is a task of one)
 
 
 class DoomedPool(LocalExecutor):
