@@ -66,7 +66,10 @@ class ServoTask:
     u_trial : ndarray, shape (l,)
         Torque of the latest reduced solve (``u_star`` in round 0), N m.
     lower, upper : ndarray, shape (l,)
-        Torque bounds (N m); ``-inf``/``inf`` where unbounded.
+        Torque bounds of this step (N m); ``-inf``/``inf`` where unbounded.
+        Where the controller knows a rate limit (``rate_limit``), the box
+        the actuator can reach in the step: the magnitude limits intersected
+        with ``u_prev +- rate_limit h``.
     weights : ndarray, shape (l,)
         Servo row weights (>= 0).
     priority : tuple of int
@@ -98,6 +101,9 @@ class ServoTask:
     preview : Preview or None
         The nominal linearization along the reference, for strategies with
         ``needs_preview = True``; ``None`` otherwise.
+    rate_limit : ndarray, shape (l,), or None
+        The actuators' torque rate limit the controller knows (N m/s,
+        ``inf`` where none; :mod:`dynamics.actuator`); None if it knows none.
     """
 
     B: np.ndarray
@@ -122,6 +128,7 @@ class ServoTask:
     D: float = 0.0
     step: int = 0
     preview: Preview | None = None
+    rate_limit: np.ndarray | None = None
 
     def __post_init__(self):
         read_only(self)  # a strategy reads the loop's arrays; writing into them would change the run
@@ -244,6 +251,9 @@ class RunContext:
         Steps of the run.
     preview : Preview or None
         For strategies with ``needs_preview``.
+    rate_limit : ndarray, shape (l,), or None
+        The torque rate limit the controller knows (N m/s, ``inf`` where
+        none), or None.
     """
 
     h: float
@@ -253,6 +263,7 @@ class RunContext:
     upper: np.ndarray
     n_steps: int
     preview: Preview | None = None
+    rate_limit: np.ndarray | None = None
 
 
 class ReductionStrategy:

@@ -11,6 +11,7 @@ from typing import NamedTuple
 import numpy as np
 
 from dynamics import Measurement, make_path
+from dynamics.actuator import Actuator
 from dynamics.errors import ServoreduceError, SpecError
 from dynamics.systems import assemble, get_system
 from reduction import ReductionStrategy, RunSetup, simulate
@@ -34,7 +35,21 @@ def scenario_params(scenario):
     for key in SENSOR_FIELDS:
         if meas[key] in (None, {}, 0.0):
             del meas[key]
+    if params["actuator"] is None:  # runs without actuator dynamics keep their ids
+        del params["actuator"]
     return params
+
+
+def _actuator(scenario, l=None):
+    """The :class:`~dynamics.actuator.Actuator` of a scenario (checked for ``l`` inputs if given), or None."""
+    spec = scenario.actuator
+    if spec is None:
+        return None
+    with spec_field("actuator"):
+        actuator = Actuator(spec.delay_steps, spec.rate_limit, spec.time_constant, spec.known)
+        if l is not None:
+            actuator.check(l, scenario.h)
+    return actuator
 
 
 def strategy_defaults(name):
@@ -111,10 +126,11 @@ def run_engine(scenario, engine="auto"):
             servo = system.servo(model, make_path(traj.pop("kind"), **traj))
             meas = _measurement(scenario.measurement, model) if sensors else Measurement()  # its type is what counts
             _LOOP_PARTS[key] = LoopParts(model, model, servo, meas)  # the plant: the model's class
+        parts = _LOOP_PARTS[key]._replace(actuator=_actuator(scenario))
         cls = get_strategy(scenario.strategy)
         if cls.kernel is ReductionStrategy.kernel:  # names no kernel: no instance needed to know
-            return choose(engine, _LOOP_PARTS[key], _NoKernel())
-        return choose(engine, _LOOP_PARTS[key], cls(**scenario.strategy_params))
+            return choose(engine, parts, _NoKernel())
+        return choose(engine, parts, cls(**scenario.strategy_params))
     except ServoreduceError:
         return None
 
@@ -238,6 +254,7 @@ def build(scenario):
         weights=scenario.weights,
         priority=scenario.priority,
         measurement=measurement,
+        actuator=_actuator(scenario, model.l),
         plant_model=plant_model,
         plant_substeps=scenario.plant.substeps,
     )

@@ -87,6 +87,31 @@ class PlantSpec(_Frozen):
     mismatch: dict[str, float] = Field(default_factory=dict, description="plant system parameters")
 
 
+class ActuatorSpec(_Frozen):
+    """Actuator dynamics between command and plant (:mod:`dynamics.actuator`); unset: the ideal source."""
+
+    delay_steps: int = Field(0, ge=0, le=1000, description="computation delay, controller steps")
+    rate_limit: float | list[float] = Field(np.inf, description="torque rate limit per input, N m/s; inf for none")
+    time_constant: float | list[float] = Field(0.0, description="first-order lag per input, s; 0 for none")
+    known: bool = Field(True, description="the controller knows the rate limit (its strategies see the reachable box)")
+
+    @field_validator("rate_limit")
+    @classmethod
+    def _positive_rates(cls, v):
+        vals = np.atleast_1d(np.asarray(v, dtype=float))
+        if np.any(np.isnan(vals)) or np.any(vals <= 0):
+            raise ValueError("expected rates > 0 in N m/s (inf for none)")
+        return v
+
+    @field_validator("time_constant")
+    @classmethod
+    def _finite_lags(cls, v):
+        vals = np.atleast_1d(np.asarray(v, dtype=float))
+        if not np.all(np.isfinite(vals)) or np.any(vals < 0):
+            raise ValueError("expected finite time constants >= 0 in s (0 for none)")
+        return v
+
+
 class Scenario(_Frozen):
     """One fully resolved run configuration."""
 
@@ -105,6 +130,7 @@ class Scenario(_Frozen):
     weights: list[float] | None = None
     priority: list[int] | None = None
     plant: PlantSpec = PlantSpec()
+    actuator: ActuatorSpec | None = None
 
     @field_validator("limits")
     @classmethod

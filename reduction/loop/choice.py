@@ -56,12 +56,14 @@ class LoopParts(NamedTuple):
         The controller's and the plant's model.
     servo : ServoConstraints
     measurement : Measurement
+    actuator : Actuator or None
     """
 
     model: object
     plant: object
     servo: object
     measurement: object
+    actuator: object = None
 
 
 def kernel_of(strategy, l):
@@ -91,6 +93,9 @@ def compiled_reason(setup, strategy):
     ):
         if type(obj) is not cls:
             return f"{what} {type(obj).__name__} (it needs {cls.__name__})"
+    actuator = getattr(setup, "actuator", None)
+    if actuator is not None and not actuator.is_ideal:
+        return "actuator dynamics (delay, lag or rate limit: the Python loop has them)"
     if kernel_of(strategy, setup.model.l) is None:
         kind = type(strategy)
         params = ", ".join(f"{k}={v!r}" for k, v in strategy.params.items())

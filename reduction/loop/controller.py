@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from dynamics.actuator import reachable_box
 from dynamics.errors import StrategyError
 
 from ..base import BOUND_TOL, ServoTask
@@ -44,11 +45,19 @@ class Controller:
         Servo rows, most important first.
     preview : reduction.Preview or None
         Handed to strategies with ``needs_preview``.
+    rate_limit : ndarray, shape (l,), or None
+        The actuators' rate limit the controller knows (N m/s, ``inf`` where
+        none): each step's box is then the one reachable from the previous
+        command (:func:`dynamics.actuator.reachable_box`); None: the
+        magnitude box every step.
     """
 
-    def __init__(self, step, lower, upper, strategy=None, weights=None, priority=None, preview=None):
+    def __init__(self, step, lower, upper, strategy=None, weights=None, priority=None, preview=None, rate_limit=None):
         l = step.l
-        self.step, self.lower, self.upper = step, lower, upper
+        self.step, self.limit_lower, self.limit_upper = step, lower, upper
+        self.lower, self.upper = lower, upper  # this step's box
+        self.rate_limit = None if rate_limit is None else np.asarray(rate_limit, dtype=float)
+        self._first = True
         self.strategy = strategy if strategy is not None and strategy.handles_limits else None
         self.weights = np.ones(l) if weights is None else np.asarray(weights, dtype=float)
         self.priority = tuple(range(l)) if priority is None else tuple(int(p) for p in priority)
@@ -62,6 +71,11 @@ class Controller:
     def __call__(self, q0, y0, t):
         """Torque to apply over ``[t_{i-1}, t_i]`` from the state read at ``t_{i-1}``."""
         ctc = self.step
+        if self.rate_limit is not None and not self._first:
+            self.lower, self.upper = reachable_box(
+                self.limit_lower, self.limit_upper, self.u_prev, self.rate_limit * ctc.h
+            )
+        self._first = False
         full = ctc.solve(q0, y0, t, self.guess)
         if not full.converged:
             return ControlOutput(
@@ -104,6 +118,7 @@ class Controller:
                 held_values=out.u,
                 t=t,
                 round=rounds - 1,
+                rate_limit=self.rate_limit,
                 **context,
             )
             self.strategy_calls += 1

@@ -116,6 +116,7 @@ def run_compiled(setup, strategy, start):
         q=q,
         y=y,
         u_cmd=u_cmd,
+        u_applied=np.clip(u_cmd, setup.lower, setup.upper),  # the compiled loop's actuator: ideal (choice.py)
         held=held,
         newton_iterations=iters,
         reduction_rounds=rounds,

@@ -20,6 +20,8 @@ class LoopOutput:
         Plant positions (m) and velocities (m/s).
     u_cmd : ndarray (T, l)
         Commanded torques (N m), NaN at the last sample.
+    u_applied : ndarray (T, l)
+        Torques the actuator applied (N m), NaN at the last sample.
     held : ndarray of bool (T, l)
     newton_iterations, reduction_rounds : ndarray of int (T,)
     servo_cost : ndarray (T,)
@@ -36,6 +38,7 @@ class LoopOutput:
     q: np.ndarray
     y: np.ndarray
     u_cmd: np.ndarray
+    u_applied: np.ndarray
     held: np.ndarray
     newton_iterations: np.ndarray
     reduction_rounds: np.ndarray
@@ -67,7 +70,8 @@ class SimulationResult:
     u_cmd : ndarray, shape (T, l)
         Torques the controller computed, before clipping (N m).
     u : ndarray, shape (T, l)
-        Torques applied by the actuator (N m).
+        Torques applied by the actuator (N m): ``u_cmd`` clipped to the box,
+        after the actuator's delay, lag and rate limit if it has them.
     held : ndarray of bool, shape (T, l)
         Inputs the strategy held.
     newton_iterations : ndarray of int, shape (T,)
@@ -129,10 +133,10 @@ class SimulationResult:
             What either engine returned.
         engine : {"compiled", "python"}
         """
-        fields = {f.name: getattr(out, f.name) for f in dataclasses.fields(LoopOutput)}
+        fields = {f.name: getattr(out, f.name) for f in dataclasses.fields(LoopOutput) if f.name != "u_applied"}
         return cls(
             servo_error=setup.servo.errors(out.q, out.t),
-            u=np.clip(out.u_cmd, setup.lower, setup.upper),
+            u=out.u_applied,
             lower=setup.lower,
             upper=setup.upper,
             input_names=tuple(setup.model.input_names),

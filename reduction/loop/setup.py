@@ -18,6 +18,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from dynamics import ConstrainedModel, LinearServo, Measurement, actuator_bounds
+from dynamics.actuator import Actuator
 from dynamics.errors import ParameterError
 
 
@@ -61,6 +62,9 @@ class RunSetup:
         or one with its noise, quantization and seed); it is reset before
         each run (:meth:`new_measurement`), so one setup gives the same run
         every time.
+    actuator : Actuator or None
+        Delay, lag and rate limit between command and plant
+        (:mod:`dynamics.actuator`); None: the ideal clipping torque source.
     plant_model : ConstrainedModel or None
         The true system, for model-mismatch studies.
     plant_substeps : int
@@ -89,6 +93,7 @@ class RunSetup:
     weights: ArrayLike | None = None
     priority: Sequence[int] | None = None
     measurement: str | Measurement = "backward_difference"
+    actuator: Actuator | None = None
     plant_model: ConstrainedModel | None = None
     plant_substeps: int = 1
     check_path: bool = True
@@ -122,6 +127,10 @@ class RunSetup:
             put(self, "measurement", Measurement(self.measurement))
         if hasattr(self.measurement, "check"):
             self.measurement.check(self.h)  # what needs the step (an estimator's cutoff below Nyquist)
+        if self.actuator is not None:
+            if not isinstance(self.actuator, Actuator):
+                raise ParameterError("actuator", f"expected an Actuator or None, got {type(self.actuator).__name__}")
+            self.actuator.check(l, self.h)
         if not (isinstance(self.plant_substeps, int | np.integer) and self.plant_substeps >= 1):
             raise ParameterError("plant_substeps", f"expected an integer >= 1, got {self.plant_substeps!r}")
 
@@ -133,6 +142,11 @@ class RunSetup:
     def plant(self) -> ConstrainedModel:
         """The true system: ``plant_model``, or ``model`` without mismatch."""
         return self.plant_model or self.model
+
+    @property
+    def known_rates(self) -> np.ndarray | None:
+        """The actuators' rate limit (l,) (N m/s) the controller knows, or None."""
+        return None if self.actuator is None else self.actuator.known_rates(self.model.l)
 
     def new_measurement(self) -> Measurement:
         """:attr:`measurement`, reset for a run (its noise generator at its seed, no past reading)."""

@@ -7,6 +7,7 @@ import time
 import numpy as np
 
 from dynamics import CTCStep, Plant, project
+from dynamics.actuator import Actuator
 from dynamics.errors import MeasurementError, ParameterError
 
 from ..base import ReductionStrategy, RunContext
@@ -27,7 +28,8 @@ def simulate(
 
     At ``t_{i-1}`` the controller reads the plant, solves the CTC step with
     servo targets at ``t_i`` (reducing it by ``strategy`` when torques
-    saturate); the actuator clips the torque to the box and the plant
+    saturate); the actuator clips the torque to the box (after its delay,
+    lag and rate limit, :mod:`dynamics.actuator`) and the plant
     integrates its true dynamics with it held over ``[t_{i-1}, t_i]``.
 
     Parameters
@@ -72,6 +74,7 @@ def simulate(
                 upper=setup.upper,
                 n_steps=setup.n_steps,
                 preview=preview,
+                rate_limit=setup.known_rates,
             )
         )
     y0 = np.zeros(setup.model.n) if setup.y0 is None else setup.y0
@@ -88,10 +91,10 @@ def simulate(
 def _python_loop(setup, strategy, preview, start):
     """The reference loop, step by step in Python; the :class:`LoopOutput` :func:`run_compiled` also gives."""
     s = setup
-    controller = Controller(
-        CTCStep(s.model, s.servo, s.P, s.D, s.h), s.lower, s.upper, strategy, s.weights, s.priority, preview
-    )
+    step = CTCStep(s.model, s.servo, s.P, s.D, s.h)
+    controller = Controller(step, s.lower, s.upper, strategy, s.weights, s.priority, preview, s.known_rates)
     plant, meas, h, n_steps = Plant(s.plant, s.plant_substeps), s.new_measurement(), s.h, s.n_steps
+    actuator = (s.actuator or Actuator()).start(s.lower, s.upper, h)
     n, l = s.model.n, s.model.l
     T = n_steps + 1
     t = np.arange(T) * h
@@ -100,6 +103,7 @@ def _python_loop(setup, strategy, preview, start):
     q = np.full((T, n), np.nan)
     y = np.full((T, n), np.nan)
     u_cmd = np.full((T, l), np.nan)
+    u_applied = np.full((T, l), np.nan)
     held = np.zeros((T, l), dtype=bool)
     iters = np.zeros(T, dtype=int)
     rounds = np.zeros(T, dtype=int)
@@ -125,7 +129,8 @@ def _python_loop(setup, strategy, preview, start):
             status, message, k_end = out.status, out.message, k
             break
         u_cmd[k] = out.u
-        q[k + 1], y[k + 1] = plant.step(q[k], y[k], np.clip(out.u, s.lower, s.upper), h)
+        u_applied[k] = actuator.apply(out.u)
+        q[k + 1], y[k + 1] = plant.step(q[k], y[k], u_applied[k], h)
         t_plant += time.perf_counter() - c1
         if not (np.all(np.isfinite(q[k + 1])) and np.all(np.isfinite(y[k + 1]))):
             status, message, k_end = "plant_failed", f"non-finite plant state at t={t[k + 1]:.6g} s", k
@@ -136,6 +141,7 @@ def _python_loop(setup, strategy, preview, start):
         q=q[keep],
         y=y[keep],
         u_cmd=u_cmd[keep],
+        u_applied=u_applied[keep],
         held=held[keep],
         newton_iterations=iters[keep],
         reduction_rounds=rounds[keep],
