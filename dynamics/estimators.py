@@ -209,10 +209,71 @@ class Kalman(Estimator):
 
 #: The built-in estimators by name.
 ESTIMATORS = {cls.name: cls for cls in (BackwardDifference, LowPass, Kalman)}
+#: Entry-point group of installed estimator plugins (as ``servoreduce.strategies`` for strategies).
+ENTRY_POINT_GROUP = "servoreduce.estimators"
+
+_registry = {name: (cls, "built-in") for name, cls in ESTIMATORS.items()}
+_unavailable: dict[str, str] = {}
+_entry_points_done = False
+
+
+def register_estimator(cls, origin, override=()):
+    """Register an :class:`Estimator` subclass under ``cls.name`` (a loose plugin file, an entry point).
+
+    Returns
+    -------
+    str or None
+        Why it was refused (a name of a built-in not in ``override``, no
+        ``name`` of its own, ``parameters`` not a dict), or None.
+    """
+    if not isinstance(cls.parameters, dict):
+        return f"{cls.__name__}.parameters must be a dict (name -> default), got {type(cls.parameters).__name__}"
+    if cls.name == Estimator.name:
+        return f"{cls.__name__} sets no name of its own"
+    if cls.name in ESTIMATORS and cls.name not in override:
+        return (
+            f"defines estimator {cls.name!r}, the name of a built-in; rename it, or list it in the spec's "
+            f"override_builtins = [{cls.name!r}] to replace the built-in"
+        )
+    _registry[cls.name] = (cls, origin)
+    return None
+
+
+def _discover_entry_points():
+    global _entry_points_done
+    if _entry_points_done:
+        return
+    _entry_points_done = True
+    from importlib import metadata
+
+    for ep in metadata.entry_points(group=ENTRY_POINT_GROUP):
+        try:
+            obj = ep.load()
+        except Exception as exc:  # a broken package must not break the CLI
+            _unavailable[ep.name] = f"entry point {ep.value}: {type(exc).__name__}: {exc}"
+            continue
+        ok = isinstance(obj, type) and issubclass(obj, Estimator)
+        why = register_estimator(obj, f"entry point {ep.value}") if ok else "not an Estimator subclass"
+        if why:
+            _unavailable[ep.name] = f"entry point {ep.value}: {why}"
+
+
+def get_estimator(name):
+    """The estimator class registered as ``name`` (built-in, entry point or loaded plugin file)."""
+    if name not in _registry:
+        _discover_entry_points()
+    if name not in _registry:
+        why = f" ({_unavailable[name]})" if name in _unavailable else ""
+        raise ParameterError("estimator", f"expected one of {sorted(_registry)}, got {name!r}{why}")
+    return _registry[name][0]
+
+
+def registered_estimators():
+    """``{name: (class, origin)}`` of every available estimator."""
+    _discover_entry_points()
+    return dict(_registry)
 
 
 def make_estimator(name, **params):
     """An estimator by name with ``params`` (checked)."""
-    if name not in ESTIMATORS:
-        raise ParameterError("estimator", f"expected one of {sorted(ESTIMATORS)}, got {name!r}")
-    return ESTIMATORS[name](**params)
+    return get_estimator(name)(**params)

@@ -15,9 +15,12 @@ does.  Either way the estimator (:mod:`dynamics.estimators`) makes
 
 from __future__ import annotations
 
+import traceback
+from pathlib import Path
+
 import numpy as np
 
-from .errors import ParameterError
+from .errors import MeasurementError, ParameterError
 from .estimators import EstimatorRun, make_estimator
 from .joints import check_measurable, coordinates_from_angles, joint_angles
 
@@ -114,13 +117,55 @@ class Sensors:
         return coordinates_from_angles(self.model, self.joints, theta, guess)
 
     def read(self, q, y, h, first):
-        """The estimate ``(q_hat, y_hat)`` (n,) of the true state ``(q, y)``; ``y`` is used at the first step only."""
+        """The estimate ``(q_hat, y_hat)`` (n,) of the true state ``(q, y)``; ``y`` is used at the first step only.
+
+        The estimator gets read-only copies; what it raises or returns amiss
+        (not two finite (n,) arrays) is a :class:`~dynamics.errors.MeasurementError`
+        naming it, which ends the run as ``measurement_failed``.
+        """
         qm = self.positions(np.asarray(q, dtype=float))
         if first:
-            self.estimator.reset(EstimatorRun(h=float(h), q0=qm, y0=np.array(y, dtype=float), model=self.model))
+            run = EstimatorRun(h=float(h), q0=_frozen(qm), y0=_frozen(y), model=self.model)
+            self._call("reset", run)
         self._q_last = qm
-        return self.estimator.update(qm)
+        out = self._call("update", _frozen(qm))
+        n = qm.size
+        try:
+            q_hat, y_hat = (np.asarray(a, dtype=float) for a in out)
+        except (TypeError, ValueError):
+            why = f"estimator {self.estimator.name!r}: update returned {out!r:.80}, not (q, y)"
+            raise MeasurementError(why) from None
+        if (
+            q_hat.shape != (n,)
+            or y_hat.shape != (n,)
+            or not (np.all(np.isfinite(q_hat)) and np.all(np.isfinite(y_hat)))
+        ):
+            raise MeasurementError(
+                f"estimator {self.estimator.name!r}: update returned shapes {q_hat.shape}, {y_hat.shape}; "
+                f"expected two finite arrays of shape ({n},)"
+            )
+        return q_hat, y_hat
 
     def command(self, acceleration):
         """Hand the controller's commanded acceleration (n,) (m/s^2) to the estimator."""
-        self.estimator.command(acceleration)
+        self._call("command", _frozen(acceleration))
+
+    def _call(self, method, *args):
+        """``estimator.<method>(*args)``; an exception other than a MeasurementError becomes one, with its place."""
+        try:
+            return getattr(self.estimator, method)(*args)
+        except MeasurementError:
+            raise
+        except Exception as exc:
+            tb = traceback.extract_tb(exc.__traceback__)[-1]
+            where = f" ({Path(tb.filename).name}:{tb.lineno})"
+            raise MeasurementError(
+                f"estimator {self.estimator.name!r}.{method} raised {type(exc).__name__}: {exc}{where}"
+            ) from exc
+
+
+def _frozen(a):
+    """A read-only float copy of ``a``."""
+    out = np.array(a, dtype=float)
+    out.flags.writeable = False
+    return out

@@ -20,6 +20,7 @@ from importlib import metadata
 from pathlib import Path
 
 from dynamics.errors import UnknownNameError
+from dynamics.estimators import Estimator, register_estimator
 
 from .base import ReductionStrategy
 from .lex import Lexicographic
@@ -63,12 +64,15 @@ def _discover_entry_points():
 
 
 def load_plugin(path, override=()):
-    """Import a loose ``.py`` file and register the strategies it defines.
+    """Import a loose ``.py`` file and register the strategies and estimators it defines.
 
     The file's folder is appended to ``sys.path`` first, so the plugin can
     import helper modules kept beside it.  A strategy named like a built-in
     is refused (recorded in :func:`unavailable`) unless its name is in
     ``override`` (the spec's ``override_builtins``).
+
+    Estimators (:class:`~dynamics.estimators.Estimator` subclasses) go to
+    :func:`dynamics.estimators.register_estimator`, under the same rules.
 
     Returns
     -------
@@ -97,6 +101,7 @@ def load_plugin(path, override=()):
         _unavailable[path.name] = f"plugin {path}: {type(exc).__name__}: {exc}"
         _loaded_files[key] = names
         return names
+    names += _estimators_of(module, mod_name, path, digest, override)
     for obj in vars(module).values():
         if (
             inspect.isclass(obj)
@@ -120,8 +125,22 @@ def load_plugin(path, override=()):
             _register(obj, f"plugin {path}")
             names.append(obj.name)
     if not names and path.name not in _unavailable:
-        _unavailable[path.name] = f"plugin {path}: defines no ReductionStrategy subclass"
+        _unavailable[path.name] = f"plugin {path}: defines no ReductionStrategy or Estimator subclass"
     _loaded_files[key] = names
+    return names
+
+
+def _estimators_of(module, mod_name, path, digest, override):
+    """Register the :class:`~dynamics.estimators.Estimator` subclasses ``module`` defines; their names."""
+    names = []
+    for obj in vars(module).values():
+        if inspect.isclass(obj) and issubclass(obj, Estimator) and obj.__module__ == mod_name:
+            obj.source_digest = digest
+            why = register_estimator(obj, f"plugin {path}", override)
+            if why:
+                _unavailable[path.name] = f"plugin {path}: {why}"
+            else:
+                names.append(obj.name)
     return names
 
 

@@ -66,13 +66,16 @@ def check_runs(spec, scenarios, every=None):
 
 
 def _check_override(names):
-    """``override_builtins``: each a built-in strategy's name (what a plugin of that name may replace)."""
+    """``override_builtins``: each the name of a built-in strategy or estimator (a plugin may replace it)."""
+    from dynamics.estimators import ESTIMATORS
     from reduction.registry import BUILTIN_NAMES
 
+    builtins = BUILTIN_NAMES | set(ESTIMATORS)
     for name in names:
-        if name not in BUILTIN_NAMES:
+        if name not in builtins:
             raise SpecError(
-                f"override_builtins: {name!r} names no built-in strategy; the built-ins are {sorted(BUILTIN_NAMES)}"
+                f"override_builtins: {name!r} names no built-in strategy or estimator; the built-ins are "
+                f"{sorted(builtins)}"
             )
 
 

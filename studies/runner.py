@@ -13,6 +13,7 @@ import numpy as np
 from dynamics import Measurement, make_path
 from dynamics.actuator import Actuator
 from dynamics.errors import ServoreduceError, SpecError
+from dynamics.estimators import get_estimator
 from dynamics.systems import assemble, get_system
 from reduction import ReductionStrategy, RunSetup, simulate
 from reduction.loop.preview import nominal_preview
@@ -99,6 +100,11 @@ def run_id(scenario, engine="auto"):
         payload["strategy_params"] = {**cls.parameters, **scenario.strategy_params}  # defaults spelled out or not
     except ServoreduceError:
         payload["strategy_identity"] = scenario.strategy
+    if scenario.measurement.estimator is not None:  # a plugin estimator's source is part of its runs' identity
+        try:
+            payload["estimator_identity"] = strategy_identity(get_estimator(scenario.measurement.estimator))
+        except ServoreduceError:
+            payload["estimator_identity"] = scenario.measurement.estimator
     payload["kernels"] = run_kernels(scenario, engine)
     text = json.dumps(payload, sort_keys=True, allow_nan=True)
     return hashlib.sha256(text.encode()).hexdigest()[:16]

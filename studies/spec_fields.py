@@ -241,7 +241,7 @@ class StudySpec(_Frozen):
     strategies: list[StrategyEntry] = Field(default_factory=list)
     plugins: list[str] = Field(default_factory=list)
     override_builtins: list[str] = Field(
-        default_factory=list, description="built-in strategies a plugin of the same name may replace"
+        default_factory=list, description="built-in strategies or estimators a plugin of the same name may replace"
     )
     storage: StorageSpec = StorageSpec()
     report: ReportSpec = ReportSpec()
