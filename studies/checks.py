@@ -26,7 +26,7 @@ from dynamics.errors import ServoreduceError, SpecError
 #: Prefixes of the stored signals (``[storage] signals``).
 SIGNALS = ("s", "u", "u_cmd", "held", "servo_cost", "q", "y", "newton_iterations")
 #: Fields whose numbers may be infinite (``limits = inf``: no limit).
-MAY_BE_INFINITE = ("limits",)
+MAY_BE_INFINITE = ("limits", "actuator.rate_limit")
 
 
 def check_runs(spec, scenarios, every=None):
@@ -96,8 +96,8 @@ def _check_finite(data, path=""):
         for i, v in enumerate(data):
             _check_finite(v, f"{path}[{i}]")
     elif isinstance(data, float) and not math.isfinite(data):
-        top = path.split(".")[0].split("[")[0]
-        if not (top in MAY_BE_INFINITE and data > 0):
+        field = path.split("[")[0]
+        if not (field in MAY_BE_INFINITE and data > 0):
             raise SpecError(f"{path}: expected a finite number, got {data}")
 
 
@@ -139,7 +139,7 @@ def _check_report_weights(weights, setup):
 
 
 def _check_report(spec, scenarios, ids):
-    """``[report] show``, ``reference`` and ``baseline`` name runs the study has."""
+    """``[report] show``, ``reference``, ``baseline`` and ``verdict_by`` name runs or parameters the study has."""
     labels = {sc.label for sc in scenarios if sc.label}
     strategies = {sc.strategy for sc in scenarios}
     known = labels | set(ids) | {i[:8] for i in ids}
@@ -152,3 +152,10 @@ def _check_report(spec, scenarios, ids):
     b = spec.report.baseline
     if b is not None and b.split(": ")[-1].split("[")[0] not in strategies:
         raise SpecError(f"report.baseline: {b!r} names no variant of this study (strategies {sorted(strategies)})")
+    by = spec.report.verdict_by
+    if by is not None:
+        from .runner import flat_parameters
+
+        columns = set().union(*(flat_parameters(sc) for sc in scenarios))
+        if by not in columns:
+            raise SpecError(f"report.verdict_by: {by!r} is no run parameter; expected one of {sorted(columns)}")

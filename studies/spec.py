@@ -201,15 +201,16 @@ def expand(spec):
 def repetitions(scenarios, repeat):
     """Each scenario with random measurement repeated over the seeds 0..repeat-1.
 
-    A run without noise or quantization is deterministic: it is kept once
-    (its repetitions would be identical), with the seed it has.
+    A run without noise (on coordinates or on encoder angles) or
+    quantization is deterministic: it is kept once (its repetitions would be
+    identical), with the seed it has.
     """
     if repeat == 1:
         return scenarios
     out = []
     for sc in scenarios:
         m = sc.measurement
-        if m.noise == 0 and m.quantization == 0:
+        if m.noise == 0 and m.quantization == 0 and m.encoder_noise == 0:
             out.append(sc)
         else:
             out += [sc.model_copy(update={"measurement": m.model_copy(update={"seed": k})}) for k in range(repeat)]

@@ -205,6 +205,9 @@ class ReportSpec(_Frozen):
         "worst_rms", description="what ranks the comparison table (studies.report.score)"
     )
     weights: list[float] | None = Field(None, description="servo-row weights of score = 'weighted'")
+    verdict_by: str | None = Field(
+        None, description="a run parameter ('label', 'limits', 'measurement.encoder_bits', ...): a verdict per value"
+    )
 
     @model_validator(mode="after")
     def _weights_for_weighted(self):

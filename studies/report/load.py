@@ -111,6 +111,7 @@ class StudyResults:
     baseline: str | None = None  # the variant margins are stated against ([report] baseline)
     score: Score = Score()  # what ranks the comparison table ([report] score)
     repeat_key: str | None = None  # the column the runs are repeated over (measurement.seed), if repeated
+    verdict_by: str | None = None  # a run column: the verdict also per value of it ([report] verdict_by)
 
     @property
     def name(self):
@@ -289,6 +290,7 @@ def load_results(root, score=None):
         baseline,
         score_of(spec.get("report"), spec.get("scenario"), score),
         "measurement.seed" if repeated else None,
+        (spec.get("report") or {}).get("verdict_by"),
     )
 
 

@@ -187,6 +187,33 @@ def family_line(what, how, agg, sd=None, unit="", baseline=None):
     return line + "."
 
 
+#: The families a verdict per value states: the tail's worst case and its RMS.
+PER_VALUE = ("norm_max_late", "norm_rms_late")
+
+
+def per_value(ok, by, values, families, repeat_key=None, baseline=None):
+    """The verdict's sentences on :data:`PER_VALUE` at each of ``values`` of the run column ``by``.
+
+    Returns
+    -------
+    list of str
+        ``- at label = 20 bit, kalman: **worst case ...**: `mpc` (worst 12.4 mm), 2.58x better than `qp` ...``
+    """
+    lines = []
+    for value in values:
+        sub = ok[ok[by] == value]
+        order = list(dict.fromkeys(sub["variant"]))
+        for column, what, how, scale, unit in families:
+            if column not in PER_VALUE or column not in sub or not sub[column].notna().any():
+                continue
+            agg = _aggregate(sub, column, how) * scale
+            agg = agg.reindex([v for v in order if v in agg.index])
+            sd = _spread(sub, column, repeat_key) if how == "mean" else None
+            line = family_line(what, how, agg, None if sd is None else sd * scale, unit, baseline)
+            lines.append(f"- at {by} = {value}: {line.removeprefix('- ')}")
+    return lines
+
+
 def _failures(res, reference):
     """A sentence per compared variant with failed runs: its means cover only the runs it survived."""
     runs = res.runs[~res.runs["variant"].isin(reference)]
@@ -217,6 +244,8 @@ def verdict(res):
     failures = _failures(res, reference)
     ok, families = _with_score_and_rows(ok, res)
     repeat_key = getattr(res, "repeat_key", None)
+    by = getattr(res, "verdict_by", None)
+    values = list(dict.fromkeys(res.ok[by])) if by and by in res.ok else []  # in run order
     res = SimpleNamespace(ok=ok, axes=res.axes, variants=tuple(dict.fromkeys(ok["variant"])))
     lines = []
     for column, what, how, scale, unit in families:
@@ -236,6 +265,8 @@ def verdict(res):
             where = f"; elsewhere {'; '.join(others[:6])}" + (" ..." if len(others) > 6 else "") if others else ""
             share = f"{counts[top]} of {len(winners)} points"
             lines.append(f"- **winner per grid point** (by {judge}): {_code(top)} at {share}{where}.")
+    if values:
+        lines += per_value(ok, by, values, families, repeat_key, baseline)
     lines += failures
     for group in identical_groups(res):
         names = ", ".join(f"`{v}`" for v in group)

@@ -62,3 +62,12 @@ def test_contradictions_are_refused_by_the_spec(measurement, match):
 def test_bad_sensor_values_name_their_spec_field(measurement, path):
     with pytest.raises(SpecError, match=path):
         build(scenario(**measurement))
+
+
+def test_encoder_jitter_is_repeated_over_the_noise_seeds_and_bare_encoders_are_not():
+    from studies.spec import repetitions
+
+    jitter, bare = scenario(encoder_bits=20, encoder_noise=6e-6), scenario(encoder_bits=20)
+    out = repetitions([jitter, bare], 3)
+    assert [sc.measurement.seed for sc in out] == [0, 1, 2, 0]
+    assert len({run_id(sc) for sc in out}) == 4
