@@ -15,6 +15,7 @@ from .errors import (
     WorkspaceError,
 )
 from .estimators import Estimator, EstimatorRun, make_estimator
+from .friction import Friction, joint_rates
 from .joints import Joint
 from .model import ConstrainedModel, NaturalCoordinateModel
 from .plant import Measurement, Plant, actuator_bounds, project
@@ -27,6 +28,7 @@ __all__ = [
     "CTCStep",
     "ConstrainedModel",
     "Estimator",
+    "Friction",
     "EstimatorRun",
     "Joint",
     "MeasurementError",
@@ -49,6 +51,7 @@ __all__ = [
     "actuator_bounds",
     "assemble",
     "five_bar",
+    "joint_rates",
     "make_estimator",
     "make_path",
     "resolution_from_bits",

@@ -8,7 +8,9 @@ solves for ``y = y_i``, ``lam = lam_i`` and ``u = u_i`` with ``q = q0 + h y``
     R6 = phi(q) / h^2                                                 (m)   eq. 6
     R7 = G_q (y - y0)/h + G_q' y + c' + D (G_q y + c) + P phi_s(q, t) (l)   eq. 7
 
-(``F = Q - C``; the scalings make every row an acceleration or a force.)  In a
+(``F = Q - C``; the scalings make every row an acceleration or a force.)  A
+step that models joint friction (:mod:`dynamics.friction`) has ``u - tau(w)``
+for ``u`` in R5, ``w = H(q)^T y`` at the step's own velocity (implicit).  In a
 reduced step, inputs flagged ``held`` are fixed and eq. 7 is replaced by
 ``S R7`` with ``S`` of shape (l_c, l), l_c the number of free inputs.
 """
@@ -82,10 +84,25 @@ class CTCStep:
         Newton tolerance on the residual infinity norm.
     max_iter : int
         Newton iteration limit.
+    friction : dynamics.friction.Friction or None
+        Joint friction the step models (compensates), at the step's
+        velocity ``y_i``: ``R5`` gains ``+ H(q) tau(H(q)^T y)``.
     """
 
-    def __init__(self, model, servo, P: float, D: float, h: float, tol: float = TOL, max_iter: int = MAX_ITER):
-        self.model, self.servo = model, servo
+    def __init__(
+        self,
+        model,
+        servo,
+        P: float,
+        D: float,
+        h: float,
+        tol: float = TOL,
+        max_iter: int = MAX_ITER,
+        friction=None,
+    ):
+        self.model, self.servo, self.friction = model, servo, friction
+        none = np.empty(0)
+        self._friction_data = (none, none, 1.0) if friction is None else friction.coefficients(model.l)
         self.P, self.D, self.h = float(P), float(D), float(h)
         self.tol, self.max_iter = tol, max_iter
         self.n, self.m, self.l = model.n, model.m, model.l
@@ -132,10 +149,11 @@ class CTCStep:
         F = model.forces(q, y)
         phi_s, c, bias = servo.terms(q, t)
         G_q = servo.jacobian(q, t)
+        u_f = u if self.friction is None else u - self.friction.torques(H.T @ y)
 
         R = np.concatenate(
             [
-                self._M_h @ dy - F + Phi_q.T @ lam - H @ u,
+                self._M_h @ dy - F + Phi_q.T @ lam - H @ u_f,
                 model.constraints(q) / (h * h),
                 G_q @ dy / h + bias + D * (G_q @ y + c) + P * phi_s,
             ]
@@ -146,8 +164,10 @@ class CTCStep:
         bias_q, bias_y = servo.bias_jacobian(q, y, t)
         J = np.empty((R.size, R.size))
         J[:n, :n] = (
-            self._M_h - F_y + h * (model.constraint_hessian_product(q, lam) - F_q - model.input_matrix_jacobian(q, u))
+            self._M_h - F_y + h * (model.constraint_hessian_product(q, lam) - F_q - model.input_matrix_jacobian(q, u_f))
         )
+        if self.friction is not None:
+            J[:n, :n] += self._friction_jacobian(q, y, H)
         J[:n, n : n + m] = Phi_q.T
         J[:n, n + m :] = -H
         J[n : n + m, :n] = Phi_q / h
@@ -157,10 +177,26 @@ class CTCStep:
         )
         return R, J
 
+    def _friction_jacobian(self, q, y, H):
+        """``d(H(q) tau(w))/dy`` at fixed ``tau`` (n, n): ``H diag(tau'(w)) dw/dy``, ``w = H(q)^T y``, ``q = q0 + h y``.
+
+        ``dw_j/dy = H[:, j] + h (d H[:, j]/dq)^T y``, the column's derivative
+        from :meth:`~dynamics.model.ConstrainedModel.input_matrix_jacobian`
+        of a unit input.
+        """
+        l, h = self.l, self.h
+        slope = self.friction.slopes(H.T @ y)
+        dw = np.empty((l, self.n))
+        for j in range(l):
+            dw[j] = H[:, j] + h * (self.model.input_matrix_jacobian(q, np.eye(l)[j]).T @ y)
+        return H @ (slope[:, None] * dw)
+
     def _fused_residual(self, q0, y0, t, y, lam, u, jacobian=True):
         """:meth:`residual_jacobian` by the compiled kernel (natural coordinates, linear servo)."""
         G, r, c_s, bias = self.servo.linear_terms(t)
-        R, J = self._ctc_residual(q0, y0, y, lam, u, self.h, self.P, self.D, *self._data, G, r, c_s, bias, jacobian)
+        R, J = self._ctc_residual(
+            q0, y0, y, lam, u, self.h, self.P, self.D, *self._data, G, r, c_s, bias, jacobian, *self._friction_data
+        )
         return R, (J if jacobian else None)
 
     # -- solve -----------------------------------------------------------------

@@ -4,7 +4,9 @@ The plant integrates the true dynamics ``M qdd + Phi_q^T lam = F + H u``,
 ``Phi_q qdd = -Phi_q' qd`` (index-1 form) with the classical fourth-order
 Runge-Kutta method, the input held constant over each step, and projects
 positions and velocities back onto ``phi = 0`` and ``Phi_q qd = 0`` after
-every substep, so constraint drift stays at round-off.  It shares nothing
+every substep, so constraint drift stays at round-off.  Joint friction
+(:mod:`dynamics.friction`) enters as the input ``u - tau(H(q)^T qd)`` at each
+RK4 stage.  It shares nothing
 with the controller's backward-Euler discretization.
 """
 
@@ -28,19 +30,25 @@ class Plant:
     compiled : bool
         Use the compiled kernel where the model has one (the Python steps
         below are the reference it is tested against).
+    friction : dynamics.friction.Friction or None
+        Friction in the actuated joints (None: none).
     """
 
-    def __init__(self, model, substeps=1, compiled=True):
+    def __init__(self, model, substeps=1, compiled=True, friction=None):
         if int(substeps) < 1:
             raise ParameterError("substeps", f"expected an integer >= 1, got {substeps!r}")
-        self.model, self.substeps = model, int(substeps)
+        self.model, self.substeps, self.friction = model, int(substeps), friction
         self._compiled = compiled and hasattr(model, "kernel_data")
         if self._compiled:
             _, A, b, c, E, Q = model.kernel_data()
             self._data = (model._mass_inverse(), A, b, c, E, Q, PROJECTION_ITER)
-            from .compiled.kernels import plant_step  # numba loads with the kernels, here
+            # numba loads with the kernels, here
+            from .compiled.kernels import plant_step, plant_step_friction
 
             self._plant_step = plant_step
+            if friction is not None:
+                self._data = (*self._data, *friction.coefficients(model.l))
+                self._plant_step = plant_step_friction
 
     def step(self, q, y, u, dt):
         """Advance ``(q, y)`` (n,) by ``dt`` (s) with input ``u`` (l,) held.
@@ -50,7 +58,7 @@ class Plant:
         """
         if self._compiled:
             return self._plant_step(q, y, u, dt, self.substeps, *self._data)
-        acc = self.model.accelerations
+        acc = self.model.accelerations if self.friction is None else self._friction_accelerations
         dt = dt / self.substeps
         for _ in range(self.substeps):
             a1 = acc(q, y, u)[0]
@@ -64,6 +72,11 @@ class Plant:
             y = y + dt / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
             q, y = project(self.model, q, y)
         return q, y
+
+    def _friction_accelerations(self, q, y, u):
+        """:meth:`~dynamics.model.ConstrainedModel.accelerations` with the input ``u - tau(H(q)^T y)``."""
+        H = self.model.input_matrix(q)
+        return self.model.accelerations(q, y, u - self.friction.torques(H.T @ y))
 
 
 def project(model, q, y):

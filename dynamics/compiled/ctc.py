@@ -33,6 +33,7 @@ def newton_work(n, m, l):
         np.empty((m, n)),  # Phi
         np.empty((n, l)),  # H
         np.empty(N, dtype=np.int64),  # piv
+        np.zeros((2, l)),  # tf: friction torques and slopes (when the model has friction)
     )
 
 
@@ -77,14 +78,14 @@ def newton(q0, y0, y, lam, u, free, S, l_c, reduced, h, P, D, model, servo, tol,
         names).  ``w[0]`` holds the full residual at the last iterate.
     """
     R, J, Jr, Rr, q, dy, Phi, H = w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7]
-    piv = w[8]
+    piv, tf = w[8], w[9]
     G, r, c_s, bias = servo
     n, m, l = y.size, lam.size, u.size
     nm = n + m
     N = nm + l_c if reduced else nm + l
     start = 0.0
     for it in range(max_iter + 1):
-        ctc_residual(q0, y0, y, lam, u, h, P, D, model, G, r, c_s, bias, R, q, dy, Phi, H)
+        ctc_residual(q0, y0, y, lam, u, h, P, D, model, G, r, c_s, bias, R, q, dy, Phi, H, tf)
         _reduce_residual(R, S, nm, l, l_c, reduced, Rr)
         norm, finite = _inf_norm(Rr, N)
         if it == 0:
@@ -95,7 +96,7 @@ def newton(q0, y0, y, lam, u, free, S, l_c, reduced, h, P, D, model, servo, tol,
             return CONVERGED, it, start
         if it == max_iter:
             return NO_CONVERGENCE, it, start
-        ctc_jacobian(u, lam, h, P, D, model, G, Phi, H, J)
+        ctc_jacobian(u, lam, y, h, P, D, model, G, Phi, H, tf, J)
         _reduce_jacobian(J, S, free, nm, l, l_c, reduced, Jr)
         if not lu_factor(Jr, N, piv):
             return SINGULAR, it, start
@@ -170,12 +171,12 @@ def sensitivity(q0, y0, y, lam, u, h, P, D, model, servo, w, B, X):
     :meth:`dynamics.ctc.CTCStep.task_linearization`).
     """
     R, J, Jr, Rr, q, dy, Phi, H = w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7]
-    piv = w[8]
+    piv, tf = w[8], w[9]
     G, r, c_s, bias = servo
     n, m, l = y.size, lam.size, u.size
     nm = n + m
-    ctc_residual(q0, y0, y, lam, u, h, P, D, model, G, r, c_s, bias, R, q, dy, Phi, H)
-    ctc_jacobian(u, lam, h, P, D, model, G, Phi, H, J)
+    ctc_residual(q0, y0, y, lam, u, h, P, D, model, G, r, c_s, bias, R, q, dy, Phi, H, tf)
+    ctc_jacobian(u, lam, y, h, P, D, model, G, Phi, H, tf, J)
     for i in range(nm):
         for j in range(nm):
             Jr[i, j] = J[i, j]

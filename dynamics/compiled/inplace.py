@@ -7,12 +7,15 @@ allocates once per run, with the small LU of :mod:`dynamics.compiled.lu`.  Used 
 loop with the Python one, and ``tests/dynamics/test_inplace.py`` each kernel
 with :mod:`dynamics.compiled.kernels`.
 
-Model data, as one tuple ``model = (M, M_inv, A_at, A_v, b, c, E_at, E_v, Q)``
+Model data, as one tuple ``model = (M, M_inv, A_at, A_v, b, c, E_at, E_v, Q, fb, fc, ws)``
 (:func:`model_data`): ``M``, ``M_inv`` (n, n); the constraint Hessians
 ``A`` (m, n, n) of ``phi_k = 1/2 q^T A_k q + b_k^T q + c_k`` as their
 nonzero entries, ``A[k, i, j] = A_v[z]`` at ``A_at[z] = (k, i, j)``;
 ``b`` (m, n), ``c`` (m,); the input tensors ``E`` (l, n, n) with
-``H[:, j] = E_j q`` likewise; ``Q`` (n,) the constant generalized force (N).
+``H[:, j] = E_j q`` likewise; ``Q`` (n,) the constant generalized force (N);
+``fb``, ``fc`` (l,) and ``ws`` the joint friction ``tau_j = fb_j w_j + fc_j
+tanh(w_j / ws)``, ``w = H^T y`` (:mod:`dynamics.friction`), with ``fb``, ``fc``
+empty for none (that path is the friction-free one, unchanged).
 A bar's constraint or torque touches four coordinates, so the sparse form
 costs a few dozen products where the dense one costs m n^2.
 """
@@ -31,12 +34,18 @@ def sparse(T):
     return at, np.ascontiguousarray(T[tuple(at.T)], dtype=float)
 
 
-def model_data(model):
-    """The tuple ``(M, M_inv, A_at, A_v, b, c, E_at, E_v, Q)`` of a natural-coordinate model."""
+def model_data(model, friction=None):
+    """The tuple ``(M, M_inv, A_at, A_v, b, c, E_at, E_v, Q, fb, fc, ws)`` of a natural-coordinate model.
+
+    ``friction`` (:class:`dynamics.friction.Friction` or None): the joint
+    friction the kernels apply to this model.
+    """
     M, A, b, c, E, Q = model.kernel_data()
     f = np.ascontiguousarray
     dense = [f(a, dtype=float) for a in (M, model._mass_inverse(), b, c, Q)]
-    return (*dense[:2], *sparse(A), *dense[2:4], *sparse(E), dense[4])
+    none = np.empty(0)
+    fr = (none, none, 1.0) if friction is None else friction.coefficients(model.l)
+    return (*dense[:2], *sparse(A), *dense[2:4], *sparse(E), dense[4], *fr)
 
 
 @njit(cache=True)
@@ -62,19 +71,22 @@ def input_matrix(E_at, E_v, q, H):
 
 
 @njit(cache=True)
-def ctc_residual(q0, y0, y, lam, u, h, P, D, model, G, r, c_s, bias, R, q, dy, Phi, H):
+def ctc_residual(q0, y0, y, lam, u, h, P, D, model, G, r, c_s, bias, R, q, dy, Phi, H, tf):
     """The residual ``[R5, R6, R7]`` (n + m + l,) of the CTC step into ``R`` (see :mod:`dynamics.ctc`).
 
-    Leaves ``q = q0 + h y``, ``dy = y - y0``, ``Phi_q(q)`` and ``H(q)`` in
-    the work arrays for :func:`ctc_jacobian`.
+    Leaves ``q = q0 + h y``, ``dy = y - y0``, ``Phi_q(q)``, ``H(q)`` and,
+    with friction, its torques ``tf[0]`` and slopes ``tf[1]`` (2, l) at ``y``
+    in the work arrays for :func:`ctc_jacobian`.
     """
-    M, _, A_at, A_v, b, c, E_at, E_v, Q = model
+    M, _, A_at, A_v, b, c, E_at, E_v, Q, fb, fc, ws = model
     n, m, l = q0.size, b.shape[0], u.size
     for i in range(n):
         q[i] = q0[i] + h * y[i]
         dy[i] = y[i] - y0[i]
     phi_q(A_at, A_v, b, q, Phi)
     input_matrix(E_at, E_v, q, H)
+    if fb.size:
+        _friction(H, y, fb, fc, ws, tf)
     for i in range(n):
         s = 0.0
         for j in range(n):
@@ -84,6 +96,9 @@ def ctc_residual(q0, y0, y, lam, u, h, P, D, model, G, r, c_s, bias, R, q, dy, P
             s += Phi[k, i] * lam[k]
         for j in range(l):
             s -= H[i, j] * u[j]
+        if fb.size:
+            for j in range(l):
+                s += H[i, j] * tf[0, j]
         R[i] = s
     for k in range(m):
         s = 0.0
@@ -100,9 +115,9 @@ def ctc_residual(q0, y0, y, lam, u, h, P, D, model, G, r, c_s, bias, R, q, dy, P
 
 
 @njit(cache=True)
-def ctc_jacobian(u, lam, h, P, D, model, G, Phi, H, J):
+def ctc_jacobian(u, lam, y, h, P, D, model, G, Phi, H, tf, J):
     """The full Jacobian (N, N) of :func:`ctc_residual` with respect to ``[y, lam, u]`` into ``J``."""
-    M, _, A_at, A_v, b, _, E_at, E_v, _ = model
+    M, _, A_at, A_v, b, _, E_at, E_v, _, fb, _, _ = model
     n, m, l = M.shape[0], b.shape[0], u.size
     N = n + m + l
     for i in range(N):
@@ -115,6 +130,8 @@ def ctc_jacobian(u, lam, h, P, D, model, G, Phi, H, J):
         J[A_at[z, 1], A_at[z, 2]] += h * lam[A_at[z, 0]] * A_v[z]
     for z in range(E_v.size):
         J[E_at[z, 1], E_at[z, 2]] -= h * u[E_at[z, 0]] * E_v[z]
+    if fb.size:
+        _friction_jacobian(y, h, E_at, E_v, H, tf, J)
     for i in range(n):
         for k in range(m):
             J[i, n + k] = Phi[k, i]
@@ -128,13 +145,43 @@ def ctc_jacobian(u, lam, h, P, D, model, G, Phi, H, J):
 
 
 @njit(cache=True)
+def _friction(H, y, fb, fc, ws, tf):
+    """Friction torques ``tf[0]`` and slopes ``tf[1]`` (l,) at joint rates ``w = H^T y``."""
+    n, l = H.shape
+    for j in range(l):
+        v = 0.0
+        for i in range(n):
+            v += H[i, j] * y[i]
+        th = np.tanh(v / ws)
+        tf[0, j] = fb[j] * v + fc[j] * th
+        tf[1, j] = fb[j] + fc[j] / ws * (1.0 - th * th)
+
+
+@njit(cache=True)
+def _friction_jacobian(y, h, E_at, E_v, H, tf, J):
+    """``J_yy += h sum_j tau_j E_j + H diag(tau') dw/dy`` with ``dw_j/dy = (E_j q + h E_j^T y)^T``."""
+    n, l = H.shape
+    for z in range(E_v.size):
+        j, i, k = E_at[z, 0], E_at[z, 1], E_at[z, 2]
+        J[i, k] += h * tf[0, j] * E_v[z]
+        c = h * tf[1, j] * E_v[z] * y[i]  # h tau'_j (E_j^T y)_k, times H[a, j] for every row a
+        for a in range(n):
+            J[a, k] += c * H[a, j]
+    for j in range(l):
+        for a in range(n):
+            c = tf[1, j] * H[a, j]
+            for k in range(n):
+                J[a, k] += c * H[k, j]
+
+
+@njit(cache=True)
 def accelerations(q, y, u, model, qdd, w):
     """Forward dynamics ``qdd`` (n,) of ``M qdd + Phi_q^T lam = Q + H u``, ``Phi_q qdd = -Phi_q' y``.
 
     ``w = (Phi (m, n), H (n, l), W (n, m), S (m, m), f (n,), rhs (m,), piv (m,))``
     are work arrays.  Returns False if ``Phi_q M^-1 Phi_q^T`` is singular.
     """
-    _, M_inv, A_at, A_v, b, _, E_at, E_v, Q = model
+    _, M_inv, A_at, A_v, b, _, E_at, E_v, Q, fb, fc, ws = model
     Phi, H, W, S, f, rhs, piv = w
     n, m, l = q.size, b.shape[0], u.size
     phi_q(A_at, A_v, b, q, Phi)
@@ -144,6 +191,13 @@ def accelerations(q, y, u, model, qdd, w):
         for j in range(l):
             s += H[i, j] * u[j]
         f[i] = s
+    for j in range(fb.size):  # f -= H tau(H^T y)
+        v = 0.0
+        for i in range(n):
+            v += H[i, j] * y[i]
+        tau = fb[j] * v + fc[j] * np.tanh(v / ws)
+        for i in range(n):
+            f[i] -= H[i, j] * tau
     for i in range(n):  # a0 = M^-1 f into qdd
         s = 0.0
         for j in range(n):
@@ -169,7 +223,7 @@ def accelerations(q, y, u, model, qdd, w):
 @njit(cache=True)
 def project(q, y, model, iterations, w):
     """Mass-weighted projection onto ``phi = 0``, ``Phi_q y = 0`` in place (:func:`dynamics.plant.project`)."""
-    _, M_inv, A_at, A_v, b, c, _, _, _ = model
+    _, M_inv, A_at, A_v, b, c = model[:6]
     Phi, _, W, S, _, rhs, piv = w
     n, m = q.size, b.shape[0]
     for it in range(iterations + 1):

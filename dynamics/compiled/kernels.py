@@ -46,9 +46,11 @@ def _input_matrix(E, q):
 
 
 @njit(cache=True)
-def ctc_residual(q0, y0, y, lam, u, h, P, D, M, A, b, c, E, Q, G, r, c_s, bias, jacobian):
+def ctc_residual(q0, y0, y, lam, u, h, P, D, M, A, b, c, E, Q, G, r, c_s, bias, jacobian, fb, fc, ws):
     """Residual ``[R5, R6, R7]`` and Jacobian of the CTC step (see :mod:`dynamics.ctc`).
 
+    ``fb``, ``fc`` (l,) and ``ws``: the joint friction the step models
+    (:mod:`dynamics.friction`), at ``y``; empty ``fb``, ``fc``: none.
     Returns ``(R, J)`` with ``J`` of shape (0, 0) when ``jacobian`` is False.
     """
     n, m, l = q0.size, b.shape[0], u.size
@@ -56,21 +58,32 @@ def ctc_residual(q0, y0, y, lam, u, h, P, D, M, A, b, c, E, Q, G, r, c_s, bias, 
     dy = y - y0
     Phi = _phi_q(A, b, q)
     H = _input_matrix(E, q)
+    u_f = u  # the inputs less the friction torques
+    slope = np.zeros(l)
+    if fb.size:
+        w = H.T @ y
+        th = np.tanh(w / ws)
+        u_f = u - (fb * w + fc * th)
+        slope = fb + fc / ws * (1.0 - th * th)
     N = n + m + l
     R = np.empty(N)
-    R[:n] = M @ dy / h - Q + Phi.T @ lam - H @ u
+    R[:n] = M @ dy / h - Q + Phi.T @ lam - H @ u_f
     for k in range(m):
         R[n + k] = (0.5 * np.dot(Phi[k] + b[k], q) + c[k]) / (h * h)
     R[n + m :] = G @ dy / h + bias + D * (G @ y + c_s) + P * (G @ q - r)
     if not jacobian:
         return R, np.empty((0, 0))
     J = np.zeros((N, N))
-    K = np.zeros((n, n))  # sum_k lam_k A_k - sum_j u_j E_j
+    K = np.zeros((n, n))  # sum_k lam_k A_k - sum_j u_f,j E_j
     for k in range(m):
         K += lam[k] * A[k]
     for j in range(l):
-        K -= u[j] * E[j]
+        K -= u_f[j] * E[j]
     J[:n, :n] = M / h + h * K
+    if fb.size:  # + H diag(tau') dw/dy, dw_j/dy = (E_j q + h E_j^T y)^T
+        for j in range(l):
+            dw = H[:, j] + h * (E[j].T @ y)
+            J[:n, :n] += slope[j] * np.outer(H[:, j], dw)
     J[:n, n : n + m] = Phi.T
     J[:n, n + m :] = -H
     J[n : n + m, :n] = Phi / h
@@ -112,18 +125,49 @@ def _project(q, y, M_inv, A, b, c, iterations):
 
 
 @njit(cache=True)
-def plant_step(q, y, u, dt, substeps, M_inv, A, b, c, E, Q, iterations):
-    """RK4 substeps with projection (see :class:`dynamics.plant.Plant`)."""
+def friction_inputs(q, y, u, E, fb, fc, ws):
+    """``u - tau(H(q)^T y)``: the inputs with the joints' friction torques (:mod:`dynamics.friction`)."""
+    H = _input_matrix(E, q)
+    out = u.copy()
+    for j in range(u.size):
+        w = 0.0
+        for i in range(q.size):
+            w += H[i, j] * y[i]
+        out[j] -= fb[j] * w + fc[j] * np.tanh(w / ws)
+    return out
+
+
+@njit(cache=True)
+def _stage(q, y, u, M_inv, A, b, E, Q, fb, fc, ws):
+    """One RK4 stage's accelerations, with friction where ``fb`` has entries."""
+    if fb.size:
+        u = friction_inputs(q, y, u, E, fb, fc, ws)
+    return accelerations(q, y, u, M_inv, A, b, E, Q)[0]
+
+
+@njit(cache=True)
+def plant_step_friction(q, y, u, dt, substeps, M_inv, A, b, c, E, Q, iterations, fb, fc, ws):
+    """RK4 substeps with projection and joint friction ``b`` = ``fb``, ``F_c`` = ``fc`` (l,), ``w_s`` = ``ws``.
+
+    Empty ``fb``, ``fc``: no friction (:func:`plant_step`).
+    """
     dt = dt / substeps
     for _ in range(substeps):
-        a1 = accelerations(q, y, u, M_inv, A, b, E, Q)[0]
+        a1 = _stage(q, y, u, M_inv, A, b, E, Q, fb, fc, ws)
         q2, y2 = q + 0.5 * dt * y, y + 0.5 * dt * a1
-        a2 = accelerations(q2, y2, u, M_inv, A, b, E, Q)[0]
+        a2 = _stage(q2, y2, u, M_inv, A, b, E, Q, fb, fc, ws)
         q3, y3 = q + 0.5 * dt * y2, y + 0.5 * dt * a2
-        a3 = accelerations(q3, y3, u, M_inv, A, b, E, Q)[0]
+        a3 = _stage(q3, y3, u, M_inv, A, b, E, Q, fb, fc, ws)
         q4, y4 = q + dt * y3, y + dt * a3
-        a4 = accelerations(q4, y4, u, M_inv, A, b, E, Q)[0]
+        a4 = _stage(q4, y4, u, M_inv, A, b, E, Q, fb, fc, ws)
         q = q + dt / 6 * (y + 2 * y2 + 2 * y3 + y4)
         y = y + dt / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
         q, y = _project(q, y, M_inv, A, b, c, iterations)
     return q, y
+
+
+@njit(cache=True)
+def plant_step(q, y, u, dt, substeps, M_inv, A, b, c, E, Q, iterations):
+    """RK4 substeps with projection (see :class:`dynamics.plant.Plant`), without friction."""
+    none = np.empty(0)
+    return plant_step_friction(q, y, u, dt, substeps, M_inv, A, b, c, E, Q, iterations, none, none, 1.0)
