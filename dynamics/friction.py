@@ -26,6 +26,15 @@ so it enters the equations of motion exactly as an input ``-tau``:
 ``y^T Q_f = -w^T tau(w) <= 0``: friction only dissipates (the constraint
 forces do no work on consistent velocities, ``Phi_q y = 0``).
 
+Stiffness.  Near rest the smooth Coulomb term is a damper of slope
+``F_c / w_s``: with ``b`` it damps the joint rates at the rate
+``lambda = max eig(S^1/2 H^T P H S^1/2)`` (1/s), ``S = diag(b + F_c / w_s)``
+and ``P = M^-1 - M^-1 Phi_q^T (Phi_q M^-1 Phi_q^T)^-1 Phi_q M^-1`` the
+constrained inverse mass (:meth:`Friction.stiffness`).  The plant's explicit
+RK4 is stable for ``dt lambda < 2.785``; :meth:`Friction.check` refuses
+``dt lambda > 2`` (:data:`STABLE_RATE`, a margin for configurations other than
+the start's), ``dt`` the plant's substep: raise the substeps or ``w_s``.
+
 Friction is in the plant (:class:`dynamics.plant.Plant`); with
 ``compensated`` the controller's CTC step models it too, evaluated at the
 step's own velocity ``y_i`` (implicit, :class:`dynamics.ctc.CTCStep`).
@@ -38,6 +47,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import ParameterError
+
+#: Largest ``dt lambda`` :meth:`Friction.check` accepts (RK4's real stability interval is 2.785).
+STABLE_RATE = 2.0
 
 
 def _coefficients(name, value):
@@ -71,19 +83,19 @@ class Friction:
 
     viscous: float | tuple = 0.0
     coulomb: float | tuple = 0.0
-    smoothing: float = 0.01
+    smoothing: float = 0.05
     compensated: bool = False
 
     def __post_init__(self):
         put = object.__setattr__
-        put(self, "viscous", _coefficients("friction.viscous", self.viscous))
-        put(self, "coulomb", _coefficients("friction.coulomb", self.coulomb))
+        put(self, "viscous", _coefficients("viscous", self.viscous))
+        put(self, "coulomb", _coefficients("coulomb", self.coulomb))
         s = self.smoothing
         if isinstance(s, bool) or not (isinstance(s, int | float | np.number) and np.isfinite(s) and s > 0):
-            raise ParameterError("friction.smoothing", f"expected a finite number > 0 (rad/s), got {s!r}")
+            raise ParameterError("smoothing", f"expected a finite number > 0 (rad/s), got {s!r}")
         put(self, "smoothing", float(s))
         if not isinstance(self.compensated, bool | np.bool_):
-            raise ParameterError("friction.compensated", f"expected true or false, got {self.compensated!r}")
+            raise ParameterError("compensated", f"expected true or false, got {self.compensated!r}")
         put(self, "compensated", bool(self.compensated))
 
     def coefficients(self, l):
@@ -95,11 +107,56 @@ class Friction:
             If a per-input list does not have l entries.
         """
         out = []
-        for name, arr in (("friction.viscous", self.viscous), ("friction.coulomb", self.coulomb)):
+        for name, arr in (("viscous", self.viscous), ("friction.coulomb", self.coulomb)):
             if arr.ndim == 1 and arr.size != l:
                 raise ParameterError(name, f"expected one number or {l} (one per input), got {arr.size}")
             out.append(np.ascontiguousarray(np.broadcast_to(arr, (l,)), dtype=float))
         return out[0], out[1], self.smoothing
+
+    def stiffness(self, model, q):
+        """Rate ``lambda`` (1/s) at which friction's steepest slope damps the joint rates at ``q`` (n,) (module text).
+
+        Returns
+        -------
+        float
+        """
+        M_inv = model._mass_inverse()
+        Phi = model.constraint_jacobian(q)
+        W = M_inv @ Phi.T
+        P = M_inv - W @ np.linalg.solve(Phi @ W, W.T)
+        H = model.input_matrix(q)
+        b, F_c, w_s = self.coefficients(model.l)
+        root = np.sqrt(b + F_c / w_s)
+        return float(np.linalg.eigvalsh(root[:, None] * (H.T @ P @ H) * root[None, :]).max())
+
+    def check(self, model, q, dt):
+        """Refuse friction the plant cannot integrate: per-input lists of the wrong length, or too stiff.
+
+        Parameters
+        ----------
+        model : ConstrainedModel
+            The plant.
+        q : ndarray, shape (n,)
+            A configuration (m), the run's start.
+        dt : float
+            The plant's RK4 substep (s).
+
+        Raises
+        ------
+        ParameterError
+            Naming ``viscous``, ``coulomb`` or ``smoothing``.
+        """
+        self.coefficients(model.l)
+        rate = self.stiffness(model, q)
+        if dt * rate > STABLE_RATE:
+            need = int(np.ceil(dt * rate / STABLE_RATE))
+            raise ParameterError(
+                "smoothing",
+                f"friction damps at {rate:.4g} 1/s near rest (slope b + F_c / w_s up to "
+                f"{np.max(self.viscous + self.coulomb / self.smoothing):.4g} N m s/rad): the plant's RK4 substep "
+                f"{dt:.4g} s is unstable for it (expected substep * rate <= {STABLE_RATE}); expected {need} times "
+                f"the plant's substeps or a larger smoothing velocity than {self.smoothing!r} rad/s",
+            )
 
     def torques(self, w):
         """Friction torques ``tau(w)`` (..., l) in N m opposing joint rates ``w`` (..., l) in rad/s."""

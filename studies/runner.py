@@ -10,7 +10,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from dynamics import Measurement, make_path
+from dynamics import Friction, Measurement, make_path
 from dynamics.actuator import Actuator
 from dynamics.errors import ServoreduceError, SpecError
 from dynamics.estimators import get_estimator
@@ -38,6 +38,8 @@ def scenario_params(scenario):
             del meas[key]
     if params["actuator"] is None:  # runs without actuator dynamics keep their ids
         del params["actuator"]
+    if params["plant"]["friction"] is None:  # runs without friction keep their ids
+        del params["plant"]["friction"]
     return params
 
 
@@ -241,6 +243,7 @@ def build(scenario):
         measurement = _measurement(scenario.measurement, model)
         if hasattr(measurement, "check"):
             measurement.check(scenario.h)
+    friction = _friction(scenario.plant, plant_model or model, q0, scenario.h)
     with spec_field("strategy_params"):
         strategy = get_strategy(scenario.strategy)(**scenario.strategy_params)
     check_lengths(scenario, model, servo)
@@ -263,8 +266,19 @@ def build(scenario):
         actuator=_actuator(scenario, model.l),
         plant_model=plant_model,
         plant_substeps=scenario.plant.substeps,
+        friction=friction,
     )
     return BuiltRun(setup, strategy)
+
+
+def _friction(plant_spec, plant, q0, h):
+    """The :class:`~dynamics.friction.Friction` of ``[plant.friction]`` (None if unset), checked on the plant."""
+    if plant_spec.friction is None:
+        return None
+    with spec_field("plant.friction"):
+        friction = Friction(**plant_spec.friction.model_dump())
+        friction.check(plant, q0, h / plant_spec.substeps)
+    return friction
 
 
 #: Previews computed in this process, by what they depend on (see :func:`cached_preview`).

@@ -7,7 +7,7 @@ re-exports them; the models name what each field means and its unit.
 from __future__ import annotations
 
 import re
-from typing import Literal
+from typing import Annotated, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
@@ -82,9 +82,25 @@ class InitialState(_Frozen):
         return self
 
 
+_Coefficient = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+
+
+class FrictionSpec(_Frozen):
+    """Viscous and smooth Coulomb friction in the actuated joints (:mod:`dynamics.friction`).
+
+    ``viscous`` and ``coulomb``: one number for every joint or one per input.
+    """
+
+    viscous: _Coefficient | list[_Coefficient] = Field(0.0, description="viscous coefficient b, N m s/rad")
+    coulomb: _Coefficient | list[_Coefficient] = Field(0.0, description="Coulomb torque F_c, N m")
+    smoothing: float = Field(0.05, gt=0, allow_inf_nan=False, description="w_s of F_c tanh(w / w_s), rad/s")
+    compensated: bool = Field(False, description="the controller's CTC step models the same friction")
+
+
 class PlantSpec(_Frozen):
     substeps: int = Field(1, ge=1, description="RK4 substeps per controller step")
     mismatch: dict[str, float] = Field(default_factory=dict, description="plant system parameters")
+    friction: FrictionSpec | None = Field(None, description="joint friction of the plant")
 
 
 class ActuatorSpec(_Frozen):

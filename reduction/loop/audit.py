@@ -39,7 +39,7 @@ def servo_costs_on_reference(strategies, reference, setup, rows=None):
     """
     ref = simulate(setup, reference)
     h, model, lower, upper = setup.h, setup.model, setup.lower, setup.upper
-    ctc = CTCStep(model, setup.servo, setup.P, setup.D, h)
+    ctc = CTCStep(model, setup.servo, setup.P, setup.D, h, friction=setup.controller_friction)
     meas = setup.new_measurement()
     controllers = {
         name: Controller(ctc, lower, upper, s, setup.weights, setup.priority) for name, s in strategies.items()

@@ -97,8 +97,8 @@ def run_compiled(setup, strategy, start):
     w = records.loop_work(newton_work(n, m, l), n, m, l, plant_model.m)
     clock = time.perf_counter()
     stage, k_end, newton_out, (calls, qp) = _loop.run_loop(
-        model_data(model),
-        model_data(plant_model),
+        model_data(model, setup.controller_friction),
+        model_data(plant_model, setup.friction),
         servo_tab,
         gains,
         bounds,

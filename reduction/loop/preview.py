@@ -51,8 +51,8 @@ def nominal_preview(setup, n_steps=None):
     Parameters
     ----------
     setup : RunSetup
-        The run: the controller's model and servo constraints, its step and
-        gains; its ``q0`` starts the search for the state on the reference.
+        The run: the controller's model (with the friction it compensates)
+        and servo constraints, its step and gains; its ``q0`` starts the search for the state on the reference.
     n_steps : int or None
         Steps to record (the run's, if None).
 
@@ -63,7 +63,7 @@ def nominal_preview(setup, n_steps=None):
     """
     model, servo, h = setup.model, setup.servo, setup.h
     n_steps = setup.n_steps if n_steps is None else int(n_steps)
-    ctc = CTCStep(model, servo, setup.P, setup.D, h)
+    ctc = CTCStep(model, servo, setup.P, setup.D, h, friction=setup.controller_friction)
     q, y = start_on_reference(model, servo, np.array(setup.q0))
     l = model.l
     t = (np.arange(n_steps) + 1) * h

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike
 
-from dynamics import ConstrainedModel, LinearServo, Measurement, actuator_bounds
+from dynamics import ConstrainedModel, Friction, LinearServo, Measurement, actuator_bounds
 from dynamics.actuator import Actuator
 from dynamics.errors import ParameterError
 
@@ -72,6 +72,10 @@ class RunSetup:
     check_path : bool
         Refuse, before running, a path outside the workspace
         (:class:`~dynamics.errors.WorkspaceError`).
+    friction : Friction or None
+        Viscous and Coulomb friction in the plant's actuated joints
+        (:mod:`dynamics.friction`); with ``friction.compensated`` the
+        controller's CTC step models it too (:attr:`controller_friction`).
 
     Attributes
     ----------
@@ -97,6 +101,7 @@ class RunSetup:
     plant_model: ConstrainedModel | None = None
     plant_substeps: int = 1
     check_path: bool = True
+    friction: Friction | None = None
     lower: np.ndarray = field(init=False, repr=False)
     upper: np.ndarray = field(init=False, repr=False)
 
@@ -133,6 +138,15 @@ class RunSetup:
             self.actuator.check(l, self.h)
         if not (isinstance(self.plant_substeps, int | np.integer) and self.plant_substeps >= 1):
             raise ParameterError("plant_substeps", f"expected an integer >= 1, got {self.plant_substeps!r}")
+        if self.friction is not None:
+            if not isinstance(self.friction, Friction):
+                raise ParameterError("friction", f"expected a dynamics.Friction or None, got {self.friction!r}")
+            self.friction.coefficients(l)  # per-input lists: one number per input
+
+    @property
+    def controller_friction(self) -> Friction | None:
+        """The friction the controller's CTC step models: :attr:`friction` if compensated, else None."""
+        return self.friction if self.friction is not None and self.friction.compensated else None
 
     @property
     def n_steps(self) -> int:

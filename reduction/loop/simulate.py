@@ -91,9 +91,9 @@ def simulate(
 def _python_loop(setup, strategy, preview, start):
     """The reference loop, step by step in Python; the :class:`LoopOutput` :func:`run_compiled` also gives."""
     s = setup
-    step = CTCStep(s.model, s.servo, s.P, s.D, s.h)
+    step = CTCStep(s.model, s.servo, s.P, s.D, s.h, friction=s.controller_friction)
     controller = Controller(step, s.lower, s.upper, strategy, s.weights, s.priority, preview, s.known_rates)
-    plant, meas, h, n_steps = Plant(s.plant, s.plant_substeps), s.new_measurement(), s.h, s.n_steps
+    plant, meas, h, n_steps = Plant(s.plant, s.plant_substeps, friction=s.friction), s.new_measurement(), s.h, s.n_steps
     actuator = (s.actuator or Actuator()).start(s.lower, s.upper, h)
     n, l = s.model.n, s.model.l
     T = n_steps + 1

@@ -151,6 +151,8 @@ def offline_optimum(
     wall0 = time.perf_counter()
     U0 = np.array(u_start, dtype=float, copy=True)
     _check(setup.model.l, U0, backend, max_iter, tol)
+    if setup.friction is not None:
+        raise ParameterError("friction", "the offline optimum's plant map has no joint friction; expected none")
     run = _Run.of(setup, U0.shape[0], wall0)
     if not np.all(np.isfinite(U0)):
         return run.failed_start(U0, None, np.nan, "start torques are not finite")

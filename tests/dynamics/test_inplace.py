@@ -4,8 +4,8 @@ Each kernel, on random consistent states of several systems, against the model-i
 of :mod:`dynamics` it fuses: the CTC residual and Jacobian against
 :meth:`dynamics.ctc.CTCStep.residual_jacobian`, the accelerations against
 :meth:`dynamics.model.ConstrainedModel.accelerations`, the projection against
-:func:`dynamics.plant.project`, the plant step against the Python steps of :class:`dynamics.Plant`; each without and with joint friction
-(:mod:`dynamics.friction`).
+:func:`dynamics.plant.project`, the plant step against the Python steps of :class:`dynamics.Plant`; each
+without and with joint friction (:mod:`dynamics.friction`).
 """
 
 import numpy as np

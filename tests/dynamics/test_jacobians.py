@@ -182,3 +182,51 @@ def test_point_tracking_terms(rng):
         np.testing.assert_array_equal(bias, servo.bias(q, y, t))
         c_fd = (servo.value(q, t + 1e-6) - servo.value(q, t - 1e-6)) / 2e-6
         np.testing.assert_allclose(c, c_fd, rtol=0, atol=1e-8)
+
+
+#: Friction whose smooth Coulomb part is curved at the random points' joint rates (a few rad/s).
+FRICTION = dynamics.Friction(viscous=0.05, coulomb=0.2, smoothing=2.0, compensated=True)
+
+
+@pytest.mark.parametrize("form", ["generic", "compiled"])
+def test_ctc_residual_jacobian_with_friction(model, rng, form):
+    """With compensated friction ``tau(H(q)^T y)``, ``q = q0 + h y``, in R5: J against FD, both forms."""
+    servo = dynamics.PointTracking(N, 2, dynamics.ArctanPath())
+    ctc = dynamics.CTCStep(model, servo, P, D, H_STEP, friction=FRICTION)
+    plain = dynamics.CTCStep(model, servo, P, D, H_STEP)
+    residual = ctc.residual_jacobian if form == "generic" else ctc._fused_residual
+    for t in (0.3, 5.02):
+        q0, y0, u, lam = next(random_points(rng, 1))
+        y = y0 + rng.normal(0.0, 0.5, N)
+
+        def R(x):
+            return residual(q0, y0, t, x[:N], x[N : N + M_CONSTRAINTS], x[N + M_CONSTRAINTS :], jacobian=False)[0]
+
+        x = np.concatenate([y, lam, u])
+        R_at, J = residual(q0, y0, t, y, lam, u)
+        assert_rows_close(J, central_difference(R, x), label=f"{form} CTC Jacobian with friction at t={t}")
+        # the friction term is there: R5 grows by H tau(H^T y), and its Jacobian is not the plain one
+        q = q0 + H_STEP * y
+        H = model.input_matrix(q)
+        R_plain, J_plain = plain.residual_jacobian(q0, y0, t, y, lam, u)
+        np.testing.assert_allclose(R_at[:N] - R_plain[:N], H @ FRICTION.torques(H.T @ y), rtol=1e-9, atol=1e-12)
+        assert np.abs(J - J_plain).max() > 1e-3 * np.abs(J_plain[:N, :N]).max()
+
+
+def test_servo_sensitivity_with_friction(model, rng):
+    """``B`` of a compensating step: FD of the servo residual with eqs. 4-6 (friction in them) re-solved."""
+    n_m = N + M_CONSTRAINTS
+    servo = dynamics.PointTracking(N, 2, dynamics.ArctanPath())
+    accurate = dynamics.CTCStep(model, servo, P, D, H_STEP, tol=1e-10, friction=FRICTION)
+    all_held, no_rows = np.ones(L, dtype=bool), np.zeros((0, L))
+    q0, y0 = consistent_state(model, rng)
+    step = accurate.solve(q0, y0, 5.0)
+    assert step.converged, step.message
+    B = accurate.servo_sensitivity(q0, y0, 5.0, step)
+
+    def r_s(u):
+        forward = accurate.solve(q0, y0, 5.0, (step.y, step.lam, step.u), all_held, u, no_rows)
+        assert forward.converged, forward.message
+        return accurate.residual_jacobian(q0, y0, 5.0, forward.y, forward.lam, forward.u, jacobian=False)[0][n_m:]
+
+    assert_rows_close(B, central_difference(r_s, step.u, eps=1e-4), label="B with friction")
