@@ -141,7 +141,10 @@ class RunSetup:
         if self.friction is not None:
             if not isinstance(self.friction, Friction):
                 raise ParameterError("friction", f"expected a dynamics.Friction or None, got {self.friction!r}")
-            self.friction.coefficients(l)  # per-input lists: one number per input
+            try:
+                self.friction.check(self.plant, self.q0, self.h / self.plant_substeps)
+            except ParameterError as exc:
+                raise ParameterError(f"friction.{exc.quantity}", exc.detail) from None
 
     @property
     def controller_friction(self) -> Friction | None:

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from bundled import scenario
 
-from dynamics import Measurement, make_path
+from dynamics import Friction, Measurement, make_path
 from dynamics.errors import ParameterError
 from dynamics.systems import assemble, get_system
 from reduction import RunSetup, simulate
@@ -128,6 +128,21 @@ def test_plant_mismatch_substeps_and_weights_run_the_same():
     py, cc = both(kw, "qp", {"regularization": 1e-4})
     assert_same_run(py, cc)
     assert py.held.any()
+
+
+@pytest.mark.parametrize("compensated", [False, True], ids=["plant-only", "compensated"])
+@pytest.mark.parametrize("name", ["none", "seed", "qp"])
+def test_joint_friction_runs_the_same(name, compensated):
+    """Friction in the plant (and in the controller's CTC step when compensated), per-input coefficients."""
+    friction = Friction(viscous=[0.005, 0.003], coulomb=[0.01, 0.006], smoothing=0.05, compensated=compensated)
+    kw = study_setup("seed_cases", 0.03, plant_substeps=2, friction=friction)
+    py, cc = both(kw, name)
+    assert py.status == "ok", py.message
+    assert_same_run(py, cc)
+    free = both(kw.replace(friction=None), name)[0]
+    assert np.abs(py.q - free.q).max() > 1e-5  # friction changed the run
+    if name != "none":
+        assert py.held.sum() >= 50
 
 
 @pytest.mark.parametrize("speed, stage", [(1.0, "reduced step (seed): "), (3.0, "Newton did not")])
