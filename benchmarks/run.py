@@ -36,7 +36,7 @@ import sys  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from dynamics import CTCStep, Plant  # noqa: E402
+from dynamics import CTCStep, Friction, Plant  # noqa: E402
 from reduction import simulate  # noqa: E402
 from studies.runner import build  # noqa: E402
 from studies.spec import load_spec  # noqa: E402
@@ -71,10 +71,13 @@ def bench_kernels(repeat):
     plant = Plant(model)
     u = ref.u_cmd[k]
     plant_step = best(lambda: [plant.step(q0, y0, u, setup.h) for _ in range(n)], repeat) / n
+    rough = Plant(model, friction=Friction(viscous=0.05, coulomb=0.2, smoothing=0.05))
+    friction_step = best(lambda: [rough.step(q0, y0, u, setup.h) for _ in range(n)], repeat) / n
     print(f"CTC step, unconstrained (warm start, {prev.iterations} Newton it.): {1e6 * step_full:8.1f} us")
     print(f"CTC step, reduced (T1 held, S = [1 0])                 : {1e6 * step_red:8.1f} us")
     print(f"task linearization B                                    : {1e6 * sens:8.1f} us")
     print(f"plant step (RK4 + projection)                           : {1e6 * plant_step:8.1f} us")
+    print(f"plant step with joint friction                          : {1e6 * friction_step:8.1f} us")
     FIGURES.append(
         (
             f"CTC step, warm start, {prev.iterations} Newton iterations / reduced step",
@@ -84,6 +87,7 @@ def bench_kernels(repeat):
     FIGURES.append(
         ("task linearization `B` / plant step (RK4 + projection)", f"{1e6 * sens:.1f} µs / {1e6 * plant_step:.1f} µs")
     )
+    FIGURES.append(("plant step with joint friction (viscous + smooth Coulomb)", f"{1e6 * friction_step:.1f} µs"))
 
 
 def bench_strategies(repeat):

@@ -139,18 +139,13 @@ def friction_inputs(q, y, u, E, fb, fc, ws):
 
 @njit(cache=True)
 def _stage(q, y, u, M_inv, A, b, E, Q, fb, fc, ws):
-    """One RK4 stage's accelerations, with friction where ``fb`` has entries."""
-    if fb.size:
-        u = friction_inputs(q, y, u, E, fb, fc, ws)
-    return accelerations(q, y, u, M_inv, A, b, E, Q)[0]
+    """One RK4 stage's accelerations with the joints' friction."""
+    return accelerations(q, y, friction_inputs(q, y, u, E, fb, fc, ws), M_inv, A, b, E, Q)[0]
 
 
 @njit(cache=True)
 def plant_step_friction(q, y, u, dt, substeps, M_inv, A, b, c, E, Q, iterations, fb, fc, ws):
-    """RK4 substeps with projection and joint friction ``b`` = ``fb``, ``F_c`` = ``fc`` (l,), ``w_s`` = ``ws``.
-
-    Empty ``fb``, ``fc``: no friction (:func:`plant_step`).
-    """
+    """RK4 substeps with projection and joint friction ``b`` = ``fb``, ``F_c`` = ``fc`` (l,), ``w_s`` = ``ws``."""
     dt = dt / substeps
     for _ in range(substeps):
         a1 = _stage(q, y, u, M_inv, A, b, E, Q, fb, fc, ws)
@@ -168,6 +163,21 @@ def plant_step_friction(q, y, u, dt, substeps, M_inv, A, b, c, E, Q, iterations,
 
 @njit(cache=True)
 def plant_step(q, y, u, dt, substeps, M_inv, A, b, c, E, Q, iterations):
-    """RK4 substeps with projection (see :class:`dynamics.plant.Plant`), without friction."""
-    none = np.empty(0)
-    return plant_step_friction(q, y, u, dt, substeps, M_inv, A, b, c, E, Q, iterations, none, none, 1.0)
+    """RK4 substeps with projection (see :class:`dynamics.plant.Plant`), without friction.
+
+    :func:`plant_step_friction` is the same with joint friction; this one is kept apart so the
+    friction-free step stays what it was, operation for operation.
+    """
+    dt = dt / substeps
+    for _ in range(substeps):
+        a1 = accelerations(q, y, u, M_inv, A, b, E, Q)[0]
+        q2, y2 = q + 0.5 * dt * y, y + 0.5 * dt * a1
+        a2 = accelerations(q2, y2, u, M_inv, A, b, E, Q)[0]
+        q3, y3 = q + 0.5 * dt * y2, y + 0.5 * dt * a2
+        a3 = accelerations(q3, y3, u, M_inv, A, b, E, Q)[0]
+        q4, y4 = q + dt * y3, y + dt * a3
+        a4 = accelerations(q4, y4, u, M_inv, A, b, E, Q)[0]
+        q = q + dt / 6 * (y + 2 * y2 + 2 * y3 + y4)
+        y = y + dt / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
+        q, y = _project(q, y, M_inv, A, b, c, iterations)
+    return q, y
