@@ -12,7 +12,9 @@ of ``--repeat`` rounds or more (the runs timed in turns, rounds for 1 s at least
   never reduces), divided by the number of saturated steps of the ``qp`` run
   (steps where the strategy was called, ``reduction_rounds > 0``), is what a
   saturated step adds; a saturated step costs the unsaturated one (case B's
-  µs/step) plus that, target ≤ 2× the unsaturated one.
+  µs/step) plus that, target ≤ 2× the unsaturated one;
+* case C (``seed``) with actuator dynamics (:data:`ACTUATOR`: delay, known rate
+  limit and lag) against plain case C, per step, target ≤ 1.5× (issue 19).
 """
 
 from __future__ import annotations
@@ -29,11 +31,15 @@ TARGETS = {
     "A": ("case A (no limit), us/step", "<= 10"),
     "C": ("case C (seed), us/step", "<= 12"),
     "ratio": ("saturated qp step / unsaturated step", "<= 2x"),
+    "act_ratio": ("case C with actuator / case C, per step", "<= 1.5x"),
 }
+#: The actuator of the ``C_act`` run: 2 steps of delay, 0.5 N m/s (binds after t = 4 s), a 10 ms lag.
+ACTUATOR = {"delay_steps": 2, "rate_limit": 0.5, "time_constant": 0.01}
 
 
 def seed_kwargs():
-    """``{"A": run, "B": run, "C": run, "C_qp": run}``: ``(setup, strategy)`` of the seed cases and of C with ``qp``."""
+    """``(setup, strategy)`` by case: the seed cases ``A``, ``B``, ``C``, C with ``qp`` and with :data:`ACTUATOR`."""
+    from dynamics.actuator import Actuator
     from reduction.registry import make_strategy
     from studies.runner import build
     from studies.spec import load_spec
@@ -41,6 +47,7 @@ def seed_kwargs():
     _, scenarios = load_spec(SEED)
     kw = {s.label: build(s) for s in scenarios}
     kw["C_qp"] = (kw["C"].setup, make_strategy("qp"))
+    kw["C_act"] = (kw["C"].setup.replace(actuator=Actuator(**ACTUATOR)), make_strategy("seed"))
     return kw
 
 
@@ -72,6 +79,7 @@ def measure(kw, engine, repeat):
     out["added_us"] = 1e6 * added
     out["sat_us"] = out["us"]["B"] + out["added_us"]
     out["ratio"] = out["sat_us"] / out["us"]["B"]
+    out["act_ratio"] = out["us"]["C_act"] / out["us"]["C"]
     return out
 
 
@@ -79,7 +87,7 @@ def report(results):
     """Print the table of the figures and targets, one column per engine."""
     cols = list(results)
     print(f"{'seed cases, whole 10 s runs (best of repeats)':<46}" + "".join(f"{c:>12}" for c in cols) + "   target")
-    for case in ("A", "B", "C", "C_qp"):
+    for case in ("A", "B", "C", "C_qp", "C_act"):
         print(f"{'  ' + case + ' seconds':<46}" + "".join(f"{r['wall'][case]:12.3f}" for r in results.values()))
         split = [r["split"].get(case, (float("nan"),) * 2) for r in results.values()]
         # the compiled loop times itself as a whole (plant nan)
@@ -97,6 +105,8 @@ def report(results):
     row("added by a saturated qp step, us", [r["added_us"] for r in results.values()])
     row("saturated qp step (B step + added), us", [r["sat_us"] for r in results.values()])
     row(TARGETS["ratio"][0], [r["ratio"] for r in results.values()], TARGETS["ratio"][1], digits=2)
+    row("case C with actuator (delay 2, rate, lag), us/step", [r["us"]["C_act"] for r in results.values()])
+    row(TARGETS["act_ratio"][0], [r["act_ratio"] for r in results.values()], TARGETS["act_ratio"][1], digits=2)
     for col, r in results.items():
         for case, err in r["errors"].items():
             print(f"  {col} could not run {case}: {err}")
@@ -123,6 +133,11 @@ def figures_rows(results):
             f"saturated `qp` step / unsaturated step ({by}): (C with `qp` − B) / saturated steps, over B's µs/step; "
             "target ≤ 2×",
             join(lambda r: f"{r['ratio']:.2f}× ({r['sat_us']:.0f} / {r['us']['B']:.0f} µs, {r['saturated']} steps)"),
+        ),
+        (
+            f"case C (`seed`) with actuator delay 2, rate 0.5 N m/s, lag 10 ms / plain case C, per step ({by}); "
+            "target ≤ 1.5×",
+            join(lambda r: f"{r['act_ratio']:.2f}× ({r['us']['C_act']:.1f} / {r['us']['C']:.1f} µs)"),
         ),
     ]
 

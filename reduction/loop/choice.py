@@ -42,6 +42,7 @@ KERNEL_SOURCES = {
         _REDUCTION / "loop" / "compiled" / "records.py",
         _REDUCTION / "loop" / "compiled" / "lsq.py",
         _REDUCTION / "loop" / "compiled" / "strategies.py",
+        _REDUCTION / "loop" / "compiled" / "actuator.py",
         _REDUCTION / "loop" / "compiled" / "loop.py",
     ),
 }
@@ -93,9 +94,6 @@ def compiled_reason(setup, strategy):
     ):
         if type(obj) is not cls:
             return f"{what} {type(obj).__name__} (it needs {cls.__name__})"
-    actuator = getattr(setup, "actuator", None)
-    if actuator is not None and not actuator.is_ideal:
-        return "actuator dynamics (delay, lag or rate limit: the Python loop has them)"
     if kernel_of(strategy, setup.model.l) is None:
         kind = type(strategy)
         params = ", ".join(f"{k}={v!r}" for k, v in strategy.params.items())

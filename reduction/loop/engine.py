@@ -17,11 +17,13 @@ import time
 import numpy as np
 
 from dynamics import compiled, tolerances
+from dynamics.actuator import Actuator
 from dynamics.compiled import forget_stale, model_data, newton_message, newton_work
 from dynamics.tolerances import MAX_ITER, PROJECTION_ITER, TOL
 
 from .. import kernel_call
 from .choice import ENGINES, choose, compiled_reason, kernel_of
+from .compiled import actuator as _actuator
 from .compiled import loop as _loop
 from .compiled import lsq as _lsq_kernels
 from .compiled import records
@@ -34,7 +36,8 @@ __all__ = ["ENGINES", "KERNEL_MODULES", "choose", "compiled_reason", "kernel_red
 #: The modules of the compiled loop's kernels, which call into one another, and what they read
 #: (their files are :data:`reduction.loop.choice.KERNEL_SOURCES` ``["compiled"]``).
 KERNEL_MODULES = (
-    tolerances, compiled.lu, compiled.inplace, compiled.ctc, kernel_call, records, _lsq_kernels, sk, _loop,
+    tolerances, compiled.lu, compiled.inplace, compiled.ctc, kernel_call, records, _lsq_kernels, sk, _actuator,
+    _loop,
 )  # fmt: skip
 forget_stale(KERNEL_MODULES)  # before any kernel's first call: a cached one built from older sources compiles anew
 
@@ -95,6 +98,8 @@ def run_compiled(setup, strategy, start):
     gains = GainsK(h, setup.P, setup.D, TOL, MAX_ITER, int(setup.plant_substeps), PROJECTION_ITER)
     bounds = BoundsK(np.array(setup.lower), np.array(setup.upper), np.array(setup.weights), priority)
     w = records.loop_work(newton_work(n, m, l), n, m, l, plant_model.m)
+    actuator = (setup.actuator or Actuator()).start(setup.lower, setup.upper, h)
+    act = records.actuator_record(actuator, setup.known_rates is not None, T)
     clock = time.perf_counter()
     stage, k_end, newton_out, (calls, qp) = _loop.run_loop(
         model_data(model),
@@ -106,6 +111,7 @@ def run_compiled(setup, strategy, start):
         MeasureK(noise, float(meas.quantization), meas.kind == "exact"),
         out,
         w,
+        act,
     )
     wall = time.perf_counter() - clock
     status, message = _outcome(stage, newton_out, t[min(k_end + 1, n_steps)], strategy)
@@ -116,7 +122,7 @@ def run_compiled(setup, strategy, start):
         q=q,
         y=y,
         u_cmd=u_cmd,
-        u_applied=np.clip(u_cmd, setup.lower, setup.upper),  # the compiled loop's actuator: ideal (choice.py)
+        u_applied=act.applied[keep],
         held=held,
         newton_iterations=iters,
         reduction_rounds=rounds,

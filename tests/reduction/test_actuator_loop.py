@@ -31,11 +31,13 @@ def test_an_ideal_actuator_is_the_seed_clipping_source_and_runs_compiled(case_c)
     assert simulate(short.replace(actuator=Actuator()), get_strategy("qp")()).engine == "compiled"
 
 
-def test_actuator_dynamics_run_python_and_compiled_says_why(case_c):
-    short = case_c.replace(duration=0.1, actuator=Actuator(rate_limit=RATE))
-    assert simulate(short, get_strategy("qp")()).engine == "python"
-    with pytest.raises(ParameterError, match="actuator dynamics"):
-        simulate(short, get_strategy("qp")(), engine="compiled")
+def test_actuator_dynamics_run_compiled_and_a_python_strategy_still_python(case_c):
+    """The compiled loop has the actuator (tests/reduction/test_actuator_engines.py compares the engines)."""
+    short = case_c.replace(duration=0.1, actuator=Actuator(delay_steps=1, rate_limit=RATE, time_constant=0.01))
+    assert simulate(short, get_strategy("qp")()).engine == "compiled"
+    assert simulate(short, get_strategy("lex")()).engine == "python"
+    with pytest.raises(ParameterError, match="strategy 'lex'"):
+        simulate(short, get_strategy("lex")(), engine="compiled")
 
 
 @pytest.mark.parametrize("known", [True, False])

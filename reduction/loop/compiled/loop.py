@@ -6,7 +6,8 @@ everything else; :mod:`reduction.loop.engine` chooses).  Per step: measurement,
 the Newton CTC step (:func:`dynamics.compiled.ctc.newton`), when a torque leaves
 the box the task linearization and the strategy's rounds
 (:mod:`reduction.loop.compiled.strategies`) with their reduced Newton solves, the
-servo cost, actuator clipping and the plant step
+servo cost, the actuator (:mod:`reduction.loop.compiled.actuator`: the step's
+box before the controller, delay, rate limit and lag after it) and the plant step
 (:func:`dynamics.compiled.inplace.plant_step`).
 
 Outcome codes (``stage`` of :func:`run_loop`): 0 ok, :data:`FULL_FAILED`,
@@ -23,8 +24,9 @@ from dynamics.compiled import CONVERGED, lu_apply, lu_factor, newton, plant_step
 from dynamics.tolerances import BOUND_TOL
 
 from ...kernel_call import IGNORE, QP
+from .actuator import apply, step_box
 from .lsq import scatter_free
-from .records import TaskK
+from .records import BoundsK, TaskK
 from .strategies import reduce_step
 
 FULL_FAILED, REDUCED_FAILED, STRATEGY_FAILED, PLANT_FAILED, SINGULAR_TASK, SINGULAR_PLANT = 1, 2, 3, 4, 5, 6
@@ -180,7 +182,7 @@ def _rounds(k, model, servo, gains, bounds, call, out, w, counts):
 
 
 @njit(cache=True)
-def run_loop(model, plant_model, servo_tab, gains, bounds, call, meas, out, w):
+def run_loop(model, plant_model, servo_tab, gains, bounds, call, meas, out, w, act):
     """Run the closed loop; the trajectories are written into ``out``.
 
     Parameters
@@ -198,6 +200,9 @@ def run_loop(model, plant_model, servo_tab, gains, bounds, call, meas, out, w):
         ``out.q[0]``, ``out.y[0]`` hold the (projected) initial state.
     w : WorkK
         Work arrays (:func:`reduction.loop.compiled.records.loop_work`).
+    act : ActuatorK
+        The actuator (:func:`reduction.loop.compiled.records.actuator_record`);
+        ``act.applied`` receives the torques held.
 
     The records are :mod:`reduction.loop.compiled.records`'s.
 
@@ -217,8 +222,10 @@ def run_loop(model, plant_model, servo_tab, gains, bounds, call, meas, out, w):
     free_all = np.ones(l, dtype=np.bool_)
     counts = np.zeros(2, dtype=np.int64)  # strategy calls, QP solves
     guess = False
+    box = BoundsK(act.box_lower, act.box_upper, bounds.weights, bounds.priority)  # the step's (step_box)
     for k in range(K):
         servo = (servo_tab.G, servo_tab.r[k], servo_tab.c_s[k], servo_tab.bias[k])
+        step_box(k, act, w.u_prev)
         _measure(q[k], y[k], k, g.h, meas, w)
         if not guess:
             fy[:] = w.ym
@@ -233,19 +240,20 @@ def run_loop(model, plant_model, servo_tab, gains, bounds, call, meas, out, w):
             return FULL_FAILED, k, (status, it, res), (counts[0], counts[1])
         guess = True
         u_out = fu
-        if call.code != IGNORE and _outside(fu, bounds.lower, bounds.upper, out.held[k]):
-            stage, newton_out, reduced = _rounds(k, model, servo, gains, bounds, call, out, w, counts)
+        if call.code != IGNORE and _outside(fu, box.lower, box.upper, out.held[k]):
+            stage, newton_out, reduced = _rounds(k, model, servo, gains, box, call, out, w, counts)
             if stage:
                 return stage, k, newton_out, (counts[0], counts[1])
             if reduced:
                 u_out = w.ru
         out.u_cmd[k] = u_out
         for j in range(l):
-            w.u_clip[j] = min(max(u_out[j], bounds.lower[j]), bounds.upper[j])
-        w.u_prev[:] = w.u_clip
+            w.u_prev[j] = min(max(u_out[j], box.lower[j]), box.upper[j])
+        apply(k, u_out, act)
+        u_k = act.applied[k]  # the torque held over the step
         q[k + 1] = q[k]
         y[k + 1] = y[k]
-        if not plant_step(q[k + 1], y[k + 1], w.u_clip, g.h, g.substeps, plant_model, g.projection_iter, w.rk, w.plant):
+        if not plant_step(q[k + 1], y[k + 1], u_k, g.h, g.substeps, plant_model, g.projection_iter, w.rk, w.plant):
             return SINGULAR_PLANT, k, (0, 0, 0.0), (counts[0], counts[1])
         if not (np.all(np.isfinite(q[k + 1])) and np.all(np.isfinite(y[k + 1]))):
             return PLANT_FAILED, k, (0, 0, 0.0), (counts[0], counts[1])

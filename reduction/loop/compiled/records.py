@@ -18,7 +18,10 @@ Shapes: n coordinates, m constraints, l inputs (= servo rows), K steps;
 * :data:`GainsK`, :data:`BoundsK`, :data:`ServoK`, :data:`MeasureK`,
   :data:`OutputK`, :data:`WorkK`: the closed loop's gains, torque box,
   servo table, measurement, trajectories and work arrays
-  (:func:`reduction.loop.compiled.loop.run_loop`).
+  (:func:`reduction.loop.compiled.loop.run_loop`);
+* :data:`ActuatorK`: :class:`dynamics.actuator.ActuatorState`'s parameters
+  and state, the step's box and the applied torques
+  (:mod:`reduction.loop.compiled.actuator`); :func:`actuator_record`.
 """
 
 from __future__ import annotations
@@ -46,6 +49,13 @@ OutputK = namedtuple("OutputK", "q y u_cmd held iterations rounds cost")
 PlantWorkK = namedtuple("PlantWorkK", "Phi H W S f rhs piv")
 #: The loop's work arrays (:func:`loop_work`).
 WorkK = namedtuple("WorkK", "newton rk plant qm ym q_last fy flam fu ry rlam ru B X u_prev u_clip reduction previous")
+#: Magnitude box ``lower``, ``upper`` (l,) N m; ``step_rate = rate h`` (l,) N m (``inf``: none); ``known``
+#: (the controller plans in the reachable box); lag ``decay``, ``mean`` (l,) (0: none); ``line`` (max(d, 1), l)
+#: the delay line (a ring, slot ``k % d``), ``d`` its length; ``v``, ``x`` (l,) the limiter's output and the lag's
+#: state (N m); ``box_lower``, ``box_upper`` (l,) this step's box; ``applied`` (K+1, l) the torques held (N m).
+ActuatorK = namedtuple(
+    "ActuatorK", "lower upper step_rate known decay mean line d v x box_lower box_upper applied"
+)  # fmt: skip
 
 
 def pack_task(task):
@@ -101,4 +111,24 @@ def loop_work(newton, n, m, l, m_plant):
     return WorkK(
         newton, np.empty((9, n)), plant, qm, ym, q_last, fy, flam, fu, ry, rlam, ru,
         np.empty((l, l)), np.empty((n + m, l)), np.zeros(l), np.empty(l), reduction_work(l), reduction_work(l),
+    )  # fmt: skip
+
+
+def actuator_record(state, known, T):
+    """The :data:`ActuatorK` of a run of T samples from an :class:`~dynamics.actuator.ActuatorState`.
+
+    Parameters
+    ----------
+    state : ActuatorState
+        Its ``step_rate``, ``decay`` and ``mean`` (l,) are handed in as they are.
+    known : bool
+        The controller knows the rate limit (:attr:`reduction.RunSetup.known_rates` is not None).
+    T : int
+        Samples of the run (``applied`` is (T, l), NaN until written).
+    """
+    l, f = state.lower.size, np.ascontiguousarray
+    return ActuatorK(
+        f(state.lower, dtype=float), f(state.upper, dtype=float), f(state.step_rate, dtype=float), bool(known),
+        f(state.decay, dtype=float), f(state.mean, dtype=float), np.zeros((max(state.d, 1), l)), int(state.d),
+        np.zeros(l), np.zeros(l), np.empty(l), np.empty(l), np.full((T, l), np.nan),
     )  # fmt: skip
