@@ -19,7 +19,7 @@ from numpy.typing import ArrayLike
 from dynamics.errors import ParameterError, StrategyError
 from dynamics.tolerances import BOUND_TOL
 
-from .guards import kind_mismatch, read_only
+from .guards import kind_mismatch, range_mismatch, raised, read_only
 
 
 @dataclass(frozen=True, eq=False)
@@ -274,7 +274,8 @@ class ReductionStrategy:
     1. ``name``: the registry key used in study specs;
     2. ``parameters``: a dict of defaults that studies may sweep; the
        constructor accepts exactly these keywords (``choices`` may list the
-       allowed values of some);
+       allowed values of some, ``ranges`` the ``(low, high)`` of some
+       numbers, finite and within: checked here, before anything runs);
     3. ``reduce(task) -> Reduction``: the strategy's mathematics.
 
     Callers use ``strategy(task)``, which calls ``reduce`` and checks the
@@ -304,6 +305,7 @@ class ReductionStrategy:
     name = "base"
     parameters: dict = {}
     choices: dict = {}
+    ranges: dict = {}
     handles_limits = True
     needs_preview = False
     every_step = False
@@ -320,6 +322,8 @@ class ReductionStrategy:
             if key in params and params[key] not in allowed:
                 raise ParameterError(key, f"expected one of {list(allowed)}, got {params[key]!r}")
         for key, value in params.items():
+            if key in self.ranges and range_mismatch(value, self.ranges[key]):
+                raise ParameterError(key, f"expected {range_mismatch(value, self.ranges[key])}, got {value!r}")
             expected = kind_mismatch(self.parameters[key], value)
             if expected:
                 default = self.parameters[key]
@@ -328,6 +332,21 @@ class ReductionStrategy:
 
     def reset(self, run: RunContext) -> None:
         """Clear per-run state; called by the core once before each run (no-op by default)."""
+
+    def start(self, run: RunContext) -> None:
+        """Call :meth:`reset` for the run ``run``, as the core does: what it raises becomes a StrategyError.
+
+        Raises
+        ------
+        StrategyError
+            Naming the strategy, the exception and the line that raised it
+            (``file:line``); :func:`reduction.simulate` lets it through, a
+            study stores it as the run's status ``strategy_failed``.
+        """
+        try:
+            self.reset(run)
+        except Exception as exc:  # a plugin may raise anything
+            raise StrategyError(raised(self.name, "reset()", exc)) from exc
 
     def reduce(self, task: ServoTask) -> Reduction:  # pragma: no cover - abstract
         raise NotImplementedError
@@ -356,7 +375,7 @@ class ReductionStrategy:
         try:
             red = self.reduce(task)
         except Exception as exc:  # a plugin may raise anything
-            raise StrategyError(f"strategy {self.name!r} raised {type(exc).__name__}: {exc}") from exc
+            raise StrategyError(raised(self.name, "", exc)) from exc
         return self._checked(red, task)
 
     def _checked(self, red, task):
@@ -368,10 +387,15 @@ class ReductionStrategy:
         if held.dtype != np.bool_:
             raise StrategyError(f"{where}: held must be booleans, got dtype {held.dtype}")
         try:
-            values = np.asarray(red.values, dtype=float)
-            S = np.asarray(red.S, dtype=float)
-        except (TypeError, ValueError) as exc:
-            raise StrategyError(f"{where}: values and S must be numbers ({exc})") from None
+            values, S = np.asarray(red.values), np.asarray(red.S)
+        except (TypeError, ValueError) as exc:  # ragged lists
+            raise StrategyError(f"{where}: values and S must be arrays of numbers ({exc})") from None
+        for name, arr in (("values", values), ("S", S)):
+            if arr.dtype.kind not in "biuf":
+                raise StrategyError(f"{where}: {name} must be real numbers, got dtype {arr.dtype}")
+        values, S = values.astype(float), S.astype(float)
+        if not isinstance(red.info, dict):
+            raise StrategyError(f"{where}: info must be a dict, got {type(red.info).__name__}")
         if held.shape != (l,) or values.shape != (l,):
             raise StrategyError(f"{where}: held and values must have shape ({l},), got {held.shape} and {values.shape}")
         l_c = int((~held).sum())

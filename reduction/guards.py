@@ -1,8 +1,9 @@
-"""Guards of the strategy contract: arrays handed to a strategy read-only, parameters of their default's kind."""
+"""Guards of the strategy contract: arrays handed to a strategy read-only, parameters of their kind and range."""
 
 from __future__ import annotations
 
 import numbers
+import traceback
 
 import numpy as np
 
@@ -36,3 +37,34 @@ def kind_mismatch(default, value):
     if isinstance(default, list | tuple):
         return "" if isinstance(value, list | tuple) else "a list"
     return ""
+
+
+def range_mismatch(value, bounds):
+    """What a number ``value`` should be, given its parameter's ``bounds = (low, high)``; empty if it is within.
+
+    A number is within if it is finite and ``low <= value <= high`` (either
+    bound may be infinite: ``(0.0, inf)`` is "a finite number >= 0"); a bool is no number.
+    """
+    low, high = bounds
+    number = isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_)
+    if number and np.isfinite(value) and low <= value <= high:
+        return ""
+    if np.isfinite(low) and np.isfinite(high):
+        return f"a finite number in [{low:g}, {high:g}]"
+    if np.isfinite(low):
+        return f"a finite number >= {low:g}"
+    return f"a finite number <= {high:g}" if np.isfinite(high) else "a finite number"
+
+
+def last_frame(exc):
+    """``file:line`` of the innermost frame of ``exc``'s traceback (where it was raised), ``""`` if none."""
+    frames = traceback.extract_tb(exc.__traceback__)
+    if not frames:
+        return ""
+    return f"{frames[-1].filename.rsplit('/', 1)[-1]}:{frames[-1].lineno}"
+
+
+def raised(name, method, exc):
+    """The message of a strategy's failure: ``strategy 'x' reset() raised ValueError: bad (at plugin.py:12)``."""
+    where, method = last_frame(exc), f"{method} " if method else ""
+    return f"strategy {name!r} {method}raised {type(exc).__name__}: {exc}" + (f" (at {where})" if where else "")

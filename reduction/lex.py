@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from dynamics.errors import ParameterError, StrategyError
@@ -130,6 +132,7 @@ class Lexicographic(ReductionStrategy):
     name = "lex"
     parameters = {"levels": [], "priority": [], "backend": "active-set", "regularization": 1e-7}
     choices = {"backend": ("active-set", "osqp")}
+    ranges = {"regularization": (0.0, math.inf)}
 
     def __init__(self, **params):
         super().__init__(**params)

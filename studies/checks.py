@@ -7,7 +7,8 @@ as a worker would (:func:`studies.runner.build`, which checks the lengths
 against the system with :func:`studies.runner.check_lengths`: ``limits``
 per input, ``weights`` and ``priority`` per servo row, ``q``/``y`` per
 coordinate; a given ``q`` on the constraints with
-:func:`studies.initial_state.check_initial_q`; a strategy's per-row
+:func:`studies.initial_state.check_initial_q`; the reference path inside
+the workspace for the whole run; a strategy's per-row
 parameters with its ``check_rows``), that every number that must be finite
 is, ``[report] weights`` per servo row, ``override_builtins`` naming
 built-ins, the resource bounds of ``[resources]``, the stored signal names
@@ -21,7 +22,7 @@ import json
 import math
 import re
 
-from dynamics.errors import ServoreduceError, SpecError
+from dynamics.errors import ServoreduceError, SpecError, WorkspaceError
 
 #: Prefixes of the stored signals (``[storage] signals``).
 SIGNALS = ("s", "u", "u_cmd", "held", "servo_cost", "q", "y", "newton_iterations")
@@ -54,6 +55,7 @@ def check_runs(spec, scenarios, every=None):
             _check_size(sc, spec)
             if key not in seen:
                 seen[key] = build(sc).setup  # its lengths checked by check_lengths
+                _check_path(seen[key])
                 _check_report_weights(spec.report.weights, seen[key])
             if spec.engine == "compiled":
                 _check_compiled(sc, seen[key])
@@ -63,6 +65,23 @@ def check_runs(spec, scenarios, every=None):
             raise SpecError(f"{where}: {exc}") from None
     every = scenarios if every is None else every
     _check_report(spec, every, [run_id(sc, spec.engine) for sc in every])
+
+
+def _check_path(setup):
+    """The reference path within the workspace for the whole run, as :func:`reduction.simulate` checks it first.
+
+    Raises
+    ------
+    SpecError
+        On ``trajectory``, with the time and point where the path leaves the
+        reachable workspace (or meets a singular configuration).
+    """
+    if not setup.check_path:
+        return
+    try:
+        setup.servo.check(setup.model, 0.0, setup.n_steps * setup.h)
+    except WorkspaceError as exc:
+        raise SpecError(f"trajectory: {exc}; move or shrink the path, or shorten the run") from None
 
 
 def _check_override(names):

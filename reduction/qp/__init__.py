@@ -14,6 +14,8 @@ part of its identity in run ids).  The QP backends are one module each:
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from dynamics.errors import QPError, StrategyError
@@ -94,6 +96,7 @@ class BoxQP(ReductionStrategy):
     name = "qp"
     parameters = {"backend": "active-set", "regularization": 1e-6}
     choices = {"backend": ("active-set", "osqp", "clarabel", "cvxpy", "daqp")}
+    ranges = {"regularization": (0.0, math.inf)}
 
     def __init__(self, **params):
         super().__init__(**params)
