@@ -19,7 +19,7 @@ from numpy.typing import ArrayLike
 from dynamics.errors import ParameterError, StrategyError
 from dynamics.tolerances import BOUND_TOL
 
-from .guards import kind_mismatch, range_mismatch, raised, read_only
+from .guards import kind_mismatch, raised, range_mismatch, read_only
 
 
 @dataclass(frozen=True, eq=False)

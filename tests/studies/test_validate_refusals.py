@@ -5,7 +5,6 @@ import math
 import pytest
 
 from dynamics.errors import ParameterError
-
 from reduction.registry import get_strategy, registered
 from studies.cli import main
 
@@ -85,4 +84,6 @@ def test_every_built_in_number_parameter_is_checked_for_range_or_by_its_construc
                 with pytest.raises(ParameterError, match=key):
                     get_strategy(name)(**{key: value})
             checked.add((name, key))
-    assert {("qp", "regularization"), ("lex", "regularization"), ("mpc", "horizon"), ("sns", "max_condition")} <= checked
+    assert {("qp", "regularization"), ("lex", "regularization"), ("mpc", "horizon"), ("sns", "max_condition")} <= (
+        checked
+    )
