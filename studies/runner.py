@@ -12,7 +12,7 @@ import numpy as np
 
 from dynamics import Measurement, make_path
 from dynamics.actuator import Actuator
-from dynamics.errors import ServoreduceError, SpecError
+from dynamics.errors import ServoreduceError, SpecError, StrategyError
 from dynamics.estimators import get_estimator
 from dynamics.systems import assemble, get_system
 from reduction import ReductionStrategy, RunSetup, simulate
@@ -343,6 +343,8 @@ def execute(scenario, storage=None, plugins=(), timeout=None, override=(), engin
             setup, strategy = build(scenario)
             preview = cached_preview(scenario, setup) if strategy.needs_preview else None
             res = simulate(setup, strategy, preview=preview, engine=engine)
+    except StrategyError as exc:  # its reset() raised: the run's status, as a failure of reduce() is
+        return _failed(record, "strategy_failed", str(exc), wall0)
     except ServoreduceError as exc:
         return _failed(record, "invalid", str(exc), wall0)
     except RunTimeout:

@@ -65,7 +65,7 @@ def simulate(
     if strategy is not None and strategy.needs_preview and preview is None:
         preview = nominal_preview(setup)
     if strategy is not None:
-        strategy.reset(
+        strategy.start(  # its reset(); a StrategyError if that raises
             RunContext(
                 h=setup.h,
                 P=setup.P,
