@@ -226,17 +226,50 @@ def compute_bound(root, *, max_iter=None, tol=None, executor=None, log=None):
     )
     executor = executor or SerialExecutor()
     rows = []
-    for _, row in executor.map_unordered(fn, points):
-        rows.append(row)
-        log(
-            f"{row['status']:>15}  {row['grid_key']}  ise {row['ise_start']:.4g} -> {row['ise_bound']:.4g} m^2 s"
-            f"  from {row['start_strategy'] or '-'}  {row['iterations']} QPs  {row['wall_time']:.1f} s"
-        )
+    try:
+        for _, row in executor.map_unordered(fn, points):
+            rows.append(row)
+            log(
+                f"{row['status']:>15}  {row['grid_key']}  ise {row['ise_start']:.4g} -> {row['ise_bound']:.4g} m^2 s"
+                f"  from {row['start_strategy'] or '-'}  {row['iterations']} QPs  {row['wall_time']:.1f} s"
+            )
+    except KeyboardInterrupt:  # Ctrl-C: the finished grid points are kept, with those of an earlier bound
+        kept = _keep_earlier(root, rows, [key for key, _ in points])
+        _atomic_parquet(_ordered(kept, points), root / BOUND)
+        raise BoundInterrupted(root, len(rows), len(points), len(kept) - len(rows)) from None
+    table = _ordered(rows, points)
+    _atomic_parquet(table, root / BOUND)
+    return table
+
+
+class BoundInterrupted(KeyboardInterrupt):
+    """Ctrl-C during :func:`compute_bound`: ``bound.parquet`` holds the grid points that finished."""
+
+    def __init__(self, root, done, total, earlier):
+        before = f" ({earlier} more kept from an earlier bound)" if earlier else ""
+        super().__init__(f"{done} of {total} grid points finished and are stored in {Path(root) / BOUND}{before}")
+        self.hint = f"rerun `servoreduce bound {root}` to compute every grid point"
+
+
+def _keep_earlier(root, rows, keys):
+    """``rows`` and the rows of an earlier ``bound.parquet`` for the grid points ``keys`` that ``rows`` lack."""
+    done = {row["grid_key"] for row in rows}
+    try:
+        earlier = read_bound(root)
+    except Exception:  # an unreadable earlier bound is rewritten with what finished
+        earlier = None
+    if earlier is None or "grid_key" not in earlier.columns:
+        return list(rows)
+    missing = earlier[earlier["grid_key"].isin(set(keys) - done)]
+    return list(rows) + missing.to_dict("records")
+
+
+def _ordered(rows, points):
+    """The rows as a table in the order of the grid points."""
     order = {key: k for k, (key, _) in enumerate(points)}
     table = pd.DataFrame(rows)
     if len(table):
         table = table.sort_values("grid_key", key=lambda c: c.map(order)).reset_index(drop=True)
-    _atomic_parquet(table, root / BOUND)
     return table
 
 

@@ -292,7 +292,8 @@ def main(argv=None):
             return args.func(args)
     except KeyboardInterrupt as exc:
         signal.signal(signal.SIGINT, _at_once)  # a second Ctrl-C ends at once
-        where = f"{exc}; rerun the same command with --resume to finish" if str(exc) else "nothing was changed"
+        hint = getattr(exc, "hint", "rerun the same command with --resume to finish")
+        where = f"{exc}; {hint}" if str(exc) else "nothing was changed"
         print(f"interrupted: {where}", file=sys.stderr)
         return 130
     except (ServoreduceError, OSError, UnicodeDecodeError) as exc:
