@@ -168,7 +168,8 @@ def run_study(
                 _write_manifest(store, spec, spec_path, scenarios, origin, started, timings, interrupted=True)
                 raise StudyInterrupted(out, len(store.finished_ids())) from None
             timings["runs"] = time.perf_counter() - clock
-            _finish(out, store, spec, spec_path, scenarios, ids, origin, started, timings, log, executor)
+            keep = None if resume else set(ids)  # --resume never deletes a stored run (a narrower selection)
+            _finish(out, store, spec, spec_path, scenarios, ids, keep, origin, started, timings, log, executor)
             return out, store.runs()
     finally:
         executor.close()
@@ -248,11 +249,24 @@ def _execute_all(executor, fn, todo, store, progress, log, skipped, engine):
         bar.close()
 
 
-def _finish(out, store, spec, spec_path, scenarios, ids, origin, started, timings, log, executor):
-    """Merge the parts, write the manifest, the bound (on ``executor``) and the report."""
+def _finish(out, store, spec, spec_path, scenarios, ids, keep, origin, started, timings, log, executor):
+    """Merge the parts (keeping the stored runs ``keep``, all if None), write the manifest, the bound and the report.
+
+    The manifest records ``selected_runs`` (this command's runs) and
+    ``other_runs`` (stored runs outside them, kept by ``--resume``): the
+    report says what it covers.
+    """
     clock = time.perf_counter()
-    store.consolidate(keep=set(ids))
+    store.consolidate(keep=keep)
     timings["consolidate"] = time.perf_counter() - clock
+    selected = set(ids)
+    other = int((~store.runs()["run_id"].isin(selected)).sum())
+    origin = {**origin, "selected_runs": len(selected), "other_runs": other}
+    if other:
+        logger.warning(
+            f"{other} runs stored earlier outside this selection are kept in {out}; its report covers all "
+            f"{len(selected) + other} stored runs"
+        )
     _write_manifest(store, spec, spec_path, scenarios, origin, started, timings)
     if spec.bound.enabled:
         _bound(out, log, executor)

@@ -75,7 +75,19 @@ def study_summary(res):
     expected = _expected_runs(res)
     if res.manifest.get("interrupted"):
         summary += " The sweep was interrupted (Ctrl-C): this report is partial; `run --resume` completes it."
-    if expected is not None and expected != len(runs):
+    other = res.manifest.get("other_runs") or 0
+    if other:
+        selection = " ".join(
+            [
+                *(f"--set {o}" for o in res.manifest.get("overrides") or ()),
+                *(f"--filter {f}" for f in res.manifest.get("filters") or ()),
+            ]
+        )
+        summary += (
+            f" The last command ({selection or 'run --resume'}) selected {res.manifest.get('selected_runs')} runs;"
+            f" the other {other} were stored by earlier commands and are kept: this report covers every stored run."
+        )
+    elif expected is not None and expected != len(runs):
         summary += (
             f" The spec expands to {expected} runs; {expected - len(runs)} are not stored (an interrupted sweep?)."
         )
