@@ -23,7 +23,6 @@ from __future__ import annotations
 import json
 import logging
 import os
-from contextlib import contextmanager
 from pathlib import Path
 
 import pandas as pd
@@ -31,8 +30,9 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
-from dynamics.errors import ServoreduceError, SpecError
+from dynamics.errors import SpecError
 
+from .lock import LOCK, FolderBusy, folder_lock  # noqa: F401  (re-exported: the folder's lock)
 from .parts import TIDY, find_parts, orphans, readable, records_frame, set_aside, tmp_name, write_part
 
 RUNS = "runs.parquet"
@@ -253,66 +253,3 @@ class ResultStore:
 
     def write_manifest(self, manifest):
         atomic_write_text(self.root / MANIFEST, json.dumps(manifest, indent=2, default=str))
-
-
-#: The lock file of a results folder: the pid of the one command writing it.
-LOCK = ".servoreduce.lock"
-
-
-class FolderBusy(ServoreduceError):
-    """Another live command writes this results folder."""
-
-
-@contextmanager
-def folder_lock(root, create=True):
-    """Hold ``root``'s lock while a command writes it: one writer per results folder.
-
-    The lock is a file holding the owner's pid, created exclusively; a lock
-    left by a process that is gone (kill -9) is taken over, a live owner's is
-    refused with :class:`FolderBusy`.  ``create``: make the folder if it is
-    not there (else there is nothing to lock).
-    """
-    root = Path(root)
-    if not create and not root.is_dir():  # nothing there to protect (the command says what is missing)
-        yield
-        return
-    root.mkdir(parents=True, exist_ok=True)
-    path = root / LOCK
-    for _ in range(2):
-        try:
-            fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
-            break
-        except FileExistsError:
-            owner = _lock_owner(path)
-            if owner is not None and owner != os.getpid() and _alive(owner):
-                raise FolderBusy(
-                    f"{root}: another servoreduce command (pid {owner}) is writing this folder; wait for it, or "
-                    f"remove {path} if no such process is running"
-                ) from None
-            path.unlink(missing_ok=True)  # a stale lock of a process that is gone
-    else:
-        raise FolderBusy(f"{root}: could not take the lock {path}")
-    with os.fdopen(fd, "w") as f:
-        f.write(str(os.getpid()))
-    try:
-        yield
-    finally:
-        if _lock_owner(path) == os.getpid():
-            path.unlink(missing_ok=True)
-
-
-def _lock_owner(path):
-    try:
-        return int(Path(path).read_text().strip() or 0) or None
-    except (OSError, ValueError):
-        return None
-
-
-def _alive(pid):
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True

@@ -14,6 +14,7 @@ import pytest
 
 import studies.storage as storage
 from studies.cli import main
+from studies.lock import read_lock
 from studies.storage import LOCK, ResultStore, folder_lock
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -224,7 +225,7 @@ def test_one_writer_per_folder(tmp_path, capsys):
         holder.kill()
         holder.wait()
     with folder_lock(tmp_path):  # the holder is gone: its stale lock is taken over
-        assert tmp_path.joinpath(LOCK).read_text() == str(os.getpid())
+        assert read_lock(tmp_path / LOCK)["pid"] == os.getpid()
     assert not tmp_path.joinpath(LOCK).exists()
 
 
