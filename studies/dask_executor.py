@@ -37,6 +37,10 @@ SCHEDULER_TIMEOUT = "10s"
 #: Seconds between looks at the chunks in flight; seconds to fetch a finished chunk's results.
 POLL, FETCH_WAIT = 0.5, 30.0
 
+#: The most tasks (chunks) in flight at once, whatever the number of workers: a sweep of 10^5-10^6 runs goes to
+#: the scheduler in waves, a new chunk as one comes back, so the scheduler never holds more than this.
+MAX_TASKS = 10_000
+
 #: Scheduler settings of the cluster this executor starts: a task whose worker dies errs at once
 #: (:class:`KilledWorker`; the executor reruns its items alone, as the local pool does) rather than
 #: being retried on other workers, which it may kill too; each worker holds one task at a time.
@@ -74,6 +78,7 @@ class DaskExecutor:
         self.timeout, self.grace = timeout, grace
         self.worker_wait = WORKER_WAIT if worker_wait is None else worker_wait
         self.tasks = self.reruns = 0  # chunks handed out, items rerun alone as suspects (so far)
+        self.peak = 0  # the most chunks in flight at once (at most MAX_TASKS)
         self.lost = None  # why the cluster has no worker left (then every map gives up at once)
         self._cluster = None
         if scheduler:
@@ -97,7 +102,8 @@ class DaskExecutor:
     def map_unordered(self, fn, items, fallback=None):
         """Yield ``(item, fn(item))`` as the Dask workers finish them, handed out in chunks (:class:`Chunker`).
 
-        About two chunks per worker are in flight.  A chunk whose worker
+        About two chunks per worker are in flight, at most :data:`MAX_TASKS`
+        (waves: a new chunk is submitted as one comes back).  A chunk whose worker
         dies (:class:`KilledWorker`) has its items rerun one at a time with
         nothing else in flight (so no other task shares the dying worker),
         and the one whose worker dies again is reported through
@@ -207,7 +213,8 @@ class DaskExecutor:
             chunks = [] if self._flight else [[self._suspects.pop()]]
         else:
             chunks = []
-            while self._pending and len(self._flight) + len(chunks) < 2 * self._chunker.workers:
+            limit = min(2 * self._chunker.workers, MAX_TASKS)
+            while self._pending and len(self._flight) + len(chunks) < limit:
                 n = min(self._chunker.size(len(self._pending)), len(self._pending))
                 chunks.append([self._pending.pop() for _ in range(n)])
         if chunks:
@@ -217,6 +224,7 @@ class DaskExecutor:
             now = time.monotonic()
             self._flight.update((f, (c, now, ahead)) for f, c in zip(futures, chunks))
             self.tasks += len(chunks)
+            self.peak = max(self.peak, len(self._flight))
 
     def close(self):
         """Close the client, and the local cluster if this executor started it (each within a bound)."""

@@ -208,3 +208,17 @@ def test_a_dask_chunk_past_its_time_limit_has_its_worker_restarted_and_the_hangi
     assert out == {item: ("timeout" if item[0] == "hang" else item[1] ** 2) for item in items}
     assert executor.reruns > 1  # it hung inside a chunk of several
     assert time.monotonic() - t0 < 120
+
+
+def test_dask_submits_in_waves_never_more_than_max_tasks_at_once(monkeypatch):
+    import studies.dask_executor as dask_executor
+
+    monkeypatch.setattr(dask_executor, "MAX_TASKS", 3)  # 2 workers would take 4 chunks at once
+    executor = DaskExecutor(workers=2)
+    try:
+        items = _items(60)
+        out = _collect(executor, items)
+    finally:
+        executor.close()
+    assert out == {item: item[1] ** 2 for item in items}
+    assert executor.peak == 3 and executor.tasks > 3  # the bound was reached, the rest went out in waves
