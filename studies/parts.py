@@ -7,6 +7,15 @@ signal, one row per stored sample; a run that computed nothing has only
 ``t`` and no row); its run record (one row of ``runs.parquet``) is JSON in
 the file's key-value metadata under :data:`RECORD_KEY`.
 
+A *batch* holds several runs that finished close together (a sweep of short
+runs writes one file per :data:`studies.storage.BATCH_RUNS` runs rather than
+one per run): ``parts/<name>.batch.parquet``, the runs' time series tidy
+(:data:`TIDY`), one row group per run, and their records, each with its row
+group (None: no sample), as a JSON list in the metadata under
+:data:`BATCH_KEY`; written under a temporary name and renamed like a part,
+so all of its runs are there or none.  :func:`find_parts` gives one
+:class:`Part` per run of a batch.
+
 Folders written before parts were one file hold pairs ``<run_id>.run.parquet``
 (the record) and ``<run_id>.ts.parquet`` (tidy rows); :func:`find_parts`
 reads them too, a pair counting only when both files are there (the record
@@ -35,6 +44,9 @@ logger = logging.getLogger(__name__)
 SUFFIX = ".part.parquet"
 #: Key of the part's metadata that holds its run record (JSON).
 RECORD_KEY = b"servoreduce.run"
+#: Suffix of a batch file (several runs); key of its metadata that holds ``[{"record", "group"}]`` (JSON).
+BATCH_SUFFIX = ".batch.parquet"
+BATCH_KEY = b"servoreduce.runs"
 #: Columns and types of the tidy time series (``timeseries.parquet``).
 TIDY = pa.schema([("run_id", pa.string()), ("t", pa.float64()), ("signal", pa.string()), ("value", pa.float64())])
 
@@ -64,12 +76,8 @@ def write_part(folder, record, wide):
         Its stored samples: ``t`` as index or column, one column per signal.
     """
     folder.mkdir(exist_ok=True)
-    if "t" not in wide.columns:
-        wide = wide.reset_index()
-    columns = {"t": np.asarray(wide["t"], dtype=float)}
-    columns.update({str(c): np.asarray(wide[c], dtype=float) for c in wide.columns if c != "t"})
     meta = {RECORD_KEY: json.dumps(record, default=_jsonable, allow_nan=True).encode()}
-    table = pa.table(columns).replace_schema_metadata(meta)
+    table = _wide_table(wide).replace_schema_metadata(meta)
     path = folder / f"{record['run_id']}{SUFFIX}"
     tmp = tmp_name(path)
     try:
@@ -79,17 +87,60 @@ def write_part(folder, record, wide):
         tmp.unlink(missing_ok=True)
 
 
+def write_batch(folder, runs):
+    """Write finished runs as one batch file ``folder/<first run id>-<n>.<random>.batch.parquet`` (atomic rename).
+
+    Parameters
+    ----------
+    folder : Path
+        The ``parts/`` folder (created if missing).
+    runs : list of (dict, pandas.DataFrame)
+        Each run's record (``run_id`` included) and its stored samples,
+        wide (``t`` as index or column, one column per signal).
+    """
+    folder.mkdir(exist_ok=True)
+    tables, entries = [], []
+    for record, wide in runs:
+        tidy = melt(record["run_id"], _wide_table(wide))
+        entries.append({"record": record, "group": len(tables) if tidy.num_rows else None})
+        if tidy.num_rows:
+            tables.append(tidy)
+    meta = {BATCH_KEY: json.dumps(entries, default=_jsonable, allow_nan=True).encode()}
+    path = folder / f"{runs[0][0]['run_id']}-{len(runs)}.{uuid.uuid4().hex[:8]}{BATCH_SUFFIX}"
+    tmp = tmp_name(path)
+    try:
+        with pq.ParquetWriter(tmp, TIDY.with_metadata(meta), compression="snappy") as writer:
+            for table in tables:
+                writer.write_table(table, row_group_size=max(1, table.num_rows))  # one row group per run
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def _wide_table(wide):
+    """A wide frame (``t`` as index or column, signals) as a pyarrow table of float64 columns, ``t`` first."""
+    if "t" not in wide.columns:
+        wide = wide.reset_index()
+    columns = {"t": np.asarray(wide["t"], dtype=float)}
+    columns.update({str(c): np.asarray(wide[c], dtype=float) for c in wide.columns if c != "t"})
+    return pa.table(columns)
+
+
 @dataclass(frozen=True)
 class Part:
     """A finished run waiting under ``parts/``: its file(s) and its run record.
 
     ``legacy``: the pair ``<rid>.run.parquet`` / ``<rid>.ts.parquet`` of a
     folder written before parts were one file (``path`` is the run file).
+    ``batch``: a run of a batch file (``path``), its samples in row group
+    ``group`` (None: it has none).
     """
 
     path: Path
     record: dict
     legacy: bool = False
+    batch: bool = False
+    group: int | None = None
 
     @property
     def run_id(self):
@@ -97,6 +148,10 @@ class Part:
 
     def tidy(self):
         """The run's time series as tidy tables in :data:`TIDY` (a few, each of bounded size)."""
+        if self.batch:
+            if self.group is not None:
+                yield pq.ParquetFile(self.path).read_row_group(self.group).cast(TIDY)
+            return
         if self.legacy:
             source = pq.ParquetFile(_ts_of(self.path))
             for batch in source.iter_batches(batch_size=1 << 16, columns=TIDY.names):
@@ -105,7 +160,14 @@ class Part:
         yield melt(self.run_id, pq.ParquetFile(self.path).read())
 
     def remove(self):
-        """Delete the part (a legacy pair: its run file first, so no half is ever taken for a whole run)."""
+        """Delete the part (a legacy pair: its run file first, so no half is ever taken for a whole run).
+
+        A run of a batch deletes the batch: the merge removes every part it
+        has merged, so the batch's other runs are merged already.
+        """
+        if self.batch:
+            self.path.unlink(missing_ok=True)
+            return
         self.path.unlink()
         if self.legacy:
             _ts_of(self.path).unlink(missing_ok=True)
@@ -152,6 +214,24 @@ def _record(path):
     return record if isinstance(record, dict) and isinstance(record.get("run_id"), str) else None
 
 
+def batch_entries(path):
+    """The ``[{"record", "group"}]`` of a batch file, or None if it is not a readable batch (from its footer)."""
+    try:
+        file = pq.ParquetFile(path)
+        entries = json.loads((file.schema_arrow.metadata or {})[BATCH_KEY])
+        groups = file.num_row_groups
+    except (OSError, pa.ArrowException, KeyError, ValueError):
+        return None
+    ok = isinstance(entries, list) and all(
+        isinstance(e, dict)
+        and isinstance(e.get("record"), dict)
+        and isinstance(e["record"].get("run_id"), str)
+        and (e.get("group") is None or (isinstance(e.get("group"), int) and 0 <= e["group"] < groups))
+        for e in entries
+    )
+    return entries if ok else None
+
+
 def _legacy_record(path):
     """The run record of a legacy run file whose time-series file reads, or None."""
     try:
@@ -178,6 +258,12 @@ def find_parts(folder):
             set_aside(p, folder / "corrupt", "is not a readable part file (Parquet with a run record)")
         else:
             out.append(Part(p, record))
+    for p in sorted(folder.glob(f"*{BATCH_SUFFIX}")):
+        entries = batch_entries(p)
+        if entries is None:
+            set_aside(p, folder / "corrupt", "is not a readable batch file (Parquet with run records)")
+        else:
+            out += [Part(p, e["record"], batch=True, group=e["group"]) for e in entries]
     for p in sorted(folder.glob("*.run.parquet")):
         if not _ts_of(p).exists():
             continue  # its time series was merged and deleted, or the pair is half written: not a run

@@ -1,9 +1,13 @@
 """Results of a study on disk: ``runs.parquet``, ``timeseries.parquet``, ``manifest.json``.
 
-Each finished run is written at once as ONE part file under ``parts/``
+Each finished run is written as ONE part file under ``parts/``
 (:mod:`studies.parts`: its time series wide, its run record in the file's
 metadata) by one atomic rename, so an interrupted sweep keeps every finished
-run and a part is there whole or not at all.  :meth:`ResultStore.consolidate`
+run and a part is there whole or not at all.  A sweep (``ResultStore(root,
+batch=True)``) writes the runs that finish within :data:`BATCH_SECONDS` of
+each other as one batch file instead (at most :data:`BATCH_RUNS` runs), so
+10^5 short runs make about 10^3 files, not 10^5; a kill -9 then loses at
+most the runs of the last second, a Ctrl-C none.  :meth:`ResultStore.consolidate`
 merges the parts into the two study files and then deletes them.
 
 The merge streams: ``timeseries.parquet`` is written through a
@@ -23,6 +27,8 @@ from __future__ import annotations
 import json
 import logging
 import os
+import threading
+import time
 from pathlib import Path
 
 import pandas as pd
@@ -33,7 +39,17 @@ import pyarrow.parquet as pq
 from dynamics.errors import SpecError
 
 from .lock import LOCK, FolderBusy, folder_lock  # noqa: F401  (re-exported: the folder's lock)
-from .parts import TIDY, find_parts, orphans, readable, records_frame, set_aside, tmp_name, write_part
+from .parts import (
+    TIDY,
+    find_parts,
+    orphans,
+    readable,
+    records_frame,
+    set_aside,
+    tmp_name,
+    write_batch,
+    write_part,
+)
 
 RUNS = "runs.parquet"
 TIMESERIES = "timeseries.parquet"
@@ -127,6 +143,46 @@ class _Batches:
         self.tables, self.rows = [], 0
 
 
+#: A batch of runs (``ResultStore(batch=True)``) is written when it holds this many runs, this many stored
+#: values, or this many seconds after its first run finished, whichever comes first.
+BATCH_RUNS, BATCH_VALUES, BATCH_SECONDS = 100, 4_000_000, 1.0
+#: Row groups (runs) of a batch file the merge reads at a time.
+BATCH_GROUPS = 16
+
+
+class _Pending:
+    """Finished runs waiting to be written as one batch file under ``parts`` (a thread writes a late one)."""
+
+    def __init__(self, parts):
+        self.parts, self.runs, self.values, self.first = parts, [], 0, None
+        self.lock = threading.Lock()
+        self.timer = None
+
+    def add(self, record, timeseries):
+        with self.lock:
+            self.runs.append((record, timeseries))
+            self.values += timeseries.size
+            if self.first is None:
+                self.first = time.monotonic()
+                self.timer = threading.Timer(BATCH_SECONDS, self.flush)
+                self.timer.daemon = True
+                self.timer.start()
+            full = len(self.runs) >= BATCH_RUNS or self.values >= BATCH_VALUES
+        if full:
+            self.flush()
+
+    def flush(self):
+        with self.lock:
+            runs, self.runs, self.values, self.first = self.runs, [], 0, None
+            if self.timer is not None:
+                self.timer.cancel()
+                self.timer = None
+            if len(runs) == 1:
+                write_part(self.parts, *runs[0])
+            elif runs:
+                write_batch(self.parts, runs)
+
+
 class ResultStore:
     """The results folder of one study.
 
@@ -136,14 +192,29 @@ class ResultStore:
         Folder (created if missing).
     """
 
-    def __init__(self, root):
+    def __init__(self, root, batch=False):
         self.root = Path(root)
         self.parts = self.root / "parts"
         self.root.mkdir(parents=True, exist_ok=True)
+        self._batch = _Pending(self.parts) if batch else None
 
     def save_run(self, record, timeseries):
-        """Persist one finished run atomically (``timeseries``: wide, ``t`` then one column per signal)."""
-        write_part(self.parts, record, timeseries)
+        """Persist one finished run atomically (``timeseries``: wide, ``t`` then one column per signal).
+
+        With ``batch``, runs that finish within :data:`BATCH_SECONDS` of each
+        other go into one file (at most :data:`BATCH_RUNS` runs,
+        :data:`BATCH_VALUES` stored values), written at the latest
+        :data:`BATCH_SECONDS` after the first of them finished.
+        """
+        if self._batch is None:
+            write_part(self.parts, record, timeseries)
+        else:
+            self._batch.add(record, timeseries)
+
+    def flush(self):
+        """Write the runs waiting for their batch (``save_run`` with ``batch``) now."""
+        if self._batch is not None:
+            self._batch.flush()
 
     def finished_ids(self, ok_only=False):
         """Ids of runs stored, consolidated or as parts (``ok_only``: those whose status is ``ok``).
@@ -153,6 +224,7 @@ class ResultStore:
         them (runs are deterministic), so the merge rebuilds the time series
         of every run it keeps instead of leaving the file unreadable.
         """
+        self.flush()
         status = {}
         if self._study_file(RUNS) and not self._timeseries_lost():
             old = pd.read_parquet(self.root / RUNS, columns=["run_id", "status"])
@@ -166,6 +238,7 @@ class ResultStore:
         ``keep`` (set of run ids): drop stored runs not in it, e.g. runs of an
         earlier version of the spec.
         """
+        self.flush()
         parts = find_parts(self.parts)
         old = pd.read_parquet(self.root / RUNS) if self._study_file(RUNS) else None
         stale = old is not None and keep is not None and not old["run_id"].isin(keep).all()
@@ -205,10 +278,19 @@ class ResultStore:
                     for batch in old.iter_batches(batch_size=BATCH_ROWS, columns=TIDY.names):
                         mask = pc.is_in(batch["run_id"], value_set=kept_old)
                         batches.add(pa.Table.from_batches([batch]).filter(mask).cast(TIDY))
+                groups = {}  # batch file -> the row groups of its runs kept: read together, once per file
                 for part in parts:
-                    if part.run_id in ids:
+                    if part.run_id not in ids:
+                        continue
+                    if part.batch:
+                        groups.setdefault(part.path, []).extend([] if part.group is None else [part.group])
+                    else:
                         for table in part.tidy():
                             batches.add(table)
+                for batch_file, kept in groups.items():
+                    for start in range(0, len(kept), BATCH_GROUPS):
+                        chunk = sorted(kept)[start : start + BATCH_GROUPS]
+                        batches.add(pq.ParquetFile(batch_file).read_row_groups(chunk).cast(TIDY))
                 batches.flush()
             os.replace(tmp, path)
         finally:

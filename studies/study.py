@@ -106,7 +106,10 @@ def run_study(
     out : path-like or None
         Results folder; ``results/<study>`` by default.
     resume : bool
-        Skip runs already stored with the same id.
+        Skip runs already stored with the same id.  With ``overrides`` or
+        ``filters`` every stored run is kept (those outside the selection
+        too); without, the spec is the study and the stored runs it no
+        longer has are dropped.
     log : callable or None
         Receives one line per finished run; ``logging`` (logger
         ``studies.study``, level INFO) if None.
@@ -146,7 +149,7 @@ def run_study(
         executor.timeout = timeout  # the local pool's last resort: kill a worker whose run ignores its limit
     try:
         with folder_lock(out):  # one writer per folder, from before the stored runs are read
-            store = ResultStore(out)
+            store = ResultStore(out, batch=True)  # the runs that finish within a second: one file
             started = _dt.datetime.now(_dt.UTC).isoformat()
             ids = [run_id(sc, spec.engine) for sc in scenarios]
             todo = _todo(scenarios, ids, store.finished_ids(ok_only=retry_failed) if resume else set(), log)
@@ -168,7 +171,9 @@ def run_study(
                 _write_manifest(store, spec, spec_path, scenarios, origin, started, timings, interrupted=True)
                 raise StudyInterrupted(out, len(store.finished_ids())) from None
             timings["runs"] = time.perf_counter() - clock
-            keep = None if resume else set(ids)  # --resume never deletes a stored run (a narrower selection)
+            # --resume with --set/--filter (a selection of the command) never deletes a stored run; the spec
+            # alone is the study: its rerun drops the runs the spec no longer has
+            keep = None if resume and (overrides or filters) else set(ids)
             _finish(out, store, spec, spec_path, scenarios, ids, keep, origin, started, timings, log, executor)
             return out, store.runs()
     finally:
@@ -246,6 +251,7 @@ def _execute_all(executor, fn, todo, store, progress, log, skipped, engine):
             line = f"{record['status']:>14}  {name}  {record['wall_time']:.2f} s  {record['message']}"
             log(line)
     finally:
+        store.flush()  # the runs waiting for their batch: written, whatever ended the loop
         bar.close()
 
 

@@ -12,7 +12,7 @@ import pandas as pd
 from dynamics.errors import SpecError
 
 from ..bound import gap_table, read_bound
-from ..parts import readable
+from ..parts import BATCH_SUFFIX, batch_entries, readable
 from ..spec import Scenario
 from ..storage import MANIFEST, RUNS, TIMESERIES, ResultStore, read_manifest, read_runs
 from .score import Score, score_of
@@ -312,6 +312,7 @@ def _notes(root, manifest):
     if not manifest:
         notes.append(f"No {MANIFEST}: the spec and provenance are unknown.")
     n = sum(len(list((root / "parts").glob(f"*{suffix}"))) for suffix in (".part.parquet", ".run.parquet"))
+    n += sum(len(batch_entries(p) or ()) for p in (root / "parts").glob(f"*{BATCH_SUFFIX}"))
     if n:
         notes.append(f"{n} finished runs are still under parts/ (not consolidated) and are not in this report.")
     return notes

@@ -189,6 +189,7 @@ import os, signal, time
 from pathlib import Path
 from distributed import get_client
 from reduction import Reduction, ReductionStrategy
+from studies.parts import find_parts
 
 def keep_rows(task):
     held, values = task.clamped()
@@ -200,7 +201,7 @@ class KillsEveryWorker(ReductionStrategy):
     def reduce(self, task):
         if task.t > 0.1:
             deadline = time.monotonic() + 40  # within its time limit
-            while len(list(Path({out!r}).rglob("*{suffix}"))) < 2 and time.monotonic() < deadline:
+            while len(find_parts(Path({out!r}) / "parts")) < 2 and time.monotonic() < deadline:
                 time.sleep(0.1)
             Path({doom!r}).touch()
             pids = get_client().run(os.getpid)
@@ -228,12 +229,11 @@ def test_a_dask_cluster_that_loses_every_worker_ends_the_run_with_the_finished_r
     from dask.distributed import LocalCluster
 
     from studies.dask_executor import CLUSTER_CONFIG
-    from studies.parts import SUFFIX
 
     doom, out = tmp_path / "doom", tmp_path / "o"
     (tmp_path / "die_if_doomed.py").write_text(f"import os\nif os.path.exists({str(doom)!r}):\n    os._exit(4)\n")
     spec = _sweep(tmp_path, ["seed", "none", "dooms", "naps", "dozes"], timeout=60.0)
-    (tmp_path / "hostile.py").write_text(DOOMS.format(doom=str(doom), out=str(out), suffix=SUFFIX))
+    (tmp_path / "hostile.py").write_text(DOOMS.format(doom=str(doom), out=str(out)))
     spec.write_text(spec.read_text() + "[bound]\nenabled = true\n")  # not computed: no worker is left
     monkeypatch.setattr("studies.dask_executor.WORKER_WAIT", 5.0)
     preload = [str(tmp_path / "die_if_doomed.py")]  # imported by each worker as it starts: none lives after the doom

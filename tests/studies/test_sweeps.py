@@ -1,6 +1,5 @@
 """Sweeps: expansion and ids, executors (local pool, Dask on loopback), interruption."""
 
-import json
 import os
 import signal
 import subprocess
@@ -10,11 +9,10 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-import pyarrow.parquet as pq
 import pytest
 
 from studies.cli import main
-from studies.parts import RECORD_KEY
+from studies.parts import find_parts
 from studies.runner import run_id
 from studies.spec import SpecError, parse_spec
 
@@ -166,8 +164,9 @@ def _alive(pid):
 
 
 def _finished_parts(out):
+    """The runs stored under parts/ (a part file each, or several to a batch file)."""
     parts = Path(out) / "parts"
-    return sorted(parts.glob("*.part.parquet")) if parts.exists() else []
+    return find_parts(parts) if parts.exists() else []
 
 
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT], ids=["kill-9", "ctrl-c"])
@@ -199,10 +198,9 @@ def test_interrupted_sweep_keeps_finished_runs_and_resume_completes(tmp_path, se
         kept = _finished_parts(out)
         assert 3 <= len(kept) < 8
         for p in kept:  # every stored run is complete and readable: its record, its samples
-            record = json.loads(pq.read_schema(p).metadata[RECORD_KEY])
-            assert record["status"] == "ok" and record["run_id"] == p.name.split(".")[0]
-            assert len(pd.read_parquet(p)) > 0
-        kept_ids = {p.name.split(".")[0] for p in kept}
+            assert p.record["status"] == "ok"
+            assert sum(table.num_rows for table in p.tidy()) > 0
+        kept_ids = {p.run_id for p in kept}
     deadline = time.time() + 10
     while any(_alive(w) for w in workers) and time.time() < deadline:
         time.sleep(0.1)
