@@ -91,12 +91,21 @@ def _cmd_run(args):
         raise SpecError(f"--timeout: expected seconds > 0 (inf: none), got {args.timeout}")
     if args.retry_failed and not args.resume:
         raise SpecError("--retry-failed: only with --resume (it reruns the stored runs that failed)")
+    resources = None
+    if args.cluster:
+        if args.scheduler:
+            raise SpecError(
+                "--cluster, --scheduler: one or the other (a cluster of batch jobs starts its own scheduler)"
+            )
+        from .spec import load_spec
+
+        resources = load_spec(args.spec, _overrides(args))[0].cluster  # [cluster]: the jobs' resources
     out, runs = run_study(
         args.spec,
         args.out,
         resume=args.resume,
         plugins=args.plugin,
-        executor=make_executor(args.executor, args.jobs, args.scheduler),
+        executor=make_executor(args.executor, args.jobs, args.scheduler, cluster=args.cluster, resources=resources),
         progress=not args.quiet,
         overrides=_overrides(args),
         filters=args.filter,
@@ -269,6 +278,12 @@ def _run_parser(sub):
     r.add_argument("-j", "--jobs", type=int, default=None, help="worker processes (default: all cores; 1 = serial)")
     r.add_argument("--executor", choices=["local", "dask"], default="local", help="local process pool or Dask")
     r.add_argument("--scheduler", default=None, metavar="ADDR", help="address of a running Dask scheduler")
+    r.add_argument(
+        "--cluster",
+        choices=["slurm", "pbs"],
+        default=None,
+        help="Dask on -j batch jobs of Slurm or PBS (dask-jobqueue; the jobs' resources in the spec's [cluster])",
+    )
     r.add_argument("--plugin", action="append", default=[], metavar="PATH", help="load strategies from a .py file")
     _spec_options(r)
     r.set_defaults(func=_cmd_run)

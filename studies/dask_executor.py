@@ -66,11 +66,15 @@ class DaskExecutor:
     worker_wait : float or None
         Seconds the cluster may have no worker before the sweep ends
         (None: :data:`studies.chunks.WORKER_WAIT`).
+    cluster : dask.distributed.SpecCluster or None
+        A cluster to run on instead (e.g. of batch jobs,
+        :func:`studies.jobqueue.job_cluster`), scaled to ``workers`` jobs
+        here and closed with the executor.
     """
 
     name = "dask"
 
-    def __init__(self, workers=None, scheduler=None, timeout=None, grace=30.0, worker_wait=None):
+    def __init__(self, workers=None, scheduler=None, timeout=None, grace=30.0, worker_wait=None, cluster=None):
         import dask
         from dask.distributed import Client, LocalCluster
 
@@ -81,7 +85,11 @@ class DaskExecutor:
         self.peak = 0  # the most chunks in flight at once (at most MAX_TASKS)
         self.lost = None  # why the cluster has no worker left (then every map gives up at once)
         self._cluster = None
-        if scheduler:
+        if cluster is not None:
+            self._cluster = cluster
+            cluster.scale(jobs=workers or 1)
+            self.client = Client(cluster)
+        elif scheduler:
             try:
                 self.client = Client(scheduler, timeout=SCHEDULER_TIMEOUT)
             except (OSError, TimeoutError) as exc:

@@ -233,7 +233,7 @@ def __getattr__(name):
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-def make_executor(kind="local", workers=None, scheduler=None, timeout=None):
+def make_executor(kind="local", workers=None, scheduler=None, timeout=None, cluster=None, resources=None):
     """An executor by name.
 
     Parameters
@@ -248,6 +248,10 @@ def make_executor(kind="local", workers=None, scheduler=None, timeout=None):
     timeout : float or None
         Per-run time limit (s) the pool or cluster enforces by killing a
         worker when a run ignores its own (see :class:`LocalExecutor`).
+    cluster : {"slurm", "pbs"} or None
+        ``dask`` on a cluster of ``workers`` batch jobs
+        (:func:`studies.jobqueue.job_cluster`, with the job ``resources``,
+        a :class:`~studies.spec.ClusterSpec`).
 
     Returns
     -------
@@ -258,6 +262,13 @@ def make_executor(kind="local", workers=None, scheduler=None, timeout=None):
     SpecError
         ``kind`` is neither.
     """
+    if cluster is not None:
+        from .dask_executor import DaskExecutor
+        from .jobqueue import JOB_WAIT, job_cluster
+        from .spec import ClusterSpec
+
+        jobs = job_cluster(cluster, resources or ClusterSpec())
+        return DaskExecutor(workers=workers or 1, timeout=timeout, worker_wait=JOB_WAIT, cluster=jobs)
     workers = workers or os.cpu_count() or 1
     if kind == "local":
         return SerialExecutor() if workers == 1 else LocalExecutor(workers, timeout)

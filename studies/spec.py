@@ -22,6 +22,7 @@ from .spec_fields import (  # noqa: F401  (re-exported: the spec's models are im
     REPORT_SIGNALS,
     Axes,
     BoundSpec,
+    ClusterSpec,
     Gains,
     InitialState,
     MeasurementSpec,

@@ -235,6 +235,23 @@ class BoundSpec(_Frozen):
     tol: float = Field(1e-4, ge=0, description="relative ISE improvement that ends the iteration")
 
 
+class ClusterSpec(_Frozen):
+    """The batch jobs of ``run --cluster slurm|pbs`` (dask-jobqueue): each job one Dask worker process.
+
+    A field left out takes dask-jobqueue's own configuration
+    (``~/.config/dask/jobqueue.yaml``, its ``slurm:`` or ``pbs:`` section),
+    then its default.
+    """
+
+    cores: int | None = Field(None, ge=1, description="cores of one job (its worker runs one run per core)")
+    memory: str | None = Field(None, pattern=r"^\d+(\.\d+)?\s*[KMGT]i?B$", description="memory of one job, e.g. '4GB'")
+    walltime: str | None = Field(None, pattern=r"^(\d+-)?\d{1,3}(:\d\d){0,2}$", description="time limit of a job")
+    queue: str | None = Field(None, description="queue (Slurm partition)")
+    account: str | None = Field(None, description="account (project) charged")
+    job_extra: list[str] = Field(default_factory=list, description="more scheduler directives, e.g. '--qos=long'")
+    interface: str | None = Field(None, description="network interface the workers and scheduler talk on")
+
+
 class StudySpec(_Frozen):
     name: str = Field(pattern=r"^[A-Za-z0-9_][A-Za-z0-9_.-]*$", description="results/<name>: a folder name")
     description: str = ""
@@ -250,6 +267,7 @@ class StudySpec(_Frozen):
     report: ReportSpec = ReportSpec()
     bound: BoundSpec = BoundSpec()
     resources: ResourceSpec = ResourceSpec()
+    cluster: ClusterSpec = ClusterSpec()
     repeat: int = Field(1, ge=1, le=1000, description="repetitions over measurement-noise seeds 0..repeat-1")
     engine: Literal["auto", "compiled", "python"] = Field(
         "auto", description="closed loop: compiled where it applies (auto), always compiled, or the Python reference"

@@ -196,7 +196,8 @@ def _write_manifest(store, spec, spec_path, scenarios, origin, started, timings,
         {
             "study": spec.name,
             "description": spec.description,
-            "spec": jsonable(spec.model_dump(mode="python")),
+            # [cluster] (how the jobs ran, not what they computed) only where the spec sets it
+            "spec": jsonable(spec.model_dump(mode="python", exclude={"cluster"} if _default_cluster(spec) else None)),
             STRATEGY_DEFAULTS: jsonable(defaults),
             "spec_path": str(spec_path),
             "command": sys.argv,
@@ -207,6 +208,10 @@ def _write_manifest(store, spec, spec_path, scenarios, origin, started, timings,
             **origin,
         }
     )
+
+
+def _default_cluster(spec):
+    return spec.cluster == type(spec.cluster)()
 
 
 def _todo(scenarios, ids, done, log):
