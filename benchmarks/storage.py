@@ -86,15 +86,14 @@ def _timed(fn):
 def measure(runs, samples, folder, batch=True):
     """The figures of one benchmark (see the module text) in ``folder``, as a dict."""
     store = ResultStore(folder, batch=batch)
-    items = [fake_run(k, samples) for k in range(runs)]  # made first: only the storage is timed
-
-    def save_all():
-        for record, wide in items:
-            store.save_run(record, wide)
-        store.flush()
-
-    save, _ = _timed(save_all)
-    items.clear()
+    save = 0.0
+    for k in range(runs):  # each fake run made as a worker would hand it over; only the storage is timed
+        record, wide = fake_run(k, samples)
+        t0 = time.perf_counter()
+        store.save_run(record, wide)
+        save += time.perf_counter() - t0
+    flush, _ = _timed(store.flush)
+    save += flush
     files = sum(1 for p in store.parts.rglob("*") if p.is_file())
     scan, ids = _timed(store.finished_ids)
     assert len(ids) == runs
