@@ -19,7 +19,7 @@ from numpy.typing import ArrayLike
 from dynamics.errors import ParameterError, StrategyError
 from dynamics.tolerances import BOUND_TOL
 
-from .guards import kind_mismatch, raised, range_mismatch, read_only
+from .guards import kind_mismatch, raised, range_mismatch, read_only, typed_arrays
 
 
 @dataclass(frozen=True, eq=False)
@@ -383,19 +383,7 @@ class ReductionStrategy:
         where = f"strategy {self.name!r} at t={task.t:.6g} s"
         if not isinstance(red, Reduction):
             raise StrategyError(f"{where}: returned {type(red).__name__}, expected a Reduction")
-        held = np.asarray(red.held)
-        if held.dtype != np.bool_:
-            raise StrategyError(f"{where}: held must be booleans, got dtype {held.dtype}")
-        try:
-            values, S = np.asarray(red.values), np.asarray(red.S)
-        except (TypeError, ValueError) as exc:  # ragged lists
-            raise StrategyError(f"{where}: values and S must be arrays of numbers ({exc})") from None
-        for name, arr in (("values", values), ("S", S)):
-            if arr.dtype.kind not in "biuf":
-                raise StrategyError(f"{where}: {name} must be real numbers, got dtype {arr.dtype}")
-        values, S = values.astype(float), S.astype(float)
-        if not isinstance(red.info, dict):
-            raise StrategyError(f"{where}: info must be a dict, got {type(red.info).__name__}")
+        held, values, S = typed_arrays(red, where)
         if held.shape != (l,) or values.shape != (l,):
             raise StrategyError(f"{where}: held and values must have shape ({l},), got {held.shape} and {values.shape}")
         l_c = int((~held).sum())

@@ -7,6 +7,8 @@ import traceback
 
 import numpy as np
 
+from dynamics.errors import StrategyError
+
 
 def read_only(record):
     """Replace each array field of a frozen dataclass ``record`` by a read-only view of it."""
@@ -68,3 +70,28 @@ def raised(name, method, exc):
     """The message of a strategy's failure: ``strategy 'x' reset() raised ValueError: bad (at plugin.py:12)``."""
     where, method = last_frame(exc), f"{method} " if method else ""
     return f"strategy {name!r} {method}raised {type(exc).__name__}: {exc}" + (f" (at {where})" if where else "")
+
+
+def typed_arrays(red, where):
+    """``held`` (bool), ``values`` and ``S`` (float) of a strategy's :class:`~reduction.base.Reduction` ``red``.
+
+    Raises
+    ------
+    StrategyError
+        Prefixed by ``where``, if ``held`` is not boolean, ``values`` or
+        ``S`` not real numbers (strings, complex, ragged lists), or
+        ``info`` not a dict.
+    """
+    held = np.asarray(red.held)
+    if held.dtype != np.bool_:
+        raise StrategyError(f"{where}: held must be booleans, got dtype {held.dtype}")
+    try:
+        values, S = np.asarray(red.values), np.asarray(red.S)
+    except (TypeError, ValueError) as exc:  # ragged lists
+        raise StrategyError(f"{where}: values and S must be arrays of numbers ({exc})") from None
+    for name, arr in (("values", values), ("S", S)):
+        if arr.dtype.kind not in "biuf":
+            raise StrategyError(f"{where}: {name} must be real numbers, got dtype {arr.dtype}")
+    if not isinstance(red.info, dict):
+        raise StrategyError(f"{where}: info must be a dict, got {type(red.info).__name__}")
+    return held, values.astype(float), S.astype(float)
