@@ -106,7 +106,10 @@ def run_study(
     out : path-like or None
         Results folder; ``results/<study>`` by default.
     resume : bool
-        Skip runs already stored with the same id.
+        Skip runs already stored with the same id.  With ``overrides`` or
+        ``filters`` every stored run is kept (those outside the selection
+        too); without, the spec is the study and the stored runs it no
+        longer has are dropped.
     log : callable or None
         Receives one line per finished run; ``logging`` (logger
         ``studies.study``, level INFO) if None.
@@ -146,7 +149,7 @@ def run_study(
         executor.timeout = timeout  # the local pool's last resort: kill a worker whose run ignores its limit
     try:
         with folder_lock(out):  # one writer per folder, from before the stored runs are read
-            store = ResultStore(out)
+            store = ResultStore(out, batch=True)  # the runs that finish within a second: one file
             started = _dt.datetime.now(_dt.UTC).isoformat()
             ids = [run_id(sc, spec.engine) for sc in scenarios]
             todo = _todo(scenarios, ids, store.finished_ids(ok_only=retry_failed) if resume else set(), log)
@@ -168,7 +171,10 @@ def run_study(
                 _write_manifest(store, spec, spec_path, scenarios, origin, started, timings, interrupted=True)
                 raise StudyInterrupted(out, len(store.finished_ids())) from None
             timings["runs"] = time.perf_counter() - clock
-            _finish(out, store, spec, spec_path, scenarios, ids, origin, started, timings, log, executor)
+            # --resume with --set/--filter (a selection of the command) never deletes a stored run; the spec
+            # alone is the study: its rerun drops the runs the spec no longer has
+            keep = None if resume and (overrides or filters) else set(ids)
+            _finish(out, store, spec, spec_path, scenarios, ids, keep, origin, started, timings, log, executor)
             return out, store.runs()
     finally:
         executor.close()
@@ -190,7 +196,8 @@ def _write_manifest(store, spec, spec_path, scenarios, origin, started, timings,
         {
             "study": spec.name,
             "description": spec.description,
-            "spec": jsonable(spec.model_dump(mode="python")),
+            # [cluster] (how the jobs ran, not what they computed) only where the spec sets it
+            "spec": jsonable(spec.model_dump(mode="python", exclude={"cluster"} if _default_cluster(spec) else None)),
             STRATEGY_DEFAULTS: jsonable(defaults),
             "spec_path": str(spec_path),
             "command": sys.argv,
@@ -201,6 +208,10 @@ def _write_manifest(store, spec, spec_path, scenarios, origin, started, timings,
             **origin,
         }
     )
+
+
+def _default_cluster(spec):
+    return spec.cluster == type(spec.cluster)()
 
 
 def _todo(scenarios, ids, done, log):
@@ -245,14 +256,28 @@ def _execute_all(executor, fn, todo, store, progress, log, skipped, engine):
             line = f"{record['status']:>14}  {name}  {record['wall_time']:.2f} s  {record['message']}"
             log(line)
     finally:
+        store.flush()  # the runs waiting for their batch: written, whatever ended the loop
         bar.close()
 
 
-def _finish(out, store, spec, spec_path, scenarios, ids, origin, started, timings, log, executor):
-    """Merge the parts, write the manifest, the bound (on ``executor``) and the report."""
+def _finish(out, store, spec, spec_path, scenarios, ids, keep, origin, started, timings, log, executor):
+    """Merge the parts (keeping the stored runs ``keep``, all if None), write the manifest, the bound and the report.
+
+    The manifest records ``selected_runs`` (this command's runs) and
+    ``other_runs`` (stored runs outside them, kept by ``--resume``): the
+    report says what it covers.
+    """
     clock = time.perf_counter()
-    store.consolidate(keep=set(ids))
+    store.consolidate(keep=keep)
     timings["consolidate"] = time.perf_counter() - clock
+    selected = set(ids)
+    other = int((~store.runs()["run_id"].isin(selected)).sum())
+    origin = {**origin, "selected_runs": len(selected), "other_runs": other}
+    if other:
+        logger.warning(
+            f"{other} runs stored earlier outside this selection are kept in {out}; its report covers all "
+            f"{len(selected) + other} stored runs"
+        )
     _write_manifest(store, spec, spec_path, scenarios, origin, started, timings)
     if spec.bound.enabled:
         _bound(out, log, executor)
