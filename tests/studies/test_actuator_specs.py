@@ -17,12 +17,13 @@ def scenario(actuator=None, **over):
     return resolve_scenario(spec)
 
 
-def test_an_actuator_table_builds_the_actuator_and_sends_the_run_to_python():
+def test_an_actuator_table_builds_the_actuator_and_runs_compiled():
     sc = scenario({"delay_steps": 2, "rate_limit": [3.0, 4.0], "time_constant": 0.01, "known": False})
     setup, _ = build(sc)
     assert setup.actuator == Actuator(2, (3.0, 4.0), 0.01, False)
     assert setup.known_rates is None  # blind
-    assert run_engine(sc) == "python" and run_engine(scenario()) == "compiled"
+    assert run_engine(sc) == run_engine(scenario()) == "compiled"  # the compiled loop has the actuator too
+    assert run_engine(sc, "python") == "python"
     assert build(scenario({"rate_limit": 3.0}))[0].known_rates.tolist() == [3.0, 3.0]
 
 
