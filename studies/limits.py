@@ -85,16 +85,20 @@ def _raise_in(ident):
 
 
 def kernels_cached():
-    """Whether numba's cache holds every compiled kernel of the closed loop (False: the first run compiles them).
+    """Whether numba's cache holds the kernels a plain run compiles (False: the first run compiles them).
 
-    Reads the cache index path of each cached kernel of :mod:`dynamics.compiled.kernels`
-    and the compiled loop (:data:`reduction.loop.engine.KERNEL_MODULES`) (numba
-    internals: if they change, the answer is True and nothing is said).
+    Reads the cache index path of the compiled closed loop
+    (:func:`reduction.loop.compiled.loop.run_loop`, whose index is written
+    with everything it calls) and of the dense kernels the Python loop calls
+    (the CTC residual and the plant step of :mod:`dynamics.compiled.kernels`).
+    Kernels only some runs need (friction, encoders, a strategy's test entry
+    point) compile at their first use, unannounced.  Numba internals: if they
+    change, the answer is True and nothing is said.
     """
     import os
 
-    from dynamics.compiled import dispatchers, index_path, kernels
-    from reduction.loop.engine import KERNEL_MODULES
+    from dynamics.compiled import index_path, kernels
+    from reduction.loop.compiled.loop import run_loop
 
-    paths = [index_path(k) for k in dispatchers(kernels, *KERNEL_MODULES)]
+    paths = [index_path(k) for k in (run_loop, kernels.ctc_residual, kernels.plant_step)]
     return all(p is None or os.path.exists(p) for p in paths)
