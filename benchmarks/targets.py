@@ -14,7 +14,12 @@ of ``--repeat`` rounds or more (the runs timed in turns, rounds for 1 s at least
   saturated step adds; a saturated step costs the unsaturated one (case B's
   µs/step) plus that, target ≤ 2× the unsaturated one;
 * case C (``seed``) with actuator dynamics (:data:`ACTUATOR`: delay, known rate
-  limit and lag) against plain case C, per step, target ≤ 1.5× (issue 19).
+  limit and lag) against plain case C, per step, target ≤ 1.5× (issue 19);
+* case A read by 17-bit joint encoders (the coordinates reconstructed by
+  Newton each step) and the ``kalman`` estimator (issue 19): µs per step
+  against case A's, target ≤ 1.5×.  Its Kalman gain is computed at the
+  warm-up run and remembered (``dynamics.estimators.kalman_gain``, ~30 ms
+  once per parameter set), as in a study whose runs share the estimator.
 """
 
 from __future__ import annotations
@@ -32,14 +37,16 @@ TARGETS = {
     "C": ("case C (seed), us/step", "<= 12"),
     "ratio": ("saturated qp step / unsaturated step", "<= 2x"),
     "act_ratio": ("case C with actuator / case C, per step", "<= 1.5x"),
+    "sensors": ("case A with 17-bit encoders + kalman / case A", "<= 1.5x"),
 }
 #: The actuator of the ``C_act`` run: 2 steps of delay, 0.5 N m/s (binds after t = 4 s), a 10 ms lag.
 ACTUATOR = {"delay_steps": 2, "rate_limit": 0.5, "time_constant": 0.01}
 
 
 def seed_kwargs():
-    """``(setup, strategy)`` by case: the seed cases ``A``, ``B``, ``C``, C with ``qp`` and with :data:`ACTUATOR`."""
+    """``(setup, strategy)`` by case: the seed cases, C with ``qp``, with :data:`ACTUATOR`, A with encoders."""
     from dynamics.actuator import Actuator
+    from dynamics.sensors import Sensors, resolution_from_bits
     from reduction.registry import make_strategy
     from studies.runner import build
     from studies.spec import load_spec
@@ -48,6 +55,9 @@ def seed_kwargs():
     kw = {s.label: build(s) for s in scenarios}
     kw["C_qp"] = (kw["C"].setup, make_strategy("qp"))
     kw["C_act"] = (kw["C"].setup.replace(actuator=Actuator(**ACTUATOR)), make_strategy("seed"))
+    a = kw["A"].setup
+    sensors = Sensors(a.model, encoder_resolution=resolution_from_bits(17), estimator="kalman")
+    kw["A_enc"] = (a.replace(measurement=sensors), None)
     return kw
 
 
@@ -80,6 +90,7 @@ def measure(kw, engine, repeat):
     out["sat_us"] = out["us"]["B"] + out["added_us"]
     out["ratio"] = out["sat_us"] / out["us"]["B"]
     out["act_ratio"] = out["us"]["C_act"] / out["us"]["C"]
+    out["sensors"] = out["us"]["A_enc"] / out["us"]["A"]
     return out
 
 
@@ -87,7 +98,7 @@ def report(results):
     """Print the table of the figures and targets, one column per engine."""
     cols = list(results)
     print(f"{'seed cases, whole 10 s runs (best of repeats)':<46}" + "".join(f"{c:>12}" for c in cols) + "   target")
-    for case in ("A", "B", "C", "C_qp", "C_act"):
+    for case in ("A", "B", "C", "C_qp", "C_act", "A_enc"):
         print(f"{'  ' + case + ' seconds':<46}" + "".join(f"{r['wall'][case]:12.3f}" for r in results.values()))
         split = [r["split"].get(case, (float("nan"),) * 2) for r in results.values()]
         # the compiled loop times itself as a whole (plant nan)
@@ -107,6 +118,8 @@ def report(results):
     row(TARGETS["ratio"][0], [r["ratio"] for r in results.values()], TARGETS["ratio"][1], digits=2)
     row("case C with actuator (delay 2, rate, lag), us/step", [r["us"]["C_act"] for r in results.values()])
     row(TARGETS["act_ratio"][0], [r["act_ratio"] for r in results.values()], TARGETS["act_ratio"][1], digits=2)
+    row("case A with 17-bit encoders + kalman, us/step", [r["us"]["A_enc"] for r in results.values()])
+    row(TARGETS["sensors"][0], [r["sensors"] for r in results.values()], TARGETS["sensors"][1], digits=2)
     for col, r in results.items():
         for case, err in r["errors"].items():
             print(f"  {col} could not run {case}: {err}")
@@ -138,6 +151,10 @@ def figures_rows(results):
             f"case C (`seed`) with actuator delay 2, rate 0.5 N m/s, lag 10 ms / plain case C, per step ({by}); "
             "target ≤ 1.5×",
             join(lambda r: f"{r['act_ratio']:.2f}× ({r['us']['C_act']:.1f} / {r['us']['C']:.1f} µs)"),
+        ),
+        (
+            f"case A with 17-bit encoders + `kalman` / case A, µs/step ({by}); target ≤ 1.5×",
+            join(lambda r: f"{r['sensors']:.2f}× ({r['us']['A_enc']:.1f} / {r['us']['A']:.1f} µs)"),
         ),
     ]
 

@@ -29,6 +29,7 @@ receives the controller's commanded acceleration of the step just decided
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -87,6 +88,22 @@ class Estimator:
     def command(self, acceleration):
         """The controller's commanded acceleration (n,) (m/s^2) for the step it just decided."""
 
+    def kernel(self):
+        """The name of the compiled kernel that computes exactly this estimator, or None.
+
+        The compiled closed loop runs an estimator only through the kernel it
+        names here (:mod:`dynamics.compiled.sensing`: ``"backward_difference"``,
+        ``"lowpass"``, ``"kalman"``, with the gains :meth:`reset` computed);
+        None (the default, and what a built-in answers for a subclass, which
+        may override :meth:`update`) runs the Python loop under
+        ``engine = "auto"`` and is refused under ``"compiled"``.
+
+        Returns
+        -------
+        str or None
+        """
+        return None
+
 
 def _number(name, value, what, ok):
     if not (isinstance(value, int | float) and not isinstance(value, bool) and np.isfinite(value) and ok(value)):
@@ -97,6 +114,9 @@ class BackwardDifference(Estimator):
     """``y_i = (q_i - q_{i-1}) / h``; the known initial velocity at the first step."""
 
     name = "backward_difference"
+
+    def kernel(self):
+        return self.name if type(self) is BackwardDifference else None
 
     def reset(self, run):
         super().reset(run)
@@ -114,6 +134,9 @@ class LowPass(BackwardDifference):
 
     name = "lowpass"
     parameters = {"cutoff": 20.0, "order": 2}
+
+    def kernel(self):
+        return self.name if type(self) is LowPass else None
 
     def check(self, h=None):
         p = self.params
@@ -146,8 +169,16 @@ def kalman_gain(h, accel_noise, position_noise):
     """Steady-state gain (2,) of the double integrator's Kalman filter, and its prior covariance (2, 2).
 
     ``x = (p, v)``, ``x_{k+1} = A x_k + B a_k + B w_k`` with ``w ~ N(0, accel_noise^2)``,
-    ``z_k = p_k + v_k`` with ``v ~ N(0, position_noise^2)``.
+    ``z_k = p_k + v_k`` with ``v ~ N(0, position_noise^2)``.  Remembered by
+    its arguments (scipy's Riccati solver takes ~30 ms; a study's runs share
+    a few parameter sets); each call returns new arrays.
     """
+    K, P = _kalman_gain(float(h), float(accel_noise), float(position_noise))
+    return K.copy(), P.copy()
+
+
+@functools.lru_cache(maxsize=64)
+def _kalman_gain(h, accel_noise, position_noise):
     from scipy.linalg import solve_discrete_are
 
     A = np.array([[1.0, h], [0.0, 1.0]])
@@ -165,6 +196,9 @@ class Kalman(Estimator):
 
     name = "kalman"
     parameters = {"accel_noise": 1.0, "position_noise": 1e-5, "positions": "measured", "velocity": "step"}
+
+    def kernel(self):
+        return self.name if type(self) is Kalman else None
 
     def check(self, h=None):
         for key in ("accel_noise", "position_noise"):

@@ -23,11 +23,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import MeasurementError, ParameterError
+from .tolerances import ANGLE_TOL, RECONSTRUCTION_ITER, RECONSTRUCTION_TOL
 
-#: Newton on the reconstruction: residual tolerance (m) and iteration limit.
-RECONSTRUCTION_TOL, RECONSTRUCTION_ITER = 1e-13, 30
-#: Largest difference (rad) between a reconstruction's angles and the measured ones.
-ANGLE_TOL = 1e-7
+#: Why a reconstruction failed (:func:`reconstruction_message`; the compiled loop's codes too).
+SINGULAR, NOT_CONVERGED, HALF_TURN = 1, 2, 3
 
 
 @dataclass(frozen=True)
@@ -139,19 +138,25 @@ def coordinates_from_angles(model, joints, theta, q_guess):
         try:
             q = q - np.linalg.solve(Jac, F)
         except np.linalg.LinAlgError:
-            raise ReconstructionError(f"singular configuration reconstructing angles {theta}") from None
+            raise ReconstructionError(reconstruction_message(SINGULAR, theta)) from None
     else:
-        raise ReconstructionError(
-            f"the measured angles {np.round(theta, 6)} rad give no configuration near the last one (Newton did not "
-            f"converge in {RECONSTRUCTION_ITER} iterations)"
-        )
+        raise ReconstructionError(reconstruction_message(NOT_CONVERGED, theta))
     miss = np.abs(np.angle(np.exp(1j * (joint_angles(joints, q) - theta))))
     if not np.all(miss < ANGLE_TOL):
-        raise ReconstructionError(
-            f"the measured angles {np.round(theta, 6)} rad give no configuration near the last one "
-            "(a jump of half a turn, or out of the workspace)"
-        )
+        raise ReconstructionError(reconstruction_message(HALF_TURN, theta))
     return q
+
+
+def reconstruction_message(reason, theta):
+    """The text of a failed reconstruction: ``reason`` one of SINGULAR, NOT_CONVERGED, HALF_TURN; ``theta`` (J,) rad."""
+    if reason == SINGULAR:
+        return f"singular configuration reconstructing angles {theta}"
+    why = (
+        f"Newton did not converge in {RECONSTRUCTION_ITER} iterations"
+        if reason == NOT_CONVERGED
+        else "a jump of half a turn, or out of the workspace"
+    )
+    return f"the measured angles {np.round(theta, 6)} rad give no configuration near the last one ({why})"
 
 
 def check_measurable(model, joints):

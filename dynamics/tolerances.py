@@ -27,3 +27,9 @@ KKT_TOL = 1e-12
 COST_TIE = 1e-15
 #: Largest condition number of a row-drop block ``B_RF`` taken as regular.
 MAX_COND_ROWS = 1e12
+#: Newton on an encoder reconstruction (:func:`dynamics.joints.coordinates_from_angles`): residual tolerance
+#: (m, m^2) and iteration limit.
+RECONSTRUCTION_TOL = 1e-13
+RECONSTRUCTION_ITER = 30
+#: Largest difference (rad) between a reconstruction's angles and the measured ones.
+ANGLE_TOL = 1e-7

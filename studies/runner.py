@@ -112,7 +112,8 @@ def run_id(scenario, engine="auto"):
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-#: The parts of a run the engine choice reads, by (system, system_params, trajectory, sensors or not).
+#: The parts of a run the engine choice reads, by (system, system_params, trajectory, sensors' estimator or
+#: False: the estimator's type decides whether it has a kernel).
 _LOOP_PARTS = {}
 
 
@@ -124,7 +125,7 @@ def run_engine(scenario, engine="auto"):
     """
     from reduction.loop.choice import LoopParts, choose
 
-    sensors = scenario.measurement.uses_sensors
+    sensors = scenario.measurement.uses_sensors and (scenario.measurement.estimator or "backward_difference")
     key = json.dumps([scenario.system, scenario.system_params, scenario.trajectory, sensors], sort_keys=True)
     try:
         if key not in _LOOP_PARTS:

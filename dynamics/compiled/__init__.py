@@ -11,6 +11,9 @@ here, never from the submodules:
   linearization (:func:`newton`, :func:`sensitivity`);
 * :mod:`.kernels`: the dense kernels the Python loop calls (CTC residual,
   accelerations, plant step: :func:`plant_step_dense`);
+* :mod:`.sensing`: encoders (joint angles, quantization, the Newton
+  reconstruction of the coordinates) and the built-in velocity estimators
+  (:func:`read`, packed by :func:`sensing_data`);
 * :mod:`.lu`: a small LU factorization with partial pivoting;
 * :mod:`.cache`: numba's on-disk cache kept in step with the sources
   (:func:`forget_stale`).
@@ -23,8 +26,8 @@ The generic model-interface code of :mod:`dynamics` stays the reference of
 every kernel here (``tests/dynamics/test_kernels.py``, ``test_inplace.py``).
 """
 
-from .. import tolerances
-from . import cache, ctc, inplace, kernels, lu
+from .. import joints, tolerances
+from . import cache, ctc, inplace, kernels, lu, sensing
 from .cache import dispatchers, forget_stale, index_path, source_digest
 from .ctc import CONVERGED, newton, newton_message, newton_work, sensitivity
 from .inplace import model_data, plant_step
@@ -32,14 +35,17 @@ from .kernels import _input_matrix as input_matrix_dense
 from .kernels import _phi_q as phi_q_dense
 from .kernels import plant_step as plant_step_dense
 from .lu import lu_apply, lu_factor
+from .sensing import SensingK, SensingWorkK, sensing_data
 
 #: The modules of the compiled physics whose kernels call one another, and the tolerances they are handed
 #: (their sources form one cache digest; the compiled loop's is :data:`reduction.loop.engine.KERNEL_MODULES`).
-MODULES = (tolerances, lu, inplace, ctc, kernels)
+MODULES = (tolerances, joints, lu, inplace, ctc, kernels, sensing)
 
 __all__ = [
     "CONVERGED",
     "MODULES",
+    "SensingK",
+    "SensingWorkK",
     "cache",
     "ctc",
     "dispatchers",
@@ -58,6 +64,8 @@ __all__ = [
     "phi_q_dense",
     "plant_step",
     "plant_step_dense",
+    "sensing",
+    "sensing_data",
     "sensitivity",
     "source_digest",
 ]

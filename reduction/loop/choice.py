@@ -4,7 +4,9 @@
 when everything in the run has kernels: natural-coordinate models
 (:class:`~dynamics.model.NaturalCoordinateModel`, the plant's too), linear
 servo constraints (:class:`~dynamics.servo.LinearServo`), a
-:class:`~dynamics.plant.Measurement`, and no strategy or one whose
+:class:`~dynamics.plant.Measurement` or :class:`~dynamics.sensors.Sensors`
+whose estimator's :meth:`~dynamics.estimators.Estimator.kernel` names a
+kernel (the built-ins, by exact type), and no strategy or one whose
 :meth:`~reduction.base.ReductionStrategy.kernel` names a kernel.  Anything
 else runs the Python loop, which stays the reference.  ``"compiled"``
 insists (and says why it cannot), ``"python"`` never compiles.
@@ -24,6 +26,7 @@ from typing import NamedTuple
 import dynamics
 from dynamics import LinearServo, Measurement, NaturalCoordinateModel
 from dynamics.errors import ParameterError
+from dynamics.sensors import Sensors
 
 from ..kernel_call import IGNORE, KernelCall
 
@@ -35,9 +38,11 @@ KERNEL_SOURCES = {
     "python": (_DYNAMICS / "tolerances.py", _DYNAMICS / "compiled" / "kernels.py"),
     "compiled": (
         _DYNAMICS / "tolerances.py",
+        _DYNAMICS / "joints.py",
         _DYNAMICS / "compiled" / "lu.py",
         _DYNAMICS / "compiled" / "inplace.py",
         _DYNAMICS / "compiled" / "ctc.py",
+        _DYNAMICS / "compiled" / "sensing.py",
         _REDUCTION / "kernel_call.py",
         _REDUCTION / "loop" / "compiled" / "records.py",
         _REDUCTION / "loop" / "compiled" / "lsq.py",
@@ -90,14 +95,35 @@ def compiled_reason(setup, strategy):
         ("model", setup.model, NaturalCoordinateModel),
         ("plant model", setup.plant, NaturalCoordinateModel),
         ("servo constraints", setup.servo, LinearServo),
-        ("measurement", setup.measurement, Measurement),
     ):
         if type(obj) is not cls:
             return f"{what} {type(obj).__name__} (it needs {cls.__name__})"
+    reason = _measurement_reason(setup.measurement)
+    if reason is not None:
+        return reason
     if kernel_of(strategy, setup.model.l) is None:
         kind = type(strategy)
         params = ", ".join(f"{k}={v!r}" for k, v in strategy.params.items())
         return f"strategy {strategy.name!r} ({kind.__module__}.{kind.__name__}) with {params or 'no parameters'}"
+    return None
+
+
+def _measurement_reason(meas):
+    """Why the compiled loop has no kernel for the measurement ``meas``, or None."""
+    if type(meas) is Measurement:
+        return None
+    if type(meas) is not Sensors:
+        return f"measurement {type(meas).__name__} (it needs Measurement or Sensors)"
+    if type(meas.model) is not NaturalCoordinateModel:
+        return f"measurement Sensors on a {type(meas.model).__name__} (it needs NaturalCoordinateModel)"
+    est = meas.estimator
+    if est.kernel() is None:
+        kind = type(est)
+        params = ", ".join(f"{k}={v!r}" for k, v in getattr(est, "params", {}).items())
+        return (
+            f"measurement Sensors with estimator {est.name!r} ({kind.__module__}.{kind.__name__}) "
+            f"with {params or 'no parameters'}"
+        )
     return None
 
 

@@ -16,9 +16,10 @@ import time
 
 import numpy as np
 
-from dynamics import compiled, tolerances
+from dynamics import compiled, joints, tolerances
 from dynamics.actuator import Actuator
-from dynamics.compiled import forget_stale, model_data, newton_message, newton_work
+from dynamics.compiled import forget_stale, model_data, newton_message, newton_work, sensing_data
+from dynamics.joints import ReconstructionError, reconstruction_message
 from dynamics.tolerances import MAX_ITER, PROJECTION_ITER, TOL
 
 from .. import kernel_call
@@ -36,8 +37,8 @@ __all__ = ["ENGINES", "KERNEL_MODULES", "choose", "compiled_reason", "kernel_red
 #: The modules of the compiled loop's kernels, which call into one another, and what they read
 #: (their files are :data:`reduction.loop.choice.KERNEL_SOURCES` ``["compiled"]``).
 KERNEL_MODULES = (
-    tolerances, compiled.lu, compiled.inplace, compiled.ctc, kernel_call, records, _lsq_kernels, sk, _actuator,
-    _loop,
+    tolerances, joints, compiled.lu, compiled.inplace, compiled.ctc, compiled.sensing, kernel_call, records,
+    _lsq_kernels, sk, _actuator, _loop,
 )  # fmt: skip
 forget_stale(KERNEL_MODULES)  # before any kernel's first call: a cached one built from older sources compiles anew
 
@@ -91,7 +92,7 @@ def run_compiled(setup, strategy, start):
     t = np.arange(T) * h
     r, rd, rdd = setup.servo.reference(t[1:])
     servo_tab = ServoK(np.ascontiguousarray(setup.servo.G, dtype=float), r, -rd, -rdd)
-    noise = meas.rng.normal(0.0, meas.noise, (n_steps, n)) if meas.noise else np.empty((0, n))
+    sensing, sensing_work, sensing_model = sensing_data(meas, model, h, start, n_steps)  # draws the noise
     out = _outputs(T, n, l, start)
     priority = np.asarray(setup.priority, dtype=np.int64)
     call = pack_call(kernel_of(strategy, l), priority)
@@ -108,13 +109,16 @@ def run_compiled(setup, strategy, start):
         gains,
         bounds,
         call,
-        MeasureK(noise, float(meas.quantization), meas.kind == "exact"),
+        MeasureK(sensing, sensing_work, sensing_model),
         out,
         w,
         act,
     )
     wall = time.perf_counter() - clock
-    status, message = _outcome(stage, newton_out, t[min(k_end + 1, n_steps)], strategy)
+    if stage == _loop.MEASUREMENT_FAILED:
+        status, message = _measurement_failed(newton_out[0], t[k_end], sensing_work)
+    else:
+        status, message = _outcome(stage, newton_out, t[min(k_end + 1, n_steps)], strategy)
     keep = slice(0, k_end + 1)
     q, y, u_cmd, held, iters, rounds, cost = (a[keep] for a in out)
     return LoopOutput(
@@ -150,6 +154,20 @@ def _outputs(T, n, l, start):
     )
     out.q[0], out.y[0] = start
     return out
+
+
+def _measurement_failed(code, t, work):
+    """``(status, message)`` of a failed reading at ``t`` (s), as the Python loop words them.
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError
+        Where the Python loop raises it: a singular projection of the Kalman estimate.
+    """
+    if code == compiled.sensing.SINGULAR_PROJECTION:
+        raise np.linalg.LinAlgError(f"singular matrix (the estimator's projection at t={t:.6g} s)")
+    exc = ReconstructionError(reconstruction_message(code, work.theta.copy()))
+    return "measurement_failed", f"at t={t:.6g} s: {exc}"
 
 
 def _outcome(stage, newton_out, t, strategy):

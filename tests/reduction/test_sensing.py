@@ -23,7 +23,7 @@ def tail(res):
 def test_exact_encoders_and_the_backward_difference_give_the_coordinate_run(case_a):
     """Angles read exactly, coordinates reconstructed to round-off: the seed's own run to 1e-9."""
     ref = simulate(case_a, engine="python")
-    enc = simulate(case_a.replace(measurement=Sensors(case_a.model, encoder_resolution=0.0)))
+    enc = simulate(case_a.replace(measurement=Sensors(case_a.model, encoder_resolution=0.0)), engine="python")
     assert enc.status == ref.status == "ok" and enc.engine == "python"
     np.testing.assert_allclose(enc.q, ref.q, rtol=0, atol=1e-9)
     # torques to 1e-7 N m: a reconstruction's 1e-12 m, differenced over h, moves Newton's last iterate
@@ -33,7 +33,7 @@ def test_exact_encoders_and_the_backward_difference_give_the_coordinate_run(case
 def test_coordinates_through_sensors_are_the_measurement_bit_for_bit(case_a):
     noisy = dict(noise=1e-6, quantization=1e-7, seed=3)
     ref = simulate(case_a.replace(measurement=Measurement("backward_difference", **noisy)), engine="python")
-    res = simulate(case_a.replace(measurement=Sensors(case_a.model, **noisy)))
+    res = simulate(case_a.replace(measurement=Sensors(case_a.model, **noisy)), engine="python")
     np.testing.assert_array_equal(res.q, ref.q)
 
 
@@ -55,11 +55,14 @@ def test_the_same_setup_gives_the_same_noisy_run_twice(case_a):
     np.testing.assert_array_equal(a.q, b.q)
 
 
-def test_sensors_run_the_python_loop_and_compiled_refuses_naming_them(case_a):
+def test_sensors_with_a_builtin_estimator_run_compiled_and_a_subclass_python(case_a):
+    """The compiled loop has kernels for Sensors with a built-in estimator (tests/reduction/test_engines_sensing.py)."""
     setup = case_a.replace(measurement=Sensors(case_a.model, encoder_resolution=1e-5), duration=0.1)
-    assert simulate(setup).engine == "python"
-    with pytest.raises(ParameterError, match="measurement Sensors"):
-        simulate(setup, engine="compiled")
+    assert simulate(setup).engine == "compiled"
+    glitching = case_a.replace(measurement=GlitchingEncoders(case_a.model, encoder_resolution=1e-5), duration=0.1)
+    assert simulate(glitching).engine == "python"
+    with pytest.raises(ParameterError, match="measurement GlitchingEncoders"):
+        simulate(glitching, engine="compiled")
 
 
 def test_a_lowpass_above_nyquist_is_refused_before_the_run(case_a):

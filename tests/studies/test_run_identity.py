@@ -119,14 +119,15 @@ def test_a_backend_without_kernel_is_refused_under_compiled(tmp_path, capsys):
     assert "strategy 'qp'" in err and "backend='osqp'" in err and "no kernels for" in err
 
 
-def test_a_run_with_encoders_is_decided_for_the_python_loop_like_the_loop_itself():
-    """Sensors have no kernel: the decision made before the run is the one ``simulate`` makes."""
+def test_a_run_with_encoders_is_decided_like_the_loop_itself():
+    """Encoders and a built-in estimator have kernels: the decision made before a run is the one ``simulate`` makes."""
     from reduction import simulate
     from studies.runner import build
     from studies.spec import resolve_scenario
 
     q0 = [0.0, 0.0, -0.33623458, -0.21667097, -0.18752428, -0.588]
-    for measurement, engine in (({}, "compiled"), ({"encoder_bits": 17}, "python")):
+    kalman = {"encoder_bits": 17, "estimator": "kalman"}
+    for measurement, engine in (({}, "compiled"), ({"encoder_bits": 17}, "compiled"), (kalman, "compiled")):
         sc = resolve_scenario({"duration": 0.02, "initial_state": {"q": q0}, "measurement": measurement})
         assert run_engine(sc) == engine
         assert simulate(*build(sc)).engine == engine

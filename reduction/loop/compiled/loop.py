@@ -2,7 +2,8 @@
 
 The loop of :func:`reduction.simulate` with :class:`reduction.Controller`'s
 reduction rounds (the Python code stays the reference and the path for
-everything else; :mod:`reduction.loop.engine` chooses).  Per step: measurement,
+everything else; :mod:`reduction.loop.engine` chooses).  Per step: measurement
+(encoders or coordinates, and an estimator: :mod:`dynamics.compiled.sensing`),
 the Newton CTC step (:func:`dynamics.compiled.ctc.newton`), when a torque leaves
 the box the task linearization and the strategy's rounds
 (:mod:`reduction.loop.compiled.strategies`) with their reduced Newton solves, the
@@ -12,7 +13,8 @@ box before the controller, delay, rate limit and lag after it) and the plant ste
 
 Outcome codes (``stage`` of :func:`run_loop`): 0 ok, :data:`FULL_FAILED`,
 :data:`REDUCED_FAILED`, :data:`STRATEGY_FAILED`, :data:`PLANT_FAILED`
-(non-finite state), :data:`SINGULAR_TASK`, :data:`SINGULAR_PLANT`.
+(non-finite state), :data:`SINGULAR_TASK`, :data:`SINGULAR_PLANT`, :data:`MEASUREMENT_FAILED`
+(an encoder reading no configuration has, :func:`dynamics.compiled.sensing.read`).
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from dynamics.compiled import CONVERGED, lu_apply, lu_factor, newton, plant_step, sensitivity
+from dynamics.compiled import CONVERGED, lu_apply, lu_factor, newton, plant_step, sensing, sensitivity
 from dynamics.tolerances import BOUND_TOL
 
 from ...kernel_call import IGNORE, QP
@@ -30,6 +32,8 @@ from .records import BoundsK, TaskK
 from .strategies import reduce_step
 
 FULL_FAILED, REDUCED_FAILED, STRATEGY_FAILED, PLANT_FAILED, SINGULAR_TASK, SINGULAR_PLANT = 1, 2, 3, 4, 5, 6
+#: The measurement failed: the newton tuple's code is :func:`dynamics.compiled.sensing.read`'s.
+MEASUREMENT_FAILED = 7
 
 
 @njit(cache=True)
@@ -121,21 +125,6 @@ def _servo_cost(R, nm, weights):
 
 
 @njit(cache=True)
-def _measure(q, y, k, h, meas, w):
-    """:meth:`dynamics.plant.Measurement.read` into ``w.qm``, ``w.ym`` (``meas.noise[k]`` drawn beforehand)."""
-    qm, ym, q_last = w.qm, w.ym, w.q_last
-    for i in range(q.size):
-        v = q[i]
-        if meas.noise.shape[0]:
-            v = v + meas.noise[k, i]
-        if meas.quantization:
-            v = np.round(v / meas.quantization) * meas.quantization
-        qm[i] = v
-        ym[i] = y[i] if (meas.exact or k == 0) else (v - q_last[i]) / h
-        q_last[i] = v
-
-
-@njit(cache=True)
 def _rounds(k, model, servo, gains, bounds, call, out, w, counts):
     """The seed's rounds at step ``k`` (:meth:`reduction.Controller._reduce`): ask, solve reduced, repeat.
 
@@ -196,6 +185,7 @@ def run_loop(model, plant_model, servo_tab, gains, bounds, call, meas, out, w, a
     call : CallK
         The strategy's kernel (:mod:`reduction.kernel_call`); code ``IGNORE``: no reduction.
     meas : MeasureK
+        The measurement (:func:`dynamics.compiled.sensing_data`).
     out : OutputK
         ``out.q[0]``, ``out.y[0]`` hold the (projected) initial state.
     w : WorkK
@@ -226,7 +216,9 @@ def run_loop(model, plant_model, servo_tab, gains, bounds, call, meas, out, w, a
     for k in range(K):
         servo = (servo_tab.G, servo_tab.r[k], servo_tab.c_s[k], servo_tab.bias[k])
         step_box(k, act, w.u_prev)
-        _measure(q[k], y[k], k, g.h, meas, w)
+        code = sensing.read(q[k], y[k], k, g.h, meas.sensing, meas.model, meas.work, w.qm, w.ym)
+        if code:
+            return MEASUREMENT_FAILED, k, (code, 0, 0.0), (counts[0], counts[1])
         if not guess:
             fy[:] = w.ym
             flam[:] = 0.0
@@ -239,13 +231,14 @@ def run_loop(model, plant_model, servo_tab, gains, bounds, call, meas, out, w, a
         if status != CONVERGED:
             return FULL_FAILED, k, (status, it, res), (counts[0], counts[1])
         guess = True
-        u_out = fu
+        u_out, y_out = fu, fy
         if call.code != IGNORE and _outside(fu, box.lower, box.upper, out.held[k]):
             stage, newton_out, reduced = _rounds(k, model, servo, gains, box, call, out, w, counts)
             if stage:
                 return stage, k, newton_out, (counts[0], counts[1])
             if reduced:
-                u_out = w.ru
+                u_out, y_out = w.ru, w.ry
+        sensing.command(w.ym, y_out, g.h, meas.work)  # the commanded acceleration, for the Kalman estimator
         out.u_cmd[k] = u_out
         for j in range(l):
             w.u_prev[j] = min(max(u_out[j], box.lower[j]), box.upper[j])

@@ -39,8 +39,9 @@ GainsK = namedtuple("GainsK", "h P D tol max_iter substeps projection_iter")
 BoundsK = namedtuple("BoundsK", "lower upper weights priority")
 #: ``G`` (l, n); per step k (at ``t_{k+1}``): ``r`` (K, l) m, ``c_s = -r'`` (K, l) m/s, ``bias = -r''`` (K, l) m/s^2.
 ServoK = namedtuple("ServoK", "G r c_s bias")
-#: ``noise`` (K, n) or (0, n) m, ``quantization`` m, ``exact`` (velocities measured exactly).
-MeasureK = namedtuple("MeasureK", "noise quantization exact")
+#: The measurement: ``sensing`` (:data:`dynamics.compiled.SensingK`), its ``work``
+#: (:data:`dynamics.compiled.SensingWorkK`) and its ``model`` data (:func:`dynamics.compiled.sensing_data`).
+MeasureK = namedtuple("MeasureK", "sensing work model")
 #: ``q``, ``y`` (K+1, n); ``u_cmd`` (K+1, l) N m; ``held`` (K+1, l) bool;
 #: ``iterations``, ``rounds`` (K+1,) int; ``cost`` (K+1,) (m/s^2)^2.
 OutputK = namedtuple("OutputK", "q y u_cmd held iterations rounds cost")
@@ -48,7 +49,7 @@ OutputK = namedtuple("OutputK", "q y u_cmd held iterations rounds cost")
 #: ``S`` (m_p, m_p), ``f`` (n,), ``rhs`` (m_p,), ``piv`` (m_p,) int.
 PlantWorkK = namedtuple("PlantWorkK", "Phi H W S f rhs piv")
 #: The loop's work arrays (:func:`loop_work`).
-WorkK = namedtuple("WorkK", "newton rk plant qm ym q_last fy flam fu ry rlam ru B X u_prev u_clip reduction previous")
+WorkK = namedtuple("WorkK", "newton rk plant qm ym fy flam fu ry rlam ru B X u_prev u_clip reduction previous")
 #: Magnitude box ``lower``, ``upper`` (l,) N m; ``step_rate = rate h`` (l,) N m (``inf``: none); ``known``
 #: (the controller plans in the reachable box); lag ``decay``, ``mean`` (l,) (0: none); ``line`` (max(d, 1), l)
 #: the delay line (a ring, slot ``k % d``), ``d`` its length; ``v``, ``x`` (l,) the limiter's output and the lag's
@@ -107,9 +108,9 @@ def loop_work(newton, n, m, l, m_plant):
         np.empty(m_plant),
         np.empty(m_plant, dtype=np.int64),
     )
-    qm, ym, q_last, fy, flam, fu, ry, rlam, ru = (np.empty(k) for k in (n, n, n, n, m, l, n, m, l))
+    qm, ym, fy, flam, fu, ry, rlam, ru = (np.empty(k) for k in (n, n, n, m, l, n, m, l))
     return WorkK(
-        newton, np.empty((9, n)), plant, qm, ym, q_last, fy, flam, fu, ry, rlam, ru,
+        newton, np.empty((9, n)), plant, qm, ym, fy, flam, fu, ry, rlam, ru,
         np.empty((l, l)), np.empty((n + m, l)), np.zeros(l), np.empty(l), reduction_work(l), reduction_work(l),
     )  # fmt: skip
 
