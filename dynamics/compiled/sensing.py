@@ -88,7 +88,7 @@ def reconstruction_residual(model, bar, reaction, q, sin_t, cos_t, F, Phi):
 
     ``sin_t``, ``cos_t`` (J,): sines and cosines of the measured angles ``theta``.
     """
-    _, _, A_at, A_v, b, c, _, _, _ = model
+    _, _, A_at, A_v, b, c = model[:6]
     m, n = b.shape
     phi_q(A_at, A_v, b, q, Phi)
     for k in range(m):
