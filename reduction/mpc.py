@@ -17,7 +17,7 @@ import numpy as np
 
 from dynamics.tolerances import ACTIVE_TOL
 
-from .base import BOUND_TOL, Reduction, ReductionStrategy, RunContext, ServoTask
+from .base import Reduction, ReductionStrategy, RunContext, ServoTask
 from .errors import ParameterError, QPError, StrategyError
 from .mpc_model import (
     BlockModel,
@@ -28,14 +28,19 @@ from .mpc_model import (
     restrict,
     unconstrained_torques,
 )
+from .mpc_rate import gate_keeps, horizon, segment_rows
 from .qp import BACKEND_MODULES as _KNOWN_BACKENDS
 from .qp import make_backend
+from .qp.general import solve_general_qp
 
 #: Weight ratio of the priority row over the others when the levels cannot be separated exactly.
 PRIORITY_RATIO = 1e3
 #: Largest condition number of ``S B_free`` accepted for ``output = "reduce"``.
 MAX_COND = 1e8
 
+
+#: Rate rows' excess (N m) up to which the box QP's optimum counts as meeting them.
+RATE_TOL = 1e-12
 
 #: Most blocks a horizon may have (``horizon / block``): the default has 40; the QP has (K + 1) l variables.
 MAX_BLOCKS = 1000
@@ -136,6 +141,8 @@ class MPC(ReductionStrategy):
         "output": "hold",
         "warm_start": True,
         "priority_ratio": 0.0,
+        "gate_margin": 0.0,
+        "gate_release": 0.0,
     }
     choices = {
         "backend": tuple(b for b in ("clarabel", "osqp", "daqp") if b in _KNOWN_BACKENDS),
@@ -159,14 +166,15 @@ class MPC(ReductionStrategy):
                 f"horizon / block = {p['horizon'] / p['block']:.3g} blocks, more than {MAX_BLOCKS}: the condensed QP "
                 "would not fit a step; shorten the horizon or lengthen the block",
             )
-        for key in ("q_v", "q_T", "r", "priority_ratio"):
+        for key in ("q_v", "q_T", "r", "priority_ratio", "gate_margin", "gate_release"):
             if not (np.isfinite(p[key]) and p[key] >= 0):
                 raise ParameterError(key, f"expected a finite number >= 0, got {p[key]!r}")
         self._backend = make_backend(p["backend"])
-        self._plan, self._means = None, None
+        self._plan, self._means, self._magnitude = None, None, None
 
     def reset(self, run: RunContext) -> None:
         self._plan, self._means = None, None
+        self._magnitude = (np.array(run.lower, dtype=float), np.array(run.upper, dtype=float))
 
     # -- the step -------------------------------------------------------------
 
@@ -176,24 +184,22 @@ class MPC(ReductionStrategy):
             values = np.where(task.held, task.held_values, np.clip(task.u_trial, task.lower, task.upper))
             return Reduction(np.ones(l, bool), values, np.zeros((0, l)), {"active": 0})
         model = self.block_model(task)
+        hz = self.horizon(task, model)
         U_unc = unconstrained_torques(model, task.P, task.D, task.u_star)
-        if (
-            np.all(np.isfinite(U_unc))
-            and np.all(U_unc <= task.upper + BOUND_TOL)
-            and np.all(U_unc >= task.lower - BOUND_TOL)
-        ):
+        if gate_keeps(U_unc, hz, self._gate_margin(task)):
             self._plan = None
             return Reduction.keep_all(l)
         self._solves, self._backend_calls, self._qp_time = 0, 0, 0.0
-        self._cold_starts = self._inexact = 0
-        start = np.clip(U_unc, task.lower, task.upper)
+        self._cold_starts = self._inexact = self._rate_solves = 0
+        start = np.clip(U_unc.reshape(-1), hz.lb, hz.ub).reshape(model.K, l)
         warm = {key: self._shifted(task, model, start, key) for key in ("U", "U1")}
         plan = {}
         if self.params["mode"] == "priority":
-            U = self._priority(task, model, warm, plan)
+            U = self._priority(task, model, hz, warm, plan)
         else:
-            U = self._solve(*box_qp(model, task.weights, *self._weights(), task.lower, task.upper), warm["U"])
-        plan["U"] = U = np.clip(U.reshape(model.K, l), task.lower, task.upper)
+            P, q, _, _ = box_qp(model, task.weights, *self._weights(), task.lower, task.upper)
+            U = self._solve(P, q, hz.lb, hz.ub, warm["U"], hz.rows)
+        plan["U"] = U = np.clip(U, hz.lb, hz.ub).reshape(model.K, l)
         self._plan = (task.step, plan)
         info = {
             "active": 1,
@@ -201,6 +207,7 @@ class MPC(ReductionStrategy):
             "backend_calls": self._backend_calls,
             "cold_starts": self._cold_starts,
             "qp_inexact": self._inexact,
+            "rate_solves": self._rate_solves,
             "qp_time_us": 1e6 * self._qp_time,
         }
         return self._output(task, U[0], info)
@@ -215,6 +222,24 @@ class MPC(ReductionStrategy):
         j = np.minimum(i + 1, U.shape[0] - 1)
         f = np.clip(pos - i, 0.0, 1.0)[:, None]
         return ((1 - f) * U[i] + f * U[j]).reshape(-1)
+
+    def horizon(self, task: ServoTask, model: BlockModel):
+        """The constraints of the plan (:func:`reduction.mpc_rate.horizon`).
+
+        Without ``task.rate_limit`` every block has the step's box.  With it,
+        block 0 the step's (reachable) box, later blocks the magnitude box
+        remembered at :meth:`reset` (the step's box for a task built by hand,
+        without a reset), and the rate rows between blocks.
+        """
+        if task.rate_limit is None:
+            return horizon(model.K, task.l, task.lower, task.upper)
+        return horizon(model.K, task.l, task.lower, task.upper, self._magnitude, task.rate_limit, model.delta)
+
+    def _gate_margin(self, task):
+        """``gate_margin`` (N m), or ``-gate_release`` while the previous step planned (the hysteresis)."""
+        if self._plan is not None and task.step - self._plan[0] == 1:
+            return -float(self.params["gate_release"])
+        return float(self.params["gate_margin"])
 
     def block_model(self, task: ServoTask) -> BlockModel:
         """The :class:`BlockModel` of the step: blocks from the preview, block 0 from the task."""
@@ -256,8 +281,14 @@ class MPC(ReductionStrategy):
         p = self.params
         return float(p["q_v"]), float(p["q_T"]), float(p["r"])
 
-    def _solve(self, P, q, lb, ub, warm=None):
-        """Solve the box QP: the warm-started active set, a cold one, else the backend.
+    def _solve(self, P, q, lb, ub, warm=None, rows=None):
+        """Solve the QP: the warm-started active set, a cold one, else the backend.
+
+        ``rows``: :class:`~reduction.mpc_rate.Rows` that constrain ``x``
+        too (None: the box QP).  The box
+        QP's optimum is then the answer where it meets the rows (the rows
+        only shrink the feasible set); otherwise the backend solves the QP
+        with the rows (:func:`~reduction.qp.general.solve_general_qp`).
 
         The active set stops only at the exact optimum; a longer cold start
         (from the box's projection of 0, ``4 k`` iterations) catches the steps
@@ -267,6 +298,8 @@ class MPC(ReductionStrategy):
         plan near the optimum is still a feasible torque, whereas ending the
         run would not be.
         """
+        if rows is not None and rows.C.shape[0]:
+            return self._solve_rows(P, q, lb, ub, warm, rows)
         t0 = time.perf_counter()
         self._solves += 1
         try:
@@ -283,6 +316,28 @@ class MPC(ReductionStrategy):
         finally:
             self._qp_time += time.perf_counter() - t0
 
+    def _solve_rows(self, P, q, lb, ub, warm, rows):
+        """:meth:`_solve` with the rows ``lo <= C x <= hi``: the box optimum if it meets them, else the backend."""
+        x = self._solve(P, q, lb, ub, warm)
+        if rows.violation(x) <= RATE_TOL:
+            return x
+        t0 = time.perf_counter()
+        self._backend_calls += 1
+        self._rate_solves += 1
+        name = self.params["backend"]
+        try:
+            x = solve_general_qp(name, P, q, lb, ub, rows.C, rows.lo, rows.hi)
+        except QPError as exc:
+            x = getattr(exc.solution, "x", None)
+            if x is None or not np.all(np.isfinite(x)):
+                raise StrategyError(f"QP backend {name} failed with the rate rows: {exc}") from exc
+            self._inexact += 1
+        except Exception as exc:  # a backend may raise on failure
+            raise StrategyError(f"QP backend {name} failed with the rate rows: {exc}") from exc
+        finally:
+            self._qp_time += time.perf_counter() - t0
+        return np.clip(x, lb, ub)
+
     def _backend_solution(self, P, q, lb, ub):
         """The backend's solution clipped to the box; an unchecked but finite one counted as inexact."""
         name = self.params["backend"]
@@ -297,8 +352,8 @@ class MPC(ReductionStrategy):
             raise StrategyError(f"QP backend {name} failed: {exc}") from exc
         return np.clip(x, lb, ub)
 
-    def _priority(self, task, model, warm, plan):
-        """Lexicographic: the first priority row over the horizon, then the others."""
+    def _priority(self, task, model, hz, warm, plan):
+        """Lexicographic: the first priority row over the horizon, then the others (within ``hz``)."""
         l, first = task.l, task.priority[0]
         lo, up = task.lower, task.upper
         w1 = np.zeros(l)
@@ -306,18 +361,19 @@ class MPC(ReductionStrategy):
         ratio = float(self.params["priority_ratio"])
         if ratio > 0 or l != 2:  # box-only backends: the weight ratio
             w = np.where(w1 > 0, ratio or PRIORITY_RATIO, 1.0) * task.weights
-            return self._solve(*box_qp(model, w, *self._weights(), lo, up), warm["U"])
+            P, q, _, _ = box_qp(model, w, *self._weights(), lo, up)
+            return self._solve(P, q, hz.lb, hz.ub, warm["U"], hz.rows)
         P1, q1 = residual_qp(model, w1, task.P, task.D, task.h, float(self.params["r"]))
-        U1 = plan["U1"] = self._solve(P1, q1, np.tile(lo, model.K), np.tile(up, model.K), warm["U1"])
+        U1 = plan["U1"] = self._solve(P1, q1, hz.lb, hz.ub, warm["U1"], hz.rows)
         a = model.A[:, first, :]  # (K, 2)
         c = np.einsum("ka,ka->k", a, U1.reshape(model.K, l) - model.u_ref)
-        U0, N, tlo, thi = hyperplane_segments(a, c, model.u_ref, lo, up)
+        U0, N, tlo, thi = hyperplane_segments(a, c, model.u_ref, hz.lb.reshape(-1, l), hz.ub.reshape(-1, l))
         P2, q2, _, _ = box_qp(model, 1.0 - w1, *self._weights(), lo, up)
         t0 = np.clip(N.T @ (warm["U"] - U0), tlo, thi)
         if self._plan is not None and "side" in self._plan[1]:  # the ends held at the last step, shifted
             side = self._shifted(task, model, None, "side")
             t0 = np.where(side > 0.5, thi, np.where(side < -0.5, tlo, t0))
-        t = self._solve(*restrict(P2, q2, U0, N), tlo, thi, t0)
+        t = self._solve(*restrict(P2, q2, U0, N), tlo, thi, t0, segment_rows(hz, U0, N))
         plan["side"] = np.where(t >= thi, 1.0, np.where(t <= tlo, -1.0, 0.0))[:, None]
         return U0 + N @ t
 
