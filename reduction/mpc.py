@@ -11,27 +11,24 @@ when the unconstrained CTC is predicted to stay inside the box.
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
 from dynamics.tolerances import ACTIVE_TOL
 
 from .base import Reduction, ReductionStrategy, RunContext, ServoTask
-from .errors import ParameterError, QPError, StrategyError
+from .errors import ParameterError
 from .mpc_model import (
     BlockModel,
     box_qp,
-    box_qp_active_set,
     hyperplane_segments,
     residual_qp,
     restrict,
     unconstrained_torques,
 )
 from .mpc_rate import gate_keeps, horizon, segment_rows
+from .mpc_solve import PlanSolver
 from .qp import BACKEND_MODULES as _KNOWN_BACKENDS
-from .qp import make_backend
-from .qp.general import solve_general_qp
+from .qp.general import GENERAL_BACKENDS
 
 #: Weight ratio of the priority row over the others when the levels cannot be separated exactly.
 PRIORITY_RATIO = 1e3
@@ -143,11 +140,13 @@ class MPC(ReductionStrategy):
         "priority_ratio": 0.0,
         "gate_margin": 0.0,
         "gate_release": 0.0,
+        "rate_backend": "daqp",
     }
     choices = {
         "backend": tuple(b for b in ("clarabel", "osqp", "daqp") if b in _KNOWN_BACKENDS),
         "mode": ("weighted", "priority"),
         "output": ("hold", "reduce"),
+        "rate_backend": GENERAL_BACKENDS,
     }
     needs_preview = True
     every_step = True
@@ -169,11 +168,12 @@ class MPC(ReductionStrategy):
         for key in ("q_v", "q_T", "r", "priority_ratio", "gate_margin", "gate_release"):
             if not (np.isfinite(p[key]) and p[key] >= 0):
                 raise ParameterError(key, f"expected a finite number >= 0, got {p[key]!r}")
-        self._backend = make_backend(p["backend"])
+        self._solver = PlanSolver(p["backend"], p["rate_backend"], p["warm_start"])
         self._plan, self._means, self._magnitude = None, None, None
 
     def reset(self, run: RunContext) -> None:
         self._plan, self._means = None, None
+        self._solver.reset()
         self._magnitude = (np.array(run.lower, dtype=float), np.array(run.upper, dtype=float))
 
     # -- the step -------------------------------------------------------------
@@ -189,8 +189,7 @@ class MPC(ReductionStrategy):
         if gate_keeps(U_unc, hz, self._gate_margin(task)):
             self._plan = None
             return Reduction.keep_all(l)
-        self._solves, self._backend_calls, self._qp_time = 0, 0, 0.0
-        self._cold_starts = self._inexact = self._rate_solves = 0
+        self._solver.start_step()
         start = np.clip(U_unc.reshape(-1), hz.lb, hz.ub).reshape(model.K, l)
         warm = {key: self._shifted(task, model, start, key) for key in ("U", "U1")}
         plan = {}
@@ -198,19 +197,10 @@ class MPC(ReductionStrategy):
             U = self._priority(task, model, hz, warm, plan)
         else:
             P, q, _, _ = box_qp(model, task.weights, *self._weights(), task.lower, task.upper)
-            U = self._solve(P, q, hz.lb, hz.ub, warm["U"], hz.rows)
+            U = self._solver.solve(P, q, hz.lb, hz.ub, warm["U"], hz.rows)
         plan["U"] = U = np.clip(U, hz.lb, hz.ub).reshape(model.K, l)
         self._plan = (task.step, plan)
-        info = {
-            "active": 1,
-            "qp_solves": self._solves,
-            "backend_calls": self._backend_calls,
-            "cold_starts": self._cold_starts,
-            "qp_inexact": self._inexact,
-            "rate_solves": self._rate_solves,
-            "qp_time_us": 1e6 * self._qp_time,
-        }
-        return self._output(task, U[0], info)
+        return self._output(task, U[0], {"active": 1, **self._solver.info()})
 
     def _shifted(self, task, model, start, key):
         """Warm start (K l,): the last plan's ``key`` moved on by the steps since, else ``start`` (K, l)."""
@@ -281,77 +271,6 @@ class MPC(ReductionStrategy):
         p = self.params
         return float(p["q_v"]), float(p["q_T"]), float(p["r"])
 
-    def _solve(self, P, q, lb, ub, warm=None, rows=None):
-        """Solve the QP: the warm-started active set, a cold one, else the backend.
-
-        ``rows``: :class:`~reduction.mpc_rate.Rows` that constrain ``x``
-        too (None: the box QP).  The box
-        QP's optimum is then the answer where it meets the rows (the rows
-        only shrink the feasible set); otherwise the backend solves the QP
-        with the rows (:func:`~reduction.qp.general.solve_general_qp`).
-
-        The active set stops only at the exact optimum; a longer cold start
-        (from the box's projection of 0, ``4 k`` iterations) catches the steps
-        where the shifted plan is a poor guess (noisy measurements).  A
-        backend answer that fails its optimality check but is finite is
-        clipped to the box and used (``info["qp_inexact"]`` counts them): a
-        plan near the optimum is still a feasible torque, whereas ending the
-        run would not be.
-        """
-        if rows is not None and rows.C.shape[0]:
-            return self._solve_rows(P, q, lb, ub, warm, rows)
-        t0 = time.perf_counter()
-        self._solves += 1
-        try:
-            if warm is not None and self.params["warm_start"]:
-                x = box_qp_active_set(P, q, lb, ub, np.clip(warm, lb, ub))
-                if x is not None:
-                    return x
-                x = box_qp_active_set(P, q, lb, ub, np.clip(np.zeros_like(q), lb, ub), max_iter=4 * q.size)
-                if x is not None:
-                    self._cold_starts += 1
-                    return x
-            self._backend_calls += 1
-            return self._backend_solution(P, q, lb, ub)
-        finally:
-            self._qp_time += time.perf_counter() - t0
-
-    def _solve_rows(self, P, q, lb, ub, warm, rows):
-        """:meth:`_solve` with the rows ``lo <= C x <= hi``: the box optimum if it meets them, else the backend."""
-        x = self._solve(P, q, lb, ub, warm)
-        if rows.violation(x) <= RATE_TOL:
-            return x
-        t0 = time.perf_counter()
-        self._backend_calls += 1
-        self._rate_solves += 1
-        name = self.params["backend"]
-        try:
-            x = solve_general_qp(name, P, q, lb, ub, rows.C, rows.lo, rows.hi)
-        except QPError as exc:
-            x = getattr(exc.solution, "x", None)
-            if x is None or not np.all(np.isfinite(x)):
-                raise StrategyError(f"QP backend {name} failed with the rate rows: {exc}") from exc
-            self._inexact += 1
-        except Exception as exc:  # a backend may raise on failure
-            raise StrategyError(f"QP backend {name} failed with the rate rows: {exc}") from exc
-        finally:
-            self._qp_time += time.perf_counter() - t0
-        return np.clip(x, lb, ub)
-
-    def _backend_solution(self, P, q, lb, ub):
-        """The backend's solution clipped to the box; an unchecked but finite one counted as inexact."""
-        name = self.params["backend"]
-        try:
-            x = self._backend(P, q, lb, ub).x
-        except QPError as exc:
-            x = getattr(exc.solution, "x", None)
-            if x is None or not np.all(np.isfinite(x)):
-                raise StrategyError(f"QP backend {name} failed: {exc}") from exc
-            self._inexact += 1
-        except Exception as exc:  # a backend may raise on failure
-            raise StrategyError(f"QP backend {name} failed: {exc}") from exc
-        return np.clip(x, lb, ub)
-
     def _priority(self, task, model, hz, warm, plan):
         """Lexicographic: the first priority row over the horizon, then the others (within ``hz``)."""
         l, first = task.l, task.priority[0]
@@ -362,9 +281,9 @@ class MPC(ReductionStrategy):
         if ratio > 0 or l != 2:  # box-only backends: the weight ratio
             w = np.where(w1 > 0, ratio or PRIORITY_RATIO, 1.0) * task.weights
             P, q, _, _ = box_qp(model, w, *self._weights(), lo, up)
-            return self._solve(P, q, hz.lb, hz.ub, warm["U"], hz.rows)
+            return self._solver.solve(P, q, hz.lb, hz.ub, warm["U"], hz.rows)
         P1, q1 = residual_qp(model, w1, task.P, task.D, task.h, float(self.params["r"]))
-        U1 = plan["U1"] = self._solve(P1, q1, hz.lb, hz.ub, warm["U1"], hz.rows)
+        U1 = plan["U1"] = self._solver.solve(P1, q1, hz.lb, hz.ub, warm["U1"], hz.rows)
         a = model.A[:, first, :]  # (K, 2)
         c = np.einsum("ka,ka->k", a, U1.reshape(model.K, l) - model.u_ref)
         U0, N, tlo, thi = hyperplane_segments(a, c, model.u_ref, hz.lb.reshape(-1, l), hz.ub.reshape(-1, l))
@@ -373,7 +292,7 @@ class MPC(ReductionStrategy):
         if self._plan is not None and "side" in self._plan[1]:  # the ends held at the last step, shifted
             side = self._shifted(task, model, None, "side")
             t0 = np.where(side > 0.5, thi, np.where(side < -0.5, tlo, t0))
-        t = self._solve(*restrict(P2, q2, U0, N), tlo, thi, t0, segment_rows(hz, U0, N))
+        t = self._solver.solve(*restrict(P2, q2, U0, N), tlo, thi, t0, segment_rows(hz, U0, N))
         plan["side"] = np.where(t >= thi, 1.0, np.where(t <= tlo, -1.0, 0.0))[:, None]
         return U0 + N @ t
 

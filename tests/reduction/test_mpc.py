@@ -388,8 +388,8 @@ def test_an_inexact_backend_answer_is_clipped_and_counted_a_missing_one_fails():
 
     from dynamics.errors import QPError, StrategyError
 
-    strategy = make_strategy("mpc")
-    strategy._inexact = 0
+    strategy = make_strategy("mpc")._solver
+    strategy.inexact = 0
     lb, ub = -np.ones(3), np.ones(3)
     P, q = np.eye(3), np.zeros(3)
 
@@ -397,12 +397,12 @@ def test_an_inexact_backend_answer_is_clipped_and_counted_a_missing_one_fails():
         raise QPError("almost solved", solution=SimpleNamespace(x=np.array([0.5, 2.0, -3.0])))
 
     strategy._backend = inexact
-    np.testing.assert_array_equal(strategy._backend_solution(P, q, lb, ub), [0.5, 1.0, -1.0])
-    assert strategy._inexact == 1
+    np.testing.assert_array_equal(strategy.backend_solution(P, q, lb, ub), [0.5, 1.0, -1.0])
+    assert strategy.inexact == 1
 
     def empty(*args):
         raise QPError("no point", solution=SimpleNamespace(x=np.full(3, np.nan)))
 
     strategy._backend = empty
     with pytest.raises(StrategyError, match="QP backend clarabel failed"):
-        strategy._backend_solution(P, q, lb, ub)
+        strategy.backend_solution(P, q, lb, ub)
