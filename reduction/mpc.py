@@ -70,7 +70,25 @@ class MPC(ReductionStrategy):
     ``edd = -(P e + D edot)`` from ``(e0, edot0)``; the torque it would need at
     each block start ``tau_k = k Delta`` is ``u_ref,k + A_k^{-1} (edd(tau_k) - d0)``
     (``u*`` itself for block 0).  If every one is inside the box, ``reduce``
-    returns ``Reduction.keep_all``: ``u*`` is applied bit for bit.
+    returns ``Reduction.keep_all``: ``u*`` is applied bit for bit.  Block 0
+    is tested exactly (``BOUND_TOL``); blocks k >= 1 (and the rate rows)
+    with ``gate_margin`` (N m) of room: a noise-aware threshold, since the
+    later blocks extrapolate the measured ``edot0``.  While the previous step
+    planned, the gate lets go only when the later blocks are ``gate_release``
+    inside the box (hysteresis).  Both 0 (the defaults): the gate of before.
+
+    A rate limit the controller knows (``task.rate_limit`` r (l,), N m/s):
+    block 0 lies in the step's box (``task.lower/upper``, the magnitude box
+    and ``u_prev +- r h``), blocks k >= 1 in the magnitude box (from
+    :meth:`reset`'s ``RunContext``), and consecutive blocks obey
+    ``|u_k - u_{k-1}| <= r Delta`` (:mod:`reduction.mpc_rate`); the gate
+    tests the unconstrained plan against the same constraints.  The rows are
+    general inequalities: the box QP's optimum is used where it meets them,
+    else ``rate_backend`` solves the QP with them
+    (:func:`reduction.qp.general.solve_general_qp`).  The shifted plan of the
+    previous step meets them (block 0 moves ``h / Delta`` of the way to block
+    1, at most ``r h``).  Without a rate the QP and the gate are the box-only
+    ones, bit for bit.
 
     ``mode = "priority"``: lexicographic over the horizon (Del Prete et al.,
     ICRA 2014).  Level 1 minimises the predicted eq.-7 residuals of the first
@@ -97,8 +115,8 @@ class MPC(ReductionStrategy):
     ``info``: ``active`` (1 when the QP ran), ``qp_solves``, ``cold_starts``
     (QPs the warm start left to a cold active set), ``qp_inexact`` (backend
     answers used although they missed the optimality check), ``backend_calls``
-    (QPs the warm-started active set left to the backend), ``qp_time_us``,
-    ``cond_SB``.
+    (QPs the warm-started active set left to the backend), ``rate_solves``
+    (QPs solved with the rate rows), ``qp_time_us``, ``cond_SB``.
 
     Parameters
     ----------
@@ -124,6 +142,15 @@ class MPC(ReductionStrategy):
         the previous step shifted by one step (:func:`box_qp_active_set`,
         which stops only at the KKT point, the exact optimum); the backend
         where it does not converge.  ``False``: the backend always.
+    gate_margin : float
+        Room (N m, >= 0) the gate gives blocks k >= 1 of the unconstrained
+        plan beyond the box and the rate rows before the QP runs.
+    gate_release : float
+        While the previous step planned, the gate returns to ``u*`` only when
+        blocks k >= 1 are this far (N m, >= 0) inside the box and the rows.
+    rate_backend : {"clarabel", "osqp", "daqp"}
+        Backend of the QPs with rate rows (DAQP, a dense dual active set, is
+        about 20 times faster than Clarabel on these 82-variable QPs).
     """
 
     name = "mpc"

@@ -86,11 +86,22 @@ class BoxQP(ReductionStrategy):
     exactly.  The backend is made at the first solve (its library imported
     then, not by ``servoreduce validate``).
 
+    The term ``rho ||u - u_prev||^2`` is Härkegård's dynamic control
+    allocation (O. Härkegård, "Dynamic control allocation using constrained
+    quadratic programming", J. Guidance, Control, and Dynamics 27(6), 2004):
+    a penalty on the torque rate ``(u - u_prev) / h`` that, among torques
+    equally good for the task, picks the one nearest the previous command,
+    and with a larger ``rho`` trades servo error for smoother torques (a
+    frequency-dependent allocation).  It is a penalty, not a limit: a rate
+    limit the controller knows shrinks the box instead
+    (``task.lower/upper`` is then the reachable box, ``u_prev +- r h``).
+
     Parameters
     ----------
     backend : {"active-set", "osqp", "clarabel", "cvxpy", "daqp"}
     regularization : float
-        ``rho`` ((m/s^2)^2 per (N m)^2), small: it only breaks ties.
+        ``rho`` ((m/s^2)^2 per (N m)^2); the default 1e-6 is small: it only
+        breaks ties (the rate penalty of the dynamic allocation above).
     """
 
     name = "qp"

@@ -71,8 +71,10 @@ def test_qp_with_rows_against_scipy(name, seed):
         np.zeros(q.size),
         jac=lambda x: P @ x + q,
         bounds=list(zip(lb, ub)),
-        constraints=[{"type": "ineq", "fun": lambda x: hi - C @ x, "jac": lambda x: -C},
-                     {"type": "ineq", "fun": lambda x: C @ x - lo, "jac": lambda x: C}],
+        constraints=[
+            {"type": "ineq", "fun": lambda x: hi - C @ x, "jac": lambda x: -C},
+            {"type": "ineq", "fun": lambda x: C @ x - lo, "jac": lambda x: C},
+        ],
         method="SLSQP",
         options={"ftol": 1e-14, "maxiter": 500},
     )
@@ -138,7 +140,7 @@ def test_mpc_that_knows_the_rate_beats_itself_blind(case_c_runs):
 
 def test_no_mpc_run_exceeds_the_rate(case_c_runs):
     setup, runs = case_c_runs
-    for known, res in runs.items():
+    for res in runs.values():
         assert res.status == "ok"
         du = np.abs(np.diff(res.u[:-1], axis=0))
         assert np.all(du <= RATE * setup.h * (1 + 1e-12))
