@@ -74,8 +74,9 @@ class MPC(ReductionStrategy):
     is tested exactly (``BOUND_TOL``); blocks k >= 1 (and the rate rows)
     with ``gate_margin`` (N m) of room: a noise-aware threshold, since the
     later blocks extrapolate the measured ``edot0``.  While the previous step
-    planned, the gate lets go only when the later blocks are ``gate_release``
-    inside the box (hysteresis).  Both 0 (the defaults): the gate of before.
+    planned, the gate lets go only when every block, ``u*`` included, is
+    ``gate_release`` inside the box (hysteresis: under encoder noise ``u*``
+    crosses the bound back and forth as a saturation ends).  Both 0 (the defaults): the gate of before.
 
     A rate limit the controller knows (``task.rate_limit`` r (l,), N m/s):
     block 0 lies in the step's box (``task.lower/upper``, the magnitude box
@@ -147,7 +148,7 @@ class MPC(ReductionStrategy):
         plan beyond the box and the rate rows before the QP runs.
     gate_release : float
         While the previous step planned, the gate returns to ``u*`` only when
-        blocks k >= 1 are this far (N m, >= 0) inside the box and the rows.
+        every block is this far (N m, >= 0) inside the box and the rows.
     rate_backend : {"clarabel", "osqp", "daqp"}
         Backend of the QPs with rate rows (DAQP, a dense dual active set, is
         about 20 times faster than Clarabel on these 82-variable QPs).

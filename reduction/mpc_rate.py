@@ -116,16 +116,19 @@ def rate_rows(K, l, rate, delta):
 def gate_keeps(U, hz, margin=0.0):
     """Whether the unconstrained plan ``U`` (K, l) keeps within the horizon's constraints.
 
-    Block 0 (``u*``) is tested against the step's box to ``BOUND_TOL``;
-    blocks ``k >= 1`` and the rate rows to ``BOUND_TOL + margin`` (N m): a
-    positive margin lets the prediction leave by that much, a negative one
-    asks it to stay that far inside (the gate's hysteresis while active).
+    Blocks ``k >= 1`` and the rate rows are tested to ``BOUND_TOL + margin``
+    (N m): a positive margin lets the prediction leave by that much, a
+    negative one asks it to stay that far inside (the gate's hysteresis while
+    active).  Block 0 (``u*``) is tested against the step's box to
+    ``BOUND_TOL``, and to ``BOUND_TOL + margin`` for a negative margin: a
+    ``u*`` outside the box always plans, one just inside keeps planning.
     """
     if not np.all(np.isfinite(U)):
         return False
     l = U.shape[1]
     lb, ub = hz.lb.reshape(-1, l), hz.ub.reshape(-1, l)
-    if not (np.all(U[0] <= ub[0] + BOUND_TOL) and np.all(U[0] >= lb[0] - BOUND_TOL)):
+    tol0 = BOUND_TOL + min(margin, 0.0)
+    if not (np.all(U[0] <= ub[0] + tol0) and np.all(U[0] >= lb[0] - tol0)):
         return False
     tol = BOUND_TOL + margin
     if not (np.all(U[1:] <= ub[1:] + tol) and np.all(U[1:] >= lb[1:] - tol)):
