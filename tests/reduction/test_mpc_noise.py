@@ -9,7 +9,7 @@ exact                    17.55 mm   6.31 mm    0.36         0.190 mm        0.18
 20 bits, backward diff.  17.56 mm   6.38 mm    0.36         0.190 mm        0.188 mm
 20 bits, kalman          17.55 mm   6.33 mm    0.36         0.189 mm        0.188 mm
 17 bits, backward diff.  17.86 mm   7.66 mm    0.43         0.192 mm        0.190 mm
-17 bits, kalman          17.65 mm   6.76 mm    0.38         ...             0.188 mm
+17 bits, kalman          17.65 mm   6.76 mm    0.38         0.192 mm        0.188 mm
 =======================  =========  =========  ===========  ==============  =========
 """
 

@@ -47,6 +47,8 @@ def test_the_gate_tests_block_zero_exactly_and_the_rest_with_the_margin_and_the_
     assert not gate_keeps(U + [[0.0, 0.0], [0.0, 0.0], [0.003, 0.0]], hz, margin=-0.001)
     assert not gate_keeps(U + [[0.041, 0.0], [0.041, 0.0], [0.041, 0.0]], hz, margin=1.0)  # u* out: always
     assert not gate_keeps(np.full((3, 2), np.nan), hz, margin=1.0)
+    near = np.array([[0.0395, 0.0], [0.0, 0.0], [0.0, 0.0]])  # u* 0.5 mN m inside the box
+    assert gate_keeps(near, hz, margin=0.005) and not gate_keeps(near, hz, margin=-0.001)  # release: u* too
     no_rate = horizon(3, 2, *mag)
     far = np.array([[0.0, 0.0], [0.0, 0.0], [0.039, 0.039]])
     assert gate_keeps(far, no_rate) and not gate_keeps(far, no_rate, margin=-0.002)
@@ -147,3 +149,15 @@ def test_no_mpc_run_exceeds_the_rate(case_c_runs):
         assert du.max() >= RATE * setup.h * (1 - 1e-9)  # it binds
     dc = np.abs(np.diff(np.clip(runs[True].u_cmd[:-1], setup.lower, setup.upper), axis=0))
     assert np.all(dc <= RATE * setup.h * (1 + 1e-9))  # mpc's own commands stay in the reachable box
+
+
+def test_gate_release_applies_right_after_a_planned_step_only():
+    from types import SimpleNamespace
+
+    strategy = make_strategy("mpc", gate_margin=0.003, gate_release=0.002)
+    task = SimpleNamespace(step=6)
+    assert strategy._gate_margin(task) == 0.003
+    strategy._plan = (5, {})
+    assert strategy._gate_margin(task) == -0.002
+    strategy._plan = (4, {})
+    assert strategy._gate_margin(task) == 0.003
