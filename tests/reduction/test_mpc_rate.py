@@ -124,8 +124,8 @@ def _tail(res, after=5.0):
 
 @pytest.fixture(scope="module")
 def case_c_runs():
-    """mpc on case C for 6.5 s at 0.5 N m/s, the controller knowing the rate and blind to it."""
-    setup = run_setup("seed_cases", "C").replace(duration=6.5)
+    """mpc on case C for 6 s at 0.5 N m/s, the controller knowing the rate and blind to it (about 35 s)."""
+    setup = run_setup("seed_cases", "C").replace(duration=6.0)
     runs = {}
     for known in (True, False):
         runs[known] = simulate(setup.replace(actuator=Actuator(rate_limit=RATE, known=known)), get_strategy("mpc")())
@@ -133,7 +133,7 @@ def case_c_runs():
 
 
 def test_mpc_that_knows_the_rate_beats_itself_blind(case_c_runs):
-    """Measured (t > 5 s, whole 10 s run): 6.76 mm known against 30.1 mm blind (qp: 25.4 / 25.3)."""
+    """Measured (t > 5 s): 6.76 mm known against 30.3 mm blind (10 s runs: 6.76 / 30.1; qp: 25.4 / 25.3)."""
     _, runs = case_c_runs
     known, blind = _tail(runs[True]), _tail(runs[False])
     assert known < 0.5 * blind
