@@ -47,8 +47,9 @@ def test_the_gate_tests_block_zero_exactly_and_the_rest_with_the_margin_and_the_
     assert not gate_keeps(U + [[0.0, 0.0], [0.0, 0.0], [0.003, 0.0]], hz, margin=-0.001)
     assert not gate_keeps(U + [[0.041, 0.0], [0.041, 0.0], [0.041, 0.0]], hz, margin=1.0)  # u* out: always
     assert not gate_keeps(np.full((3, 2), np.nan), hz, margin=1.0)
-    near = np.array([[0.0395, 0.0], [0.0, 0.0], [0.0, 0.0]])  # u* 0.5 mN m inside the box
+    near = np.array([[0.0395, 0.0], [0.03, 0.0], [0.03, 0.0]])  # u* 0.5 mN m inside the box, the rest 10
     assert gate_keeps(near, hz, margin=0.005) and not gate_keeps(near, hz, margin=-0.001)  # release: u* too
+    assert gate_keeps(near - [[0.0095, 0.0], [0.0, 0.0], [0.0, 0.0]], hz, margin=-0.001)  # u* 10 mN m inside
     no_rate = horizon(3, 2, *mag)
     far = np.array([[0.0, 0.0], [0.0, 0.0], [0.039, 0.039]])
     assert gate_keeps(far, no_rate) and not gate_keeps(far, no_rate, margin=-0.002)
