@@ -151,7 +151,7 @@ class MPC(ReductionStrategy):
         every block is this far (N m, >= 0) inside the box and the rows.
     rate_backend : {"clarabel", "osqp", "daqp"}
         Backend of the QPs with rate rows (DAQP, a dense dual active set, is
-        about 20 times faster than Clarabel on these 82-variable QPs).
+        about 15 times faster than Clarabel on the default horizon's 82-variable QPs).
     """
 
     name = "mpc"
