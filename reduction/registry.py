@@ -12,6 +12,7 @@ reason; it never raises out of discovery.
 
 from __future__ import annotations
 
+import ast
 import hashlib
 import importlib.util
 import inspect
@@ -174,11 +175,49 @@ def strategy_identity(cls):
 
 
 def _module_digest(cls):
-    """Hash of the source file of ``cls``'s module: a changed built-in changes its runs' ids."""
+    """Hash of the sources ``cls``'s module runs: its file and the package modules it imports, transitively.
+
+    A changed built-in, or a module it imports from its package (``mpc``'s
+    ``mpc_model``, ``qp``'s backends, the strategy base), changes its runs' ids.
+    """
     try:
-        return hashlib.sha256(Path(inspect.getsourcefile(cls)).read_bytes()).hexdigest()[:12]
-    except (OSError, TypeError):  # no source (a frozen install): the name alone
+        paths = package_sources(Path(inspect.getsourcefile(cls)))
+        h = hashlib.sha256()
+        for path in paths:
+            h.update(path.read_bytes())
+        return h.hexdigest()[:12]
+    except (OSError, TypeError, SyntaxError):  # no source (a frozen install): the name alone
         return "nosource"
+
+
+def package_sources(path):
+    """``path`` and every module of its top-level package it imports, transitively (sorted paths).
+
+    Imports are read from the source (:mod:`ast`), relative ones (``from .x import y``)
+    and absolute ones within the same top-level package, so nothing is imported.
+    """
+    path = Path(path).resolve()
+    root = next((p for p in path.parents if not (p / "__init__.py").exists()), path.parent)
+    top = path.relative_to(root).parts[0]
+    seen, todo = set(), [path]
+    while todo:
+        f = todo.pop()
+        if f in seen or not f.exists():
+            continue
+        seen.add(f)
+        package = f.parent.relative_to(root).parts
+        for node in ast.walk(ast.parse(f.read_text())):
+            names = []
+            if isinstance(node, ast.ImportFrom):
+                base = package[: len(package) - node.level + 1] if node.level else ()
+                mod = (*base, *(node.module.split(".") if node.module else ()))
+                names = [mod, *((*mod, a.name) for a in node.names)]
+            elif isinstance(node, ast.Import):
+                names = [tuple(a.name.split(".")) for a in node.names]
+            for mod in names:
+                if mod and mod[0] == top:
+                    todo += [root.joinpath(*mod).with_suffix(".py"), root.joinpath(*mod, "__init__.py")]
+    return sorted(seen)
 
 
 def registered():

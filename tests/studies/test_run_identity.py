@@ -131,3 +131,23 @@ def test_a_run_with_encoders_is_decided_like_the_loop_itself():
         sc = resolve_scenario({"duration": 0.02, "initial_state": {"q": q0}, "measurement": measurement})
         assert run_engine(sc) == engine
         assert simulate(*build(sc)).engine == engine
+
+
+def test_a_strategy_identity_covers_the_package_modules_its_module_imports(tmp_path):
+    """mpc's id covers mpc_model, mpc_rate, mpc_solve and the qp backends it calls; seed's not mpc's modules."""
+    from reduction.registry import package_sources
+
+    root = Path(choice.__file__).resolve().parents[2]
+    names = {p.relative_to(root).as_posix() for p in package_sources(root / "reduction" / "mpc.py")}
+    assert {"reduction/mpc_model.py", "reduction/mpc_rate.py", "reduction/mpc_solve.py", "reduction/base.py"} <= names
+    assert "reduction/qp/general.py" in names and "reduction/__init__.py" not in names
+    seed = {p.relative_to(root).as_posix() for p in package_sources(root / "reduction" / "seed.py")}
+    assert "reduction/mpc_model.py" not in seed and "reduction/base.py" in seed
+    pkg = tmp_path / "pkg"  # a copy of a package: edit a module one strategy imports
+    (pkg / "sub").mkdir(parents=True)
+    for rel, text in {"__init__.py": "", "helper.py": "X = 1\n", "sub/__init__.py": "",
+                      "sub/strategy.py": "from ..helper import X\nimport pkg.other\n", "other.py": "",
+                      "unused.py": ""}.items():  # fmt: skip
+        (pkg / rel).write_text(text)
+    found = {p.relative_to(pkg).as_posix() for p in package_sources(pkg / "sub" / "strategy.py")}
+    assert found == {"sub/strategy.py", "helper.py", "other.py"}  # not the package inits every import runs
