@@ -13,8 +13,9 @@ Usage::
     python scripts/readme_figures.py          # re-simulate the seed cases, rewrite the blocks
 
 The ``predictive`` block summarises the committed predictive, robustness,
-five-bar and three-link results (``results/``); ``tests/test_readme_figures.py``
-recomputes it from the stored Parquet files.
+five-bar and three-link results (``results/``), the ``sensors`` blocks the
+committed sensors studies; ``tests/test_readme_figures.py`` recomputes them
+from the stored Parquet files.
 """
 
 from __future__ import annotations
@@ -34,6 +35,8 @@ BLOCK_FILES = {
     "robustness": ROOT / "docs" / "findings.md",
     "benchmarks": ROOT / "docs" / "benchmarks.md",
     "sweep-benchmark": ROOT / "docs" / "benchmarks.md",
+    "sensors": ROOT / "README.md",
+    "sensors-five-bar": ROOT / "docs" / "sensors.md",
 }
 
 
@@ -221,9 +224,42 @@ def robustness_block(results=ROOT / "results"):
     return "\n".join(lines)
 
 
+def sensors_block(study="sensors", results=ROOT / "results"):
+    """The Markdown table of a sensors study: per case, the best per-step strategy against ``mpc``.
+
+    Tail max ‖s‖ is the mean over the noise seeds where a case is repeated;
+    ``s1`` is the first priority row's tail max.
+    """
+    from studies import report as rp
+    from studies.report.variants import without_label
+
+    res = rp.load_results(results / study)
+    ok = res.ok.assign(variant=[without_label(v, lab) for v, lab in zip(res.ok["variant"], res.ok["label"])])
+    lines = [
+        f"| case (`results/{study}`) | best per-step: tail max ‖s‖ (mm) | `mpc` | ratio "
+        "| `mpc[mode=priority]` s1 max (mm) | `seed` s1 max (mm) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for case in [c["label"] for c in res.manifest["spec"]["cases"]]:  # the spec's order
+        g = ok[ok["label"] == case]
+        tail = g.groupby("variant")["norm_max_late"].mean() * 1e3
+        s1 = g.groupby("variant")["s1_max_late"].mean() * 1e3
+        best = min((v for v in tail.index if not v.startswith("mpc")), key=tail.get)
+        lines.append(
+            f"| {case} | `{best}` {tail[best]:.2f} | {tail['mpc']:.2f} | {tail['mpc'] / tail[best]:.2f} "
+            f"| {s1['mpc[mode=priority]']:.3f} | {s1['seed']:.3f} |"
+        )
+    return "\n".join(lines)
+
+
 if __name__ == "__main__":
     sys.path.insert(0, str(ROOT))
     write_block("seed-cases", seed_case_block(seed_results()))
     write_block("predictive", predictive_block())
     write_block("robustness", robustness_block())
-    print("README.md: seed-cases block written; docs/findings.md: predictive and robustness blocks written")
+    write_block("sensors", sensors_block("sensors"))
+    write_block("sensors-five-bar", sensors_block("sensors_five_bar"))
+    print(
+        "README.md: seed-cases and sensors blocks written; docs/findings.md: predictive and robustness blocks; "
+        "docs/sensors.md: the five-bar sensors block"
+    )

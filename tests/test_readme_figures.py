@@ -4,6 +4,8 @@ findings tables (docs/findings.md)."""
 import importlib.util
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -37,6 +39,14 @@ def test_robustness_table_is_what_the_committed_results_give():
     )
 
 
+@pytest.mark.parametrize("name, study", [("sensors", "sensors"), ("sensors-five-bar", "sensors_five_bar")])
+def test_sensors_tables_are_what_the_committed_results_give(name, study):
+    rf = readme_figures()
+    assert rf.written_block(name) == rf.sensors_block(study), (
+        f"the {name} table is stale: run `python scripts/readme_figures.py`"
+    )
+
+
 def test_blocks_are_replaced_between_their_markers():
     rf = readme_figures()
     text = "a\n<!-- x:start -->\nold\n<!-- x:end -->\nb"
@@ -46,7 +56,15 @@ def test_blocks_are_replaced_between_their_markers():
 def test_every_block_stands_once_in_its_file_and_nowhere_else():
     """The writers (this script, benchmarks/run.py --readme, benchmarks/sweep.py --readme) find their markers."""
     rf = readme_figures()
-    assert set(rf.BLOCK_FILES) == {"seed-cases", "predictive", "robustness", "benchmarks", "sweep-benchmark"}
+    assert set(rf.BLOCK_FILES) == {
+        "seed-cases",
+        "predictive",
+        "robustness",
+        "benchmarks",
+        "sweep-benchmark",
+        "sensors",
+        "sensors-five-bar",
+    }
     pages = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
     for name, path in rf.BLOCK_FILES.items():
         for page in pages:

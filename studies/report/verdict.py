@@ -191,6 +191,22 @@ def family_line(what, how, agg, sd=None, unit="", baseline=None):
 PER_VALUE = ("norm_max_late", "norm_rms_late")
 
 
+def _values_in_order(res, by):
+    """The values of the run column ``by``: case labels in the spec's order, others sorted."""
+    if not by or by not in res.ok:
+        return []
+    present = list(dict.fromkeys(res.ok[by]))
+    spec = (getattr(res, "manifest", None) or {}).get("spec") or {}
+    cases = [c.get("label") for c in spec.get("cases") or []] if by == "label" else []
+    first = [v for v in cases if v in present]
+    rest = [v for v in present if v not in first]
+    try:
+        rest = sorted(rest)
+    except TypeError:  # mixed kinds: as they come
+        pass
+    return first + rest
+
+
 def per_value(ok, by, values, families, repeat_key=None, baseline=None):
     """The verdict's sentences on :data:`PER_VALUE` at each of ``values`` of the run column ``by``.
 
@@ -245,7 +261,7 @@ def verdict(res):
     ok, families = _with_score_and_rows(ok, res)
     repeat_key = getattr(res, "repeat_key", None)
     by = getattr(res, "verdict_by", None)
-    values = list(dict.fromkeys(res.ok[by])) if by and by in res.ok else []  # in run order
+    values = _values_in_order(res, by)
     res = SimpleNamespace(ok=ok, axes=res.axes, variants=tuple(dict.fromkeys(ok["variant"])))
     lines = []
     for column, what, how, scale, unit in families:

@@ -24,8 +24,9 @@ def _study(folder, by="label"):
          "norm_rms_late": v / 3, "s1_rms": v / 4, "s2_rms": v / 5, "u_tv": 0.1}
         for case, by_strategy in TAIL.items() for s, v in by_strategy.items()
     ]  # fmt: skip
-    pd.DataFrame(rows).to_parquet(folder / "runs.parquet")
-    (folder / "manifest.json").write_text(json.dumps({"spec": {"report": {"verdict_by": by}}}))
+    cases = [{"label": "ideal"}, {"label": "20 bit"}, {"label": "16 bit"}]  # the spec's order, not the runs'
+    pd.DataFrame(rows[::-1]).to_parquet(folder / "runs.parquet")
+    (folder / "manifest.json").write_text(json.dumps({"spec": {"cases": cases, "report": {"verdict_by": by}}}))
     return rp.load_results(folder)
 
 
