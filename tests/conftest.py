@@ -55,7 +55,7 @@ def readme_plugin(tmp_path):
 
 
 def pytest_collection_modifyitems(config, items):
-    """Tests marked ``slow`` run only with ``SERVOREDUCE_SLOW=1`` (a benchmark covers each)."""
+    """Tests marked ``slow`` run only with ``SERVOREDUCE_SLOW=1`` (a benchmark or a default test covers each)."""
     if os.environ.get("SERVOREDUCE_SLOW"):
         return
     skip = pytest.mark.skip(reason="slow: set SERVOREDUCE_SLOW=1 to run")

@@ -55,7 +55,7 @@ BAD = [  # (--set item, what the one-line error must say)
     ("report.weights=[1.0, 2.0, 3.0]", "report.weights: expected 2 weights (one per servo row of two_link), got 3"),
     (
         'override_builtins=["nope"]',
-        "override_builtins: 'nope' names no built-in strategy; the built-ins are ['lex', 'mpc', 'none', ",
+        "override_builtins: 'nope' names no built-in strategy or estimator; the built-ins are ['backward_difference', ",
     ),
     (
         'strategies=[{ name = "lex", params = { levels = [[1, 2, 3]] } }]',

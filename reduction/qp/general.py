@@ -14,7 +14,6 @@ apply to general rows.
 from __future__ import annotations
 
 import numpy as np
-import scipy.sparse as sp
 
 from dynamics.errors import QPError
 
@@ -84,6 +83,8 @@ def _clarabel(P, q, lb, ub, C, lo, hi):
     Ps, qs = sigma * sigma * P, sigma * q
     c = 1.0 / float(Ps.diagonal().max())
     rows, cols = upper_csc_pattern(k)
+    import scipy.sparse as sp  # here: validate imports no scipy
+
     Pu = sp.csc_matrix(((c * Ps)[rows, cols], (rows, cols)), shape=(k, k))
     I = np.eye(k)
     A = sp.csc_matrix(np.vstack([I, -I, C, -C]))
@@ -102,6 +103,8 @@ def _osqp(P, q, lb, ub, C, lo, hi):
     k = q.size
     rows, cols = upper_csc_pattern(k)
     prob = osqp.OSQP()
+    import scipy.sparse as sp  # here: validate imports no scipy
+
     prob.setup(
         sp.csc_matrix((P[rows, cols], (rows, cols)), shape=(k, k)),
         q,

@@ -69,8 +69,16 @@ def test_a_blind_controller_gets_the_magnitude_box_every_step():
     assert all(np.array_equal(lo, box[0]) and np.array_equal(hi, box[1]) for lo, hi in boxes)
 
 
-@pytest.mark.parametrize("name, params", STRATEGIES, ids=[f"{n}{p or ''}" for n, p in STRATEGIES])
-@pytest.mark.parametrize("variant", list(VARIANTS))
+def _grid():
+    """Strategy x actuator: by default every strategy with all three, ``seed`` and ``qp`` with each (slow: the rest)."""
+    for variant in VARIANTS:
+        for name, params in STRATEGIES:
+            covered = variant == "all-three" or (name in ("seed", "qp") and not params)
+            marks = () if covered else (pytest.mark.slow,)
+            yield pytest.param(variant, name, params, marks=marks, id=f"{variant}-{name}{params or ''}")
+
+
+@pytest.mark.parametrize("variant, name, params", list(_grid()))
 def test_every_kernel_strategy_runs_the_same_with_actuator_dynamics(case_c, variant, name, params):
     """Case C through its saturated episode (4.6 to 6.1 s): q, y, u_cmd, u to 1e-9, same status and rounds."""
     setup = case_c.replace(actuator=VARIANTS[variant])

@@ -130,8 +130,14 @@ def test_plant_mismatch_substeps_and_weights_run_the_same():
     assert py.held.any()
 
 
-@pytest.mark.parametrize("compensated", [False, True], ids=["plant-only", "compensated"])
-@pytest.mark.parametrize("name", ["none", "seed", "qp"])
+@pytest.mark.parametrize(
+    "name, compensated",
+    [
+        pytest.param(name, comp, id=f"{name}-{'compensated' if comp else 'plant-only'}",
+                     marks=() if (name, comp) in (("seed", False), ("qp", True)) else (pytest.mark.slow,))
+        for name in ("none", "seed", "qp") for comp in (False, True)
+    ],
+)  # fmt: skip
 def test_joint_friction_runs_the_same(name, compensated):
     """Friction in the plant (and in the controller's CTC step when compensated), per-input coefficients."""
     friction = Friction(viscous=[0.005, 0.003], coulomb=[0.01, 0.006], smoothing=0.05, compensated=compensated)

@@ -39,8 +39,16 @@ def both(setup, sensors, strategy="seed"):
     return [simulate(setup, get_strategy(strategy)(), engine=engine) for engine in ("python", "compiled")]
 
 
-@pytest.mark.parametrize("study, limits", SYSTEMS, ids=[s for s, _ in SYSTEMS])
-@pytest.mark.parametrize("estimator, params", ESTIMATORS, ids=[f"{e}{p or ''}" for e, p in ESTIMATORS])
+def _grid():
+    """Each estimator on the seed arm; on the five-bar ``kalman`` by default (slow: the others)."""
+    for study, limits in SYSTEMS:
+        for estimator, params in ESTIMATORS:
+            covered = study == "seed_cases" or (estimator == "kalman" and not params)
+            marks = () if covered else (pytest.mark.slow,)
+            yield pytest.param(study, limits, estimator, params, marks=marks, id=f"{estimator}{params or ''}-{study}")
+
+
+@pytest.mark.parametrize("study, limits, estimator, params", list(_grid()))
 def test_every_builtin_estimator_runs_the_same_in_both_engines(study, limits, estimator, params):
     setup = study_setup(study, limits, duration=2.0)
     for label, kw in SENSORS.items():

@@ -65,7 +65,7 @@ def test_a_plugin_cannot_corrupt_the_shared_preview():
         def reset(self, run):
             run.preview.u_ref[:] = 0.0
 
-    with pytest.raises(ValueError, match="read-only"):
+    with pytest.raises(StrategyError, match=r"reset\(\) raised ValueError: assignment destination is read-only"):
         simulate(setup, Scribbler(), preview=preview)
     np.testing.assert_array_equal(preview.u_ref, before)
     assert simulate(setup, make_strategy("mpc"), preview=preview).status == "ok"
