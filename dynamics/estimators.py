@@ -34,6 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .entry_points import load_entry_points
 from .errors import ParameterError
 
 
@@ -275,21 +276,9 @@ def register_estimator(cls, origin, override=()):
 
 def _discover_entry_points():
     global _entry_points_done
-    if _entry_points_done:
-        return
-    _entry_points_done = True
-    from importlib import metadata
-
-    for ep in metadata.entry_points(group=ENTRY_POINT_GROUP):
-        try:
-            obj = ep.load()
-        except Exception as exc:  # a broken package must not break the CLI
-            _unavailable[ep.name] = f"entry point {ep.value}: {type(exc).__name__}: {exc}"
-            continue
-        ok = isinstance(obj, type) and issubclass(obj, Estimator)
-        why = register_estimator(obj, f"entry point {ep.value}") if ok else "not an Estimator subclass"
-        if why:
-            _unavailable[ep.name] = f"entry point {ep.value}: {why}"
+    if not _entry_points_done:
+        _entry_points_done = True
+        load_entry_points(ENTRY_POINT_GROUP, Estimator, register_estimator, _unavailable)
 
 
 def get_estimator(name):

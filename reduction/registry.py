@@ -17,9 +17,9 @@ import hashlib
 import importlib.util
 import inspect
 import sys
-from importlib import metadata
 from pathlib import Path
 
+from dynamics.entry_points import load_entry_points
 from dynamics.errors import UnknownNameError
 from dynamics.estimators import Estimator, register_estimator
 
@@ -44,24 +44,15 @@ _entry_points_done = False
 
 
 def _register(cls, origin):
+    """Register ``cls`` from ``origin``; None (a strategy is never refused here)."""
     _registry[cls.name] = (cls, origin)
 
 
 def _discover_entry_points():
     global _entry_points_done
-    if _entry_points_done:
-        return
-    _entry_points_done = True
-    for ep in metadata.entry_points(group=ENTRY_POINT_GROUP):
-        try:
-            obj = ep.load()
-        except Exception as exc:  # a broken package must not break the CLI
-            _unavailable[ep.name] = f"entry point {ep.value}: {type(exc).__name__}: {exc}"
-            continue
-        if inspect.isclass(obj) and issubclass(obj, ReductionStrategy):
-            _register(obj, f"entry point {ep.value}")
-        else:
-            _unavailable[ep.name] = f"entry point {ep.value} is not a ReductionStrategy subclass"
+    if not _entry_points_done:
+        _entry_points_done = True
+        load_entry_points(ENTRY_POINT_GROUP, ReductionStrategy, _register, _unavailable)
 
 
 def load_plugin(path, override=()):

@@ -10,8 +10,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from dynamics import Friction, Measurement, make_path
-from dynamics.actuator import Actuator
+from dynamics import Measurement, make_path
 from dynamics.errors import ServoreduceError, SpecError, StrategyError
 from dynamics.estimators import get_estimator
 from dynamics.systems import assemble, get_system
@@ -21,6 +20,7 @@ from reduction.registry import get_strategy, load_plugin, strategy_identity
 
 from .initial_state import check_initial_q
 from .limits import RunTimeout, interrupted, time_limit
+from .loop_parts import actuator_of, friction_of, measurement_of
 from .metrics import path_metrics, run_metrics
 from .spec import StorageSpec, spec_field
 
@@ -41,18 +41,6 @@ def scenario_params(scenario):
     if params["plant"]["friction"] is None:  # runs without friction keep their ids
         del params["plant"]["friction"]
     return params
-
-
-def _actuator(scenario, l=None):
-    """The :class:`~dynamics.actuator.Actuator` of a scenario (checked for ``l`` inputs if given), or None."""
-    spec = scenario.actuator
-    if spec is None:
-        return None
-    with spec_field("actuator"):
-        actuator = Actuator(spec.delay_steps, spec.rate_limit, spec.time_constant, spec.known)
-        if l is not None:
-            actuator.check(l, scenario.h)
-    return actuator
 
 
 def strategy_defaults(name):
@@ -133,9 +121,9 @@ def run_engine(scenario, engine="auto"):
             model = system.build(**scenario.system_params)
             traj = dict(scenario.trajectory)
             servo = system.servo(model, make_path(traj.pop("kind"), **traj))
-            meas = _measurement(scenario.measurement, model) if sensors else Measurement()  # its type is what counts
+            meas = measurement_of(scenario.measurement, model) if sensors else Measurement()  # its type is what counts
             _LOOP_PARTS[key] = LoopParts(model, model, servo, meas)  # the plant: the model's class
-        parts = _LOOP_PARTS[key]._replace(actuator=_actuator(scenario))
+        parts = _LOOP_PARTS[key]._replace(actuator=actuator_of(scenario))
         cls = get_strategy(scenario.strategy)
         if cls.kernel is ReductionStrategy.kernel:  # names no kernel: no instance needed to know
             return choose(engine, parts, _NoKernel())
@@ -175,28 +163,6 @@ def check_lengths(sc, model, servo):
         p = list(sc.priority)
         if len(set(p)) != len(p) or not all(0 <= i < l for i in p):
             raise SpecError(f"priority: expected distinct servo rows 0..{l - 1} (0-based), got {p}")
-
-
-def _measurement(m, model):
-    """The :class:`~dynamics.plant.Measurement` of a spec, or :class:`~dynamics.sensors.Sensors` with encoders."""
-    if not m.uses_sensors:
-        return Measurement(m.kind, m.noise, m.quantization, m.seed)
-    from dynamics.sensors import Sensors, resolution_from_bits
-
-    if m.encoder_bits is not None:
-        resolution = resolution_from_bits(m.encoder_bits)
-    else:
-        resolution = m.encoder_resolution
-    return Sensors(
-        model,
-        encoder_resolution=resolution,
-        encoder_noise=m.encoder_noise,
-        noise=m.noise,
-        quantization=m.quantization,
-        seed=m.seed,
-        estimator=m.estimator or "backward_difference",
-        estimator_params=dict(m.estimator_params),
-    )
 
 
 class BuiltRun(NamedTuple):
@@ -241,10 +207,10 @@ def build(scenario):
     if init.q is not None:
         check_initial_q(model, q0)
     with spec_field("measurement"):
-        measurement = _measurement(scenario.measurement, model)
+        measurement = measurement_of(scenario.measurement, model)
         if hasattr(measurement, "check"):
             measurement.check(scenario.h)
-    friction = _friction(scenario.plant, plant_model or model, q0, scenario.h)
+    friction = friction_of(scenario.plant, plant_model or model, q0, scenario.h)
     with spec_field("strategy_params"):
         strategy = get_strategy(scenario.strategy)(**scenario.strategy_params)
     check_lengths(scenario, model, servo)
@@ -264,22 +230,12 @@ def build(scenario):
         weights=scenario.weights,
         priority=scenario.priority,
         measurement=measurement,
-        actuator=_actuator(scenario, model.l),
+        actuator=actuator_of(scenario, model.l),
         plant_model=plant_model,
         plant_substeps=scenario.plant.substeps,
         friction=friction,
     )
     return BuiltRun(setup, strategy)
-
-
-def _friction(plant_spec, plant, q0, h):
-    """The :class:`~dynamics.friction.Friction` of ``[plant.friction]`` (None if unset), checked on the plant."""
-    if plant_spec.friction is None:
-        return None
-    with spec_field("plant.friction"):
-        friction = Friction(**plant_spec.friction.model_dump())
-        friction.check(plant, q0, h / plant_spec.substeps)
-    return friction
 
 
 #: Previews computed in this process, by what they depend on (see :func:`cached_preview`).

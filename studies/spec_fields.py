@@ -103,6 +103,14 @@ class PlantSpec(_Frozen):
     friction: FrictionSpec | None = Field(None, description="joint friction of the plant")
 
 
+def _positive_or_inf(v, message):
+    """``v`` (a number or a list) if every value is > 0 (``inf`` allowed), else ValueError(``message``)."""
+    vals = np.atleast_1d(np.asarray(v, dtype=float))
+    if np.any(np.isnan(vals)) or np.any(vals <= 0):
+        raise ValueError(message)
+    return v
+
+
 class ActuatorSpec(_Frozen):
     """Actuator dynamics between command and plant (:mod:`dynamics.actuator`); unset: the ideal source."""
 
@@ -114,10 +122,7 @@ class ActuatorSpec(_Frozen):
     @field_validator("rate_limit")
     @classmethod
     def _positive_rates(cls, v):
-        vals = np.atleast_1d(np.asarray(v, dtype=float))
-        if np.any(np.isnan(vals)) or np.any(vals <= 0):
-            raise ValueError("expected rates > 0 in N m/s (inf for none)")
-        return v
+        return _positive_or_inf(v, "expected rates > 0 in N m/s (inf for none)")
 
     @field_validator("time_constant")
     @classmethod
@@ -151,10 +156,7 @@ class Scenario(_Frozen):
     @field_validator("limits")
     @classmethod
     def _positive_limits(cls, v):
-        vals = np.atleast_1d(np.asarray(v, dtype=float))
-        if np.any(np.isnan(vals)) or np.any(vals <= 0):
-            raise ValueError("expected positive limits in N m (inf for none)")
-        return v
+        return _positive_or_inf(v, "expected positive limits in N m (inf for none)")
 
     @field_validator("trajectory")
     @classmethod
