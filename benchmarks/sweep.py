@@ -1,4 +1,4 @@
-"""Sweep throughput and memory: ``python benchmarks/sweep.py [--runs N] [--repeat R] [--workers J]``.
+"""Sweep throughput and memory: ``python benchmarks/sweep.py [--runs N] [--repeat R] [--workers J] [--duration S]``.
 
 Runs about N runs of the bundled limits study (fresh results folders in a
 temporary directory) and prints the wall time of the sweep, runs per second,
@@ -9,7 +9,13 @@ the targets "10,000 runs < 5 min on 2 cores, <= 2 GB" and "2 workers >= 1.9x
 one".  Up to 120 runs the study is cut to its first limits (4 strategies x 5
 speeds per limit); more runs repeat it over measurement-noise seeds
 (``repeat = R`` with a noise of 1e-9 m, ``--repeat`` to choose R), e.g.
-``--runs 10000`` is the 120 runs x 84 seeds.  The speed-up of 2 workers over
+``--runs 10000`` is the 120 runs x 84 seeds; ``--duration S`` shortens
+each run to S seconds of motion (the arctan's centre at S/2), e.g.
+``--runs 100000 --duration 1 --qp-backend active-set --against 10000``
+for the 10^5-run target (``qp``'s compiled backend: every run compiled),
+which also runs a sweep of 10^4 runs of the same length and prints the ratio
+of their runs/s.  The part files the sweep wrote before its merge are the
+manifest's ``part_files``.  The speed-up of 2 workers over
 1 is measured on the sweep itself up to ``--speedup-runs`` runs (200), on a
 separate sweep of that many runs above.  Times are the manifest's phase
 timings (expansion, runs, merge), without the final report, which the memory
@@ -41,8 +47,12 @@ LIMIT_VALUES = [0.02, 0.03, 0.04, 0.05, 0.06, 0.08]
 PER_LIMIT = 20
 
 
-def sweep_spec(folder, runs, repeat=None):
+def sweep_spec(folder, runs, repeat=None, duration=None, qp_backend=None):
     """The limits study as about ``runs`` runs: its first limits, repeated over ``repeat`` noise seeds.
+
+    ``duration`` (s): each run's length instead of the study's 10 s, the
+    arctan's centre at its middle; ``qp_backend``: ``qp``'s backend instead
+    of the study's ``osqp`` (``active-set`` has a compiled kernel).
 
     Returns
     -------
@@ -57,7 +67,12 @@ def sweep_spec(folder, runs, repeat=None):
     if repeat > 1:  # seeds 0..repeat-1 of a measurement noise too small to change the figures
         text = text.replace('measurement = { kind = "backward_difference" }', "measurement = { noise = 1e-9 }")
         text = text.replace("\n[scenario]", f"repeat = {repeat}\n\n[scenario]", 1)
-    path = Path(folder) / f"limits_{runs}_{repeat}.toml"
+    if duration is not None:
+        text = text.replace("duration = 10.0", f"duration = {duration!r}")
+        text = text.replace("t_center = 5.0", f"t_center = {duration / 2!r}")
+    if qp_backend is not None:
+        text = text.replace('backend = "osqp"', f"backend = {qp_backend!r}")
+    path = Path(folder) / f"limits_{runs}_{repeat}_{duration}_{qp_backend}.toml"
     path.write_text(text)
     return path, repeat
 
@@ -124,7 +139,8 @@ def timed(spec, workers, folder, memory=True):
     with TreeMemory(enabled=memory) as memory:
         t0 = time.perf_counter()
         run_study(spec, out, log=lambda *a: None, executor=make_executor("local", workers))
-    phases = json.loads((out / "manifest.json").read_text())["timings"]
+    manifest = json.loads((out / "manifest.json").read_text())
+    phases = manifest["timings"]
     wall = phases["expand"] + phases["runs"] + phases["consolidate"]
     runs = pd.read_parquet(out / "runs.parquet", columns=["run_id", "status", "wall_time"])
     return {
@@ -135,6 +151,8 @@ def timed(spec, workers, folder, memory=True):
         "peak": memory.peak(until=t0 + wall + 0.5),  # the sweep, without the report
         "peak_all": memory.peak(),
         "ts_bytes": (out / "timeseries.parquet").stat().st_size,
+        "part_files": manifest["part_files"],
+        "steps": round(manifest["spec"]["scenario"]["duration"] / manifest["spec"]["scenario"]["h"]),
     }
 
 
@@ -145,16 +163,27 @@ def overhead(r):
     return per, per / (sim / n)
 
 
-def report(sweep, repeat, one=None, two=None):
-    """Print the figures of ``sweep`` and of the 1-vs-2 comparison (``one``, ``two``)."""
+def report(sweep, repeat, one=None, two=None, against=None):
+    """Print the figures of ``sweep``, of the 1-vs-2 comparison (``one``, ``two``) and the ratio to ``against``."""
     n, mb = len(sweep["runs"]), 2**20
     ok = int((sweep["runs"]["status"] == "ok").sum())
-    print(f"limits study: {n} runs ({ok} ok), {repeat} noise seed(s), 5,000 steps each, {sweep['workers']} worker(s)")
+    print(
+        f"limits study: {n} runs ({ok} ok), {repeat} noise seed(s), {sweep['steps']:,} steps each, "
+        f"{sweep['workers']} worker(s)"
+    )
     p = sweep["phases"]
     print(
         f"sweep: {sweep['wall']:8.2f} s  {n / sweep['wall']:7.2f} runs/s  (expansion {p['expand']:.2f} s, "
         f"runs {p['runs']:.2f} s, merge {p['consolidate']:.2f} s; timeseries.parquet {sweep['ts_bytes'] / mb:.1f} MB)"
     )
+    files = sweep["part_files"]
+    print(f"part files before the merge: {files} = {100 * files / n:.2f} per 100 runs   [target <= 1]")
+    if against is not None:
+        m, ratio = len(against["runs"]), (n / sweep["wall"]) / (len(against["runs"]) / against["wall"])
+        print(
+            f"{m} runs of the same length: {against['wall']:.2f} s, {m / against['wall']:.2f} runs/s; "
+            f"{n} runs / {m} runs: {ratio:.3f} of its runs/s   [target >= 0.9]"
+        )
     per, share = overhead(sweep)
     print(f"overhead per run outside the simulation: {per * 1e3:7.1f} ms = {100 * share:5.1f} % of a run's own "
           f"{sweep['runs']['wall_time'].mean():.3f} s (target < 2 % once runs take ~50 ms)")  # fmt: skip
@@ -198,26 +227,59 @@ def readme(sweep, one, two):
     print(f"{path.name}: sweep-benchmark block written")
 
 
+def readme_scale(sweep, against):
+    """Write the figures of a sweep and of its ``--against`` sweep into the sweep-scale block of docs/benchmarks.md."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+    from readme_figures import write_block
+
+    n, m = len(sweep["runs"]), len(against["runs"])
+    rate, rate_m = n / sweep["wall"], m / against["wall"]
+    rows = [
+        (f"{n} runs ({sweep['steps']} steps each), {sweep['workers']} workers: wall time", f"{sweep['wall']:.0f} s"),
+        (f"runs/s; the same sweep of {m} runs; ratio (target ≥ 0.9)", f"{rate:.1f}; {rate_m:.1f}; "
+         f"{rate / rate_m:.3f}"),
+        ("peak memory (PSS) of the process tree, sweep / with the report (target ≤ 2 GB)",
+         f"{sweep['peak'] / 2**20:.0f} / {sweep['peak_all'] / 2**20:.0f} MB"),
+        ("part files before the merge (target ≤ 1 per 100 runs)",
+         f"{sweep['part_files']} ({100 * sweep['part_files'] / n:.2f} per 100 runs)"),
+    ]  # fmt: skip
+    command = " ".join(["benchmarks/sweep.py", *(argv for argv in sys.argv[1:] if argv != "--readme"), "--readme"])
+    table = [f"Measured by `{command}` on {datetime.date.today()} ({os.cpu_count()} cores):", ""]
+    path = write_block(
+        "sweep-scale", "\n".join(table + ["| figure | value |", "|---|---|"] + [f"| {a} | {b} |" for a, b in rows])
+    )
+    print(f"{path.name}: sweep-scale block written")
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--runs", type=int, default=40, help="about this many runs (multiples of 20; 10000 for the target)")
     p.add_argument("--repeat", type=int, default=None, help="noise seeds to repeat over (default: as needed)")
     p.add_argument("--workers", type=int, default=2, help="worker processes of the sweep (default 2)")
+    p.add_argument("--duration", type=float, default=None, help="seconds of motion per run (default: the study's 10)")
+    p.add_argument("--qp-backend", default=None, help="qp's backend instead of the study's osqp (e.g. active-set)")
+    p.add_argument("--against", type=int, default=None, help="also sweep this many runs and compare runs/s")
     p.add_argument("--speedup-runs", type=int, default=200, help="runs of the 1-vs-2 comparison (0: none)")
     p.add_argument("--readme", action="store_true", help="write the figures into the sweep table of docs/benchmarks.md")
     args = p.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
-        spec, repeat = sweep_spec(tmp, args.runs, args.repeat)
+        spec, repeat = sweep_spec(tmp, args.runs, args.repeat, args.duration, args.qp_backend)
         sweep = timed(spec, args.workers, tmp)
+        against = None
+        if args.against:
+            against = timed(sweep_spec(tmp, args.against, None, args.duration, args.qp_backend)[0], args.workers, tmp)
         one = two = None
         if args.speedup_runs:  # its own sweeps, without the memory sampler
             compare = sweep_spec(tmp, args.speedup_runs)[0]
             one, two = timed(compare, 1, tmp, memory=False), timed(compare, 2, tmp, memory=False)
-    report(sweep, repeat, one, two)
+    report(sweep, repeat, one, two, against)
     if args.readme:
-        if one is None:
-            p.error("--readme needs the 1-vs-2 comparison (--speedup-runs > 0)")
-        readme(sweep, one, two)
+        if one is None and against is None:
+            p.error("--readme needs the 1-vs-2 comparison (--speedup-runs > 0) or --against")
+        if one is not None:
+            readme(sweep, one, two)
+        if against is not None:
+            readme_scale(sweep, against)
 
 
 if __name__ == "__main__":

@@ -22,6 +22,7 @@ from pathlib import Path
 from dynamics.entry_points import load_entry_points
 from dynamics.errors import UnknownNameError
 from dynamics.estimators import Estimator, register_estimator
+from dynamics.source_digest import files_digest, stamps
 
 from .base import ReductionStrategy
 from .lex import Lexicographic
@@ -172,13 +173,18 @@ def _module_digest(cls):
     ``mpc_model``, ``qp``'s backends, the strategy base), changes its runs' ids.
     """
     try:
-        paths = package_sources(Path(inspect.getsourcefile(cls)))
-        h = hashlib.sha256()
-        for path in paths:
-            h.update(path.read_bytes())
-        return h.hexdigest()[:12]
+        source = Path(inspect.getsourcefile(cls)).resolve()
+        cached = _sources.get(source)
+        if cached is None or cached[0] != stamps(cached[1]):  # an edited source, or a new import in one: read again
+            paths = package_sources(source)
+            _sources[source] = cached = (stamps(paths), paths)
+        return files_digest(cached[1], 12)
     except (OSError, TypeError, SyntaxError):  # no source (a frozen install): the name alone
         return "nosource"
+
+
+#: ``{module file: (stamps of its sources, sources)}``: a run id per run costs a few ``stat`` calls, not a parse.
+_sources = {}
 
 
 def package_sources(path):

@@ -35,6 +35,7 @@ BLOCK_FILES = {
     "robustness": ROOT / "docs" / "findings.md",
     "benchmarks": ROOT / "docs" / "benchmarks.md",
     "sweep-benchmark": ROOT / "docs" / "benchmarks.md",
+    "sweep-scale": ROOT / "docs" / "benchmarks.md",
     "sensors": ROOT / "README.md",
     "sensors-five-bar": ROOT / "docs" / "sensors.md",
 }

@@ -28,6 +28,8 @@ from dynamics.errors import ServoreduceError, SpecError, WorkspaceError
 SIGNALS = ("s", "u", "u_cmd", "held", "servo_cost", "q", "y", "newton_iterations")
 #: Fields whose numbers may be infinite (``limits = inf``: no limit).
 MAY_BE_INFINITE = ("limits", "actuator.rate_limit")
+#: The fields of a scenario its build does not check (runs differing only in them are built once).
+_NOT_BUILT = {"label": True, "strategy": True, "strategy_params": True, "measurement": {"seed"}}
 
 
 def check_runs(spec, scenarios, every=None):
@@ -42,13 +44,14 @@ def check_runs(spec, scenarios, every=None):
         The spec's runs before filters (what ``[report]`` names are checked
         against); ``scenarios`` if None.
     """
-    from .runner import build, run_id
+    from .runner import build, run_ids
 
     _check_signals(spec.storage.signals)
     _check_override(spec.override_builtins)
     seen = {}
     for k, sc in enumerate(scenarios):
-        key = json.dumps(sc.model_dump(mode="json", exclude={"label", "strategy", "strategy_params"}), sort_keys=True)
+        # what a build checks: not the strategy, nor the noise seed (a repetition builds as its first seed)
+        key = json.dumps(sc.model_dump(mode="json", exclude=_NOT_BUILT), sort_keys=True)
         where = f"run {k} ({sc.label + ': ' if sc.label else ''}{sc.strategy})"
         try:
             _check_finite(sc.model_dump(exclude={"strategy", "strategy_params", "label"}))
@@ -64,7 +67,7 @@ def check_runs(spec, scenarios, every=None):
         except ServoreduceError as exc:  # raised by the layers below for a value they cannot use
             raise SpecError(f"{where}: {exc}") from None
     every = scenarios if every is None else every
-    _check_report(spec, every, [run_id(sc, spec.engine) for sc in every])
+    _check_report(spec, every, run_ids(every, spec.engine))
 
 
 def _check_path(setup):

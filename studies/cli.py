@@ -132,6 +132,10 @@ def _cmd_report(args):
         if not args.out:
             raise SpecError("--filter: give --out DIR for the report of the subset (the study's own stays as it is)")
         root = filter_folder(root, args.out, args.filter)
+    elif args.out:  # the report of a copy: the source folder is not written
+        from .filters import copy_folder
+
+        root = copy_folder(root, args.out)
     paths = build_report(root, score=args.score)
     print(f"{paths['html']}\n{paths['md']} ({len(paths['figures'])} figures in {root / 'figures'})")
     return 0
@@ -222,7 +226,12 @@ def parser():
     rp.add_argument(
         "--filter", action="append", default=[], metavar="KEY=V1,V2", help="report only the matching runs (needs --out)"
     )
-    rp.add_argument("--out", default=None, metavar="DIR", help="folder for the report of the filtered runs")
+    rp.add_argument(
+        "--out",
+        default=None,
+        metavar="DIR",
+        help="write the report (of the filtered runs) into DIR with a copy of the study files, not into the source",
+    )
     rp.add_argument(
         "--score",
         default=None,

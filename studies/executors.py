@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import signal
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
@@ -46,6 +47,7 @@ from .chunks import (  # noqa: F401  (re-exported: the executors' shared names)
     run_chunk,
     single_thread_env,
 )
+from .limits import interrupted
 
 
 class SerialExecutor:
@@ -196,8 +198,28 @@ class LocalExecutor:
         self._pool.shutdown(wait=False, cancel_futures=True)
 
     def close(self):
-        """End the workers (a run still going is abandoned) and the pool."""
+        """End the workers (a run still going is abandoned) and the pool; after Ctrl-C the fork server too."""
         self._kill()
+        if interrupted():
+            stop_fork_server()
+
+
+def stop_fork_server():
+    """Kill the fork server of the local pool, if it runs (Ctrl-C: no worker may start after this process ends).
+
+    Workers it forks after their pool is gone (it was still preloading when
+    Ctrl-C came, their requests queued) would fail to bootstrap and print a
+    traceback.  The next pool starts a new server
+    (``multiprocessing.forkserver`` restarts a server it finds dead).
+    """
+    from multiprocessing import forkserver
+
+    pid = getattr(getattr(forkserver, "_forkserver", None), "_forkserver_pid", None)
+    if pid:
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
 
 
 def _broke(future):

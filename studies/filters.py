@@ -84,6 +84,38 @@ def filter_folder(root, out, filters):
     return out
 
 
+def copy_folder(root, out):
+    """Copy a results folder's study files into ``out`` (``report DIR --out OUT``: the report is written there).
+
+    ``runs.parquet``, ``timeseries.parquet``, ``bound.parquet`` and
+    ``manifest.json`` as they are, and, where there is no time series to
+    redraw it from (the committed results), ``figures/time_histories.png``.
+
+    Raises
+    ------
+    SpecError
+        ``out`` is ``root``.
+    """
+    import shutil
+    from pathlib import Path
+
+    from .report.figures import FIGURES
+    from .storage import MANIFEST, RUNS, TIMESERIES
+
+    root, out = Path(root), Path(out)
+    if out.resolve() == root.resolve():
+        raise SpecError("--out: the report of a copy needs a folder of its own, not the study's")
+    out.mkdir(parents=True, exist_ok=True)
+    for name in (RUNS, TIMESERIES, "bound.parquet", MANIFEST):
+        if (root / name).is_file():
+            shutil.copyfile(root / name, out / name)
+    kept = root / FIGURES / "time_histories.png"
+    if not (root / TIMESERIES).is_file() and kept.is_file():
+        (out / FIGURES).mkdir(exist_ok=True)
+        shutil.copyfile(kept, out / FIGURES / kept.name)
+    return out
+
+
 def select(scenarios, filters):
     """The scenarios whose run-matrix columns match every filter (see the module text).
 

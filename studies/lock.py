@@ -20,6 +20,10 @@ A command that finds the lock:
 - unreadable (not JSON; a bare pid, as older versions wrote it, is this
   host's): as a lock of this host with that pid, or taken over if there is
   none.
+
+Taking a lock over removes it only if it is still the one judged stale,
+re-read under a guard file (:func:`remove_stale`): two commands that judge
+one lock stale at once never both hold the folder.
 """
 
 from __future__ import annotations
@@ -43,6 +47,8 @@ LOCK = ".servoreduce.lock"
 HEARTBEAT_SECONDS = 30.0
 #: A lock of another host whose heartbeat is older than this (s) is stale: taken over with a warning.
 STALE_SECONDS = 600.0
+#: Seconds a takeover waits for another command's takeover guard; a guard older than this many s is stale.
+GUARD_WAIT_SECONDS, GUARD_STALE_SECONDS = 5.0, 60.0
 #: Environment variable naming this host in the lock instead of its hostname (containers sharing one name).
 HOST_VARIABLE = "SERVOREDUCE_HOST"
 
@@ -79,7 +85,7 @@ def folder_lock(root, create=True):
     root.mkdir(parents=True, exist_ok=True)
     path = root / LOCK
     mine = {"host": host_id(), "pid": os.getpid(), "started": time.time()}
-    for _ in range(2):
+    for _ in range(3):
         if _create(path, mine):
             break
         _refuse_or_take_over(root, path, read_lock(path))
@@ -135,7 +141,45 @@ def _refuse_or_take_over(root, path, owner):
                 f"warning: {path}: the lock of host {host}, pid {pid} has not been renewed for {age:.0f} s "
                 f"(more than {STALE_SECONDS:g} s): taken over"
             )
-    path.unlink(missing_ok=True)
+    remove_stale(path, owner)
+
+
+def remove_stale(path, owner):
+    """Remove the lock ``owner`` (as read from ``path``, judged stale), unless another command took it meanwhile.
+
+    Two commands may judge one lock stale at once; the first removes it and
+    creates its own, and the second must then not remove that one.  So the
+    removal re-reads the lock under a guard file (created exclusively; one
+    older than :data:`GUARD_STALE_SECONDS` is a crashed guard and removed)
+    and removes it only if it is still ``owner``.  Whoever then creates the
+    lock first (:func:`_create` is atomic) holds it; the other finds it and
+    refuses.
+    """
+    guard = path.with_name(path.name + ".takeover")
+    deadline = time.monotonic() + GUARD_WAIT_SECONDS
+    while not _create_guard(guard):
+        if time.monotonic() > deadline:
+            return  # another command is taking the lock over: the next create decides
+        time.sleep(0.05)
+    try:
+        if read_lock(path) == owner:
+            path.unlink(missing_ok=True)
+    finally:
+        guard.unlink(missing_ok=True)
+
+
+def _create_guard(guard):
+    """Create the takeover guard exclusively; False while another command holds a fresh one."""
+    try:
+        os.close(os.open(guard, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644))
+        return True
+    except FileExistsError:
+        try:
+            if time.time() - guard.stat().st_mtime > GUARD_STALE_SECONDS:
+                guard.unlink(missing_ok=True)  # its command died between create and remove
+        except OSError:
+            pass
+        return False
 
 
 def _age(owner):

@@ -83,21 +83,47 @@ def run_id(scenario, engine="auto"):
     str
         16 hex digits.
     """
-    payload = scenario_params(scenario)
-    try:
-        cls = get_strategy(scenario.strategy)
-        payload["strategy_identity"] = strategy_identity(cls)
-        payload["strategy_params"] = {**cls.parameters, **scenario.strategy_params}  # defaults spelled out or not
-    except ServoreduceError:
-        payload["strategy_identity"] = scenario.strategy
-    if scenario.measurement.estimator is not None:  # a plugin estimator's source is part of its runs' identity
-        try:
-            payload["estimator_identity"] = strategy_identity(get_estimator(scenario.measurement.estimator))
-        except ServoreduceError:
-            payload["estimator_identity"] = scenario.measurement.estimator
-    payload["kernels"] = run_kernels(scenario, engine)
-    text = json.dumps(payload, sort_keys=True, allow_nan=True)
-    return hashlib.sha256(text.encode()).hexdigest()[:16]
+    return run_ids([scenario], engine)[0]
+
+
+def run_ids(scenarios, engine="auto"):
+    """:func:`run_id` of each scenario, the sources of each strategy, estimator and engine hashed once.
+
+    Parameters
+    ----------
+    scenarios : sequence of Scenario
+    engine : {"auto", "compiled", "python"}
+
+    Returns
+    -------
+    list of str
+    """
+    identity, kernels = {}, {}
+
+    def identity_of(kind, name, get):
+        if (kind, name) not in identity:
+            try:
+                cls = get(name)
+                identity[kind, name] = strategy_identity(cls), cls
+            except ServoreduceError:
+                identity[kind, name] = name, None
+        return identity[kind, name]
+
+    out = []
+    for sc in scenarios:
+        payload = scenario_params(sc)
+        payload["strategy_identity"], cls = identity_of("strategy", sc.strategy, get_strategy)
+        if cls is not None:
+            payload["strategy_params"] = {**cls.parameters, **sc.strategy_params}  # defaults spelled out or not
+        if sc.measurement.estimator is not None:  # a plugin estimator's source is part of its runs' identity
+            payload["estimator_identity"] = identity_of("estimator", sc.measurement.estimator, get_estimator)[0]
+        chosen = run_engine(sc, engine)
+        if chosen not in kernels:
+            kernels[chosen] = run_kernels(sc, engine, chosen)
+        payload["kernels"] = kernels[chosen]
+        text = json.dumps(payload, sort_keys=True, allow_nan=True)
+        out.append(hashlib.sha256(text.encode()).hexdigest()[:16])
+    return out
 
 
 #: The parts of a run the engine choice reads, by (system, system_params, trajectory, sensors' estimator or
@@ -138,14 +164,15 @@ class _NoKernel(ReductionStrategy):
     name = "without a kernel"
 
 
-def run_kernels(scenario, engine="auto"):
+def run_kernels(scenario, engine="auto", chosen=False):
     """``{"engine", "digest"}`` of the kernels a scenario's run executes (:func:`reduction.loop.choice.kernel_digest`).
 
-    Recorded in ``runs.parquet`` as column ``kernels`` (the digest) and in the run id.
+    Recorded in ``runs.parquet`` as column ``kernels`` (the digest) and in the run id.  ``chosen``: the
+    engine :func:`run_engine` chose, if known.
     """
     from reduction.loop.choice import kernel_digest
 
-    chosen = run_engine(scenario, engine)
+    chosen = run_engine(scenario, engine) if chosen is False else chosen
     return {"engine": chosen, "digest": None if chosen is None else kernel_digest(chosen)}
 
 

@@ -6,8 +6,9 @@ metadata) by one atomic rename, so an interrupted sweep keeps every finished
 run and a part is there whole or not at all.  A sweep (``ResultStore(root,
 batch=True)``) writes the runs that finish within :data:`BATCH_SECONDS` of
 each other as one batch file instead (at most :data:`BATCH_RUNS` runs), so
-10^5 short runs make about 10^3 files, not 10^5; a kill -9 then loses at
-most the runs of the last second, a Ctrl-C none.  :meth:`ResultStore.consolidate`
+10^5 runs make about 10^3 files, not 10^5, as soon as a sweep finishes 20
+runs a second; a kill -9 then loses at most the runs of the last five
+seconds, a Ctrl-C none.  :meth:`ResultStore.consolidate`
 merges the parts into the two study files and then deletes them.
 
 The merge streams: ``timeseries.parquet`` is written through a
@@ -145,7 +146,7 @@ class _Batches:
 
 #: A batch of runs (``ResultStore(batch=True)``) is written when it holds this many runs, this many stored
 #: values, or this many seconds after its first run finished, whichever comes first.
-BATCH_RUNS, BATCH_VALUES, BATCH_SECONDS = 100, 4_000_000, 1.0
+BATCH_RUNS, BATCH_VALUES, BATCH_SECONDS = 100, 4_000_000, 5.0
 #: Row groups (runs) of a batch file the merge reads at a time.
 BATCH_GROUPS = 16
 
@@ -237,6 +238,11 @@ class ResultStore:
 
         ``keep`` (set of run ids): drop stored runs not in it, e.g. runs of an
         earlier version of the spec.
+
+        Returns
+        -------
+        int
+            The part files merged (batch files count once).
         """
         self.flush()
         parts = find_parts(self.parts)
@@ -260,6 +266,7 @@ class ResultStore:
                 p.unlink()  # a legacy time series whose run file was merged (or never written)
             if not any(self.parts.iterdir()):
                 self.parts.rmdir()
+        return len({p.path for p in parts})
 
     def _write_timeseries(self, parts, ids, new_ids, with_old):
         """Write ``timeseries.parquet`` anew with the rows of the runs ``ids``: old rows (not of ``new_ids``), parts'.

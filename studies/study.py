@@ -21,7 +21,7 @@ from .executors import SerialExecutor
 from .filters import select
 from .limits import kernels_cached
 from .report import build_report
-from .runner import execute, failed_run, run_id, run_name, strategy_defaults
+from .runner import execute, failed_run, run_ids, run_name, strategy_defaults
 from .spec import check_strategies, load_spec
 from .storage import STRATEGY_DEFAULTS, ResultStore, folder_lock
 
@@ -149,9 +149,9 @@ def run_study(
         executor.timeout = timeout  # the local pool's last resort: kill a worker whose run ignores its limit
     try:
         with folder_lock(out):  # one writer per folder, from before the stored runs are read
-            store = ResultStore(out, batch=True)  # the runs that finish within a second: one file
+            store = ResultStore(out, batch=True)  # the runs that finish within five seconds: one file
             started = _dt.datetime.now(_dt.UTC).isoformat()
-            ids = [run_id(sc, spec.engine) for sc in scenarios]
+            ids = run_ids(scenarios, spec.engine)
             todo = _todo(scenarios, ids, store.finished_ids(ok_only=retry_failed) if resume else set(), log)
             timings = {"expand": time.perf_counter() - clock}
             clock = time.perf_counter()
@@ -174,7 +174,9 @@ def run_study(
             # --resume with --set/--filter (a selection of the command) never deletes a stored run; the spec
             # alone is the study: its rerun drops the runs the spec no longer has
             keep = None if resume and (overrides or filters) else set(ids)
-            _finish(out, store, spec, spec_path, scenarios, ids, keep, origin, started, timings, log, executor)
+            _finish(
+                out, store, spec, spec_path, scenarios, ids, keep, origin, started, timings, log, executor, progress
+            )
             return out, store.runs()
     finally:
         executor.close()
@@ -260,34 +262,59 @@ def _execute_all(executor, fn, todo, store, progress, log, skipped, engine):
         bar.close()
 
 
-def _finish(out, store, spec, spec_path, scenarios, ids, keep, origin, started, timings, log, executor):
+def _finish(out, store, spec, spec_path, scenarios, ids, keep, origin, started, timings, log, executor, progress):
     """Merge the parts (keeping the stored runs ``keep``, all if None), write the manifest, the bound and the report.
 
     The manifest records ``selected_runs`` (this command's runs) and
     ``other_runs`` (stored runs outside them, kept by ``--resume``): the
-    report says what it covers.
+    report says what it covers.  Ctrl-C during the bound or the report
+    raises :class:`StudyInterrupted` saying the runs are stored and how to
+    write the rest.
     """
     clock = time.perf_counter()
-    store.consolidate(keep=keep)
+    part_files = store.consolidate(keep=keep)
     timings["consolidate"] = time.perf_counter() - clock
     selected = set(ids)
     other = int((~store.runs()["run_id"].isin(selected)).sum())
-    origin = {**origin, "selected_runs": len(selected), "other_runs": other}
+    origin = {**origin, "selected_runs": len(selected), "other_runs": other, "part_files": part_files}
     if other:
         logger.warning(
             f"{other} runs stored earlier outside this selection are kept in {out}; its report covers all "
             f"{len(selected) + other} stored runs"
         )
     _write_manifest(store, spec, spec_path, scenarios, origin, started, timings)
-    if spec.bound.enabled:
-        _bound(out, log, executor)
     try:
-        build_report(out)
+        if spec.bound.enabled:
+            _bound(out, log, executor)
+        _report(out, progress)
+    except KeyboardInterrupt:
+        stopped = StudyInterrupted(out, len(store.runs()))
+        bound = f"`servoreduce bound {out}` and " if spec.bound.enabled and not (out / "bound.parquet").exists() else ""
+        stopped.hint = f"every run is done; run {bound}`servoreduce report {out}` to write the rest"
+        raise stopped from None
+
+
+def _report(out, progress):
+    """Write the report of ``out`` (its stages on a bar of their own with ``progress``); a failure is a warning."""
+    from .report.build import STAGES
+
+    bar = tqdm(total=len(STAGES), disable=not progress, desc="report", unit="stage", dynamic_ncols=True)
+
+    def step(stage):
+        if bar.n or stage != STAGES[0]:
+            bar.update()
+        bar.set_postfix_str(stage)
+
+    try:
+        build_report(out, step=step)
+        bar.update(bar.total - bar.n)
     except Exception as exc:  # the runs are stored: a failing report must not hide them
         logger.warning(
             f"warning: the runs are stored in {out}, but its report failed ({type(exc).__name__}: {exc}); "
             f"`servoreduce --debug report {out}` shows why"
         )
+    finally:
+        bar.close()
 
 
 def _bound(out, log, executor):

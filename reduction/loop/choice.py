@@ -19,7 +19,6 @@ digest of the kernels its engine runs (:func:`studies.runner.run_id`).
 
 from __future__ import annotations
 
-import hashlib
 from pathlib import Path
 from typing import NamedTuple
 
@@ -27,6 +26,7 @@ import dynamics
 from dynamics import LinearServo, Measurement, NaturalCoordinateModel
 from dynamics.errors import ParameterError
 from dynamics.sensors import Sensors
+from dynamics.source_digest import files_digest
 
 from ..kernel_call import IGNORE, KernelCall
 
@@ -169,10 +169,7 @@ def kernel_digest(chosen):
     str
         ``"nosource"`` where a file cannot be read (a frozen install).
     """
-    h = hashlib.sha256()
     try:
-        for path in KERNEL_SOURCES[chosen]:
-            h.update(path.read_bytes())
+        return files_digest(KERNEL_SOURCES[chosen], 16)
     except OSError:
         return "nosource"
-    return h.hexdigest()[:16]

@@ -52,17 +52,27 @@ class Report:
     spread: pd.DataFrame | None = None  # repetition spread of the mean columns, if repeated
 
 
-def assemble(root, score=None):
+#: The stages of writing a report, in order (what ``step`` of :func:`build_report` is called with).
+STAGES = ("reading the runs", "tables", "figures", "whole-run tables and verdict", "writing report.md and .html")
+
+
+def assemble(root, score=None, step=None):
     """Load a results folder, compute the tables and write the figures; the :class:`Report`.
 
-    ``score`` overrides the spec's ``[report] score`` (:mod:`studies.report.score`).
+    ``score`` overrides the spec's ``[report] score`` (:mod:`studies.report.score`); ``step`` (callable
+    or None) is called with each of :data:`STAGES` but the last as it starts.
     """
+    step = step or (lambda stage: None)
+    step(STAGES[0])
     res = load_results(root, score)
+    step(STAGES[1])
     table = comparison_table(res)
     cols = table_columns(res.runs)
     headers = [SCORE] + [c.header for c in cols]
     best = best_cells(table, headers)
+    step(STAGES[2])
     figs, notes, how, tradeoff = build_figures(res, Path(root) / FIGURES)
+    step(STAGES[3])
     return Report(
         res,
         table,
@@ -83,7 +93,7 @@ def assemble(root, score=None):
     )
 
 
-def build_report(root, score=None):
+def build_report(root, score=None, step=None):
     """Regenerate ``report.html``, ``report.md`` and ``figures/`` of a results folder.
 
     Parameters
@@ -92,6 +102,8 @@ def build_report(root, score=None):
         A results folder with ``runs.parquet`` (as written by ``servoreduce run``).
     score : str or None
         A score kind instead of the spec's ``[report] score`` (``--score``).
+    step : callable or None
+        Called with each of :data:`STAGES` as it starts (a progress display).
 
     Returns
     -------
@@ -99,8 +111,10 @@ def build_report(root, score=None):
         Paths: ``html``, ``md``, ``figures`` (list).
     """
     root = Path(root)
-    rep = assemble(root, score)
+    rep = assemble(root, score, step)
     doc = document(rep)  # the sections, built once: both files render them
+    if step is not None:
+        step(STAGES[-1])
     md = root / REPORT_MD
     page = root / REPORT_HTML
     atomic_write_text(md, render_markdown(doc))

@@ -9,6 +9,7 @@ pyplot nor a backend switch is needed and a notebook's backend is left alone.
 
 from __future__ import annotations
 
+import logging
 import math
 import re
 from dataclasses import dataclass
@@ -29,6 +30,7 @@ from .values import fmt
 FIGURES = "figures"
 #: Prefixes of the figure files the report writes (stale ones are removed).
 FIGURE_PREFIXES = ("metrics_vs_", "heatmap_", "pareto", "time_histories")
+logger = logging.getLogger(__name__)
 
 AXIS_UNITS = {
     "limits": "N m",
@@ -300,10 +302,9 @@ def build_figures(res, folder):
     kept = not res.has_timeseries and (folder / "time_histories.png").exists()
     if kept:  # the results policy: the time series is not committed, the figure drawn from it is
         _, how, th_notes = select_time_histories(res)  # the choice needs runs.parquet alone
-        notes["time"].extend(th_notes)
-        notes["time"].append(
-            "The time series is not stored here (`timeseries.parquet` is regenerable and not committed): "
-            "the figure is the one drawn when the study ran. Rerun the study to redraw it."
+        notes["time"].extend(th_notes)  # the same text as when drawn: a rebuilt report equals the committed one
+        logger.info(
+            f"{folder / 'time_histories.png'}: kept as drawn when the study ran (no timeseries.parquet to redraw it)"
         )
         figs.append(Figure("time_histories.png", TIME_CAPTION, "time"))
     else:

@@ -60,6 +60,34 @@ def test_a_lock_of_another_host_with_the_pid_of_a_live_process_here_is_judged_by
         assert read_lock(tmp_path / LOCK)["host"] == lock.host_id()
 
 
+def test_a_takeover_judged_on_a_stale_lock_never_removes_the_lock_another_command_took_meanwhile(tmp_path):
+    _write_lock(tmp_path, "node17.cluster", 4242, age=STALE_SECONDS + 60)
+    stale = read_lock(tmp_path / LOCK)  # what both commands read and judged stale
+    lock.remove_stale(tmp_path / LOCK, stale)  # the first removes it
+    _write_lock(tmp_path, "node18.cluster", 777, age=0)  # and creates its own lock
+    lock.remove_stale(tmp_path / LOCK, stale)  # the second, late: must leave the new owner's lock
+    assert read_lock(tmp_path / LOCK)["host"] == "node18.cluster"
+    with pytest.raises(lock.FolderBusy, match="host node18.cluster, pid 777"):
+        with folder_lock(tmp_path):
+            pass
+    assert not (tmp_path / (LOCK + ".takeover")).exists()
+
+
+def test_a_takeover_guard_left_by_a_crashed_command_is_removed_once_old(tmp_path, monkeypatch):
+    _write_lock(tmp_path, "node17.cluster", 4242, age=STALE_SECONDS + 60)
+    guard = tmp_path / (LOCK + ".takeover")
+    guard.touch()
+    monkeypatch.setattr(lock, "GUARD_WAIT_SECONDS", 0.2)
+    with pytest.raises(lock.FolderBusy):  # a fresh guard: another takeover is under way, this one gives up
+        with folder_lock(tmp_path):
+            pass
+    old = time.time() - lock.GUARD_STALE_SECONDS - 10
+    os.utime(guard, (old, old))
+    with folder_lock(tmp_path):  # an old guard: its command died; the stale lock is taken over
+        assert read_lock(tmp_path / LOCK)["pid"] == os.getpid()
+    assert not guard.exists()
+
+
 @pytest.mark.parametrize("content", ["", "garbage", "[1, 2]", '{"pid": "x"}'])
 def test_an_unreadable_lock_is_taken_over(tmp_path, content):
     (tmp_path / LOCK).write_text(content)
