@@ -264,10 +264,10 @@ def main(argv=None):
     args = p.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
         spec, repeat = sweep_spec(tmp, args.runs, args.repeat, args.duration, args.qp_backend)
-        sweep = timed(spec, args.workers, tmp)
         against = None
-        if args.against:
+        if args.against:  # first: the machine as it is when the benchmark starts
             against = timed(sweep_spec(tmp, args.against, None, args.duration, args.qp_backend)[0], args.workers, tmp)
+        sweep = timed(spec, args.workers, tmp)
         one = two = None
         if args.speedup_runs:  # its own sweeps, without the memory sampler
             compare = sweep_spec(tmp, args.speedup_runs)[0]

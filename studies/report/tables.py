@@ -223,7 +223,9 @@ def seed_spread(runs, values, repeat_key):
         Index variant; NaN where no grid point has two values.
     """
     point = [c for c in point_columns(runs) if c not in (repeat_key, "variant")]
-    keys = runs[point].map(str).agg("|".join, axis=1) if point else pd.Series("", index=runs.index)
+    keys = pd.Series("", index=runs.index)
+    for k, c in enumerate(point):  # column by column ("a|b|c"): a row-wise join takes minutes at 10^5 runs
+        keys = keys + ("|" if k else "") + runs[c].map(str)
     return values.groupby([runs["variant"], keys]).std(ddof=1).groupby(level=0).mean()
 
 
