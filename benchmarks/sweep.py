@@ -233,9 +233,10 @@ def readme_scale(sweep, against):
     from readme_figures import write_block
 
     n, m = len(sweep["runs"]), len(against["runs"])
-    rate, rate_m = n / sweep["wall"], m / against["wall"]
+    rate, rate_m, ph = n / sweep["wall"], m / against["wall"], sweep["phases"]
     rows = [
-        (f"{n} runs ({sweep['steps']} steps each), {sweep['workers']} workers: wall time", f"{sweep['wall']:.0f} s"),
+        (f"{n} runs ({sweep['steps']} steps each), {sweep['workers']} workers: wall time (expansion, runs, merge)",
+         f"{sweep['wall']:.0f} s ({ph['expand']:.0f} + {ph['runs']:.0f} + {ph['consolidate']:.0f} s)"),
         (f"runs/s; the same sweep of {m} runs; ratio (target ≥ 0.9)", f"{rate:.1f}; {rate_m:.1f}; "
          f"{rate / rate_m:.3f}"),
         ("peak memory (PSS) of the process tree, sweep / with the report (target ≤ 2 GB)",

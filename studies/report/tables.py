@@ -225,7 +225,7 @@ def seed_spread(runs, values, repeat_key):
     point = [c for c in point_columns(runs) if c not in (repeat_key, "variant")]
     keys = pd.Series("", index=runs.index)
     for k, c in enumerate(point):  # column by column ("a|b|c"): a row-wise join takes minutes at 10^5 runs
-        keys = keys + ("|" if k else "") + runs[c].map(str)
+        keys = keys + ("|" if k else "") + runs[c].map(str).astype(str)
     return values.groupby([runs["variant"], keys]).std(ddof=1).groupby(level=0).mean()
 
 
