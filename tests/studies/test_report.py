@@ -156,13 +156,14 @@ def test_the_report_leaves_matplotlib_backend_alone_and_writes_the_same_figures(
 
 
 def test_a_report_built_without_the_time_series_keeps_the_committed_figure(seed_study, tmp_path):
-    """The results policy: timeseries.parquet is not committed; the report builds from what is."""
+    """The results policy: timeseries.parquet is not committed; the report builds from what is, as it was."""
     for name in ("runs.parquet", "manifest.json"):
         shutil.copy(seed_study / name, tmp_path / name)
     shutil.copytree(seed_study / "figures", tmp_path / "figures")
     assert main(["report", str(tmp_path)]) == 0
     md = (tmp_path / "report.md").read_text()
-    assert "figures/time_histories.png" in md and "not committed" in md
+    assert "figures/time_histories.png" in md
+    assert md == (seed_study / "report.md").read_text()  # the same text as drawn: a fresh clone rebuilds it as is
     assert (tmp_path / "figures" / "time_histories.png").read_bytes() == (
         seed_study / "figures" / "time_histories.png"
     ).read_bytes()
