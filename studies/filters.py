@@ -89,7 +89,8 @@ def copy_folder(root, out):
 
     ``runs.parquet``, ``timeseries.parquet``, ``bound.parquet`` and
     ``manifest.json`` as they are, and, where there is no time series to
-    redraw it from (the committed results), ``figures/time_histories.png``.
+    redraw it from (the committed results), ``figures/time_histories.png``
+    (and ``time_histories.txt``, the caption's record of what it drew).
 
     Raises
     ------
@@ -112,7 +113,9 @@ def copy_folder(root, out):
     kept = root / FIGURES / "time_histories.png"
     if not (root / TIMESERIES).is_file() and kept.is_file():
         (out / FIGURES).mkdir(exist_ok=True)
-        shutil.copyfile(kept, out / FIGURES / kept.name)
+        for f in (kept, kept.with_suffix(".txt")):  # the figure, and its caption's record of what it drew
+            if f.is_file():
+                shutil.copyfile(f, out / FIGURES / f.name)
     return out
 
 

@@ -22,7 +22,7 @@ from matplotlib.colors import LogNorm, Normalize
 
 from .drawing import g_formatter, save_png, variant_handles
 from .tables import metric_columns
-from .time_histories import select_time_histories, time_history_figure
+from .time_histories import caption_path, select_time_histories, time_history_figure
 from .tradeoff import pareto_figure
 from .values import fmt
 
@@ -56,13 +56,14 @@ PARETO_CAPTION = (
 )
 TIME_CAPTION = (
     "The chosen runs, one block per grid point with its variants overlaid on shared axes, each in its colour "
-    "(line style and width keep variants giving the same run visible): servo errors s_j (mm) and applied torques "
-    "u_j (N m; thin black lines: the limits ±U_j) over the whole run (left) and zoomed on the saturation window "
-    "(right; dashed lines mark it on the left): the span of the intervals where some run has an actuator at its "
-    "limit or an input held, padded by 30 % (the longest such episode if they lie far apart; no zoom if there is "
-    "none). Below each block, one lane per variant and actuator: bars in the variant's colour where |u_j| = U_j "
-    "(the time at the limit the tables count), thin black bars where the strategy held the input (at the limit or "
-    "inside the box). A run that failed is drawn up to where it stopped (x)."
+    "(line style and width tell overlapping variants apart; variants whose runs are identical, to 1e-9 of each "
+    "signal's range, are drawn once and named together, as 'wls = qp'): servo errors s_j (mm) and applied torques "
+    "u_j (N m; thin black lines: the limits ±U_j) over the whole run (left) and zoomed on the saturation episode "
+    "(right; dashed lines mark it on the left): the intervals where some run has an actuator at its limit (held "
+    "inputs if none is) less than a tenth of the run apart, the one with the most time at the limit, with a 15 % "
+    "margin (no zoom if there is none). Below each block, one lane per variant and actuator: bars in the variant's "
+    "colour where |u_j| = U_j (the time at the limit the tables count), thin black bars where the strategy held "
+    "the input (at the limit or inside the box). A run that failed is drawn up to where it stopped (x)."
 )
 
 
@@ -306,19 +307,25 @@ def build_figures(res, folder):
         logger.info(
             f"{folder / 'time_histories.png'}: kept as drawn when the study ran (no timeseries.parquet to redraw it)"
         )
-        figs.append(Figure("time_histories.png", TIME_CAPTION, "time"))
+        figs.append(Figure("time_histories.png", _time_caption(folder), "time"))
     else:
         chosen, how, th_notes = time_history_figure(res, folder / "time_histories.png")
         notes["time"].extend(th_notes)
         if len(chosen):
-            figs.append(Figure("time_histories.png", TIME_CAPTION, "time"))
+            figs.append(Figure("time_histories.png", _time_caption(folder), "time"))
         else:
             notes["time"].append("No time history to draw.")
     written = {f.file for f in figs}
-    for p in folder.glob("*.png"):
-        if p.name not in written and p.name.startswith(FIGURE_PREFIXES):
+    for p in [*folder.glob("*.png"), caption_path(folder / "time_histories.png")]:
+        if p.stem not in {Path(f).stem for f in written} and p.name.startswith(FIGURE_PREFIXES) and p.exists():
             p.unlink()
     return figs, notes, how, tradeoff
+
+
+def _time_caption(folder):
+    """The time histories' caption: :data:`TIME_CAPTION` and what the drawing recorded of its zoom and seed."""
+    drawn = caption_path(folder / "time_histories.png")
+    return f"{TIME_CAPTION} {drawn.read_text().strip()}" if drawn.exists() else TIME_CAPTION
 
 
 def _axis_figures(res, folder, notes):

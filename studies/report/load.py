@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -15,6 +14,9 @@ from ..bound import gap_table, read_bound
 from ..parts import BATCH_SUFFIX, batch_entries, readable
 from ..spec import Scenario
 from ..storage import MANIFEST, RUNS, TIMESERIES, ResultStore, read_manifest, read_runs
+from .colours import STRATEGY_COLOURS as STRATEGY_COLOURS
+from .colours import strategy_colour as strategy_colour
+from .colours import variant_colours
 from .score import Score, score_of
 from .values import clean, text
 from .variants import variant_names, variant_order
@@ -22,49 +24,7 @@ from .variants import variant_names, variant_order
 #: Top-level scenario fields that are run parameters (columns ``field`` or ``field.sub``).
 PARAMETER_FIELDS = tuple(f for f in Scenario.model_fields if f not in ("label", "strategy", "strategy_params"))
 
-_PALETTE = [
-    "#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf",
-    "#bcbd22", "#7f7f7f", "#393b79", "#ad494a", "#637939", "#8c6d31", "#7b4173", "#3182bd",
-]  # fmt: skip
 _MARKERS = ["o", "s", "^", "D", "v", "P", "X", "<", ">", "*", "h", "p"]
-#: One colour per built-in strategy, the same in every report; other names get a palette entry by a
-#: stable hash of the name.  Variants of one strategy share its hue, darker and lighter in turn.
-STRATEGY_COLOURS = {
-    "none": "#7f7f7f",
-    "seed": "#d62728",
-    "row-drop": "#ff7f0e",
-    "wls": "#2ca02c",
-    "qp": "#1f77b4",
-    "lex": "#8c564b",
-    "sns": "#e377c2",
-    "mpc": "#9467bd",
-}
-_SHADES = (0.0, -0.35, 0.35, -0.6, 0.6)  # mixed towards black (< 0) or white (> 0)
-
-
-def strategy_colour(name):
-    """The fixed colour (``#rrggbb``) of a strategy name."""
-    if name in STRATEGY_COLOURS:
-        return STRATEGY_COLOURS[name]
-    return _PALETTE[zlib.crc32(name.encode()) % len(_PALETTE)]
-
-
-def _shade(colour, amount):
-    rgb = [int(colour[i : i + 2], 16) for i in (1, 3, 5)]
-    target = 255 if amount > 0 else 0
-    return "#" + "".join(f"{round(c + abs(amount) * (target - c)):02x}" for c in rgb)
-
-
-def variant_colours(runs, variants):
-    """``{variant: colour}``: the strategy's colour, shaded for its second, third ... variant."""
-    strategy = runs.drop_duplicates("variant").set_index("variant")["strategy"]
-    seen, out = {}, {}
-    for v in variants:
-        name = str(strategy.get(v, v))
-        k = seen.get(name, 0)
-        seen[name] = k + 1
-        out[v] = _shade(strategy_colour(name), _SHADES[k % len(_SHADES)])
-    return out
 
 
 @dataclass(frozen=True)

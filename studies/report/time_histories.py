@@ -12,9 +12,12 @@ backend switch is needed and a notebook's backend is left alone.
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
+from ..storage import atomic_write_text
 from .drawing import DPI, save_png
 from .tables import count, grid_point
 from .time_lanes import AT_LIMIT as AT_LIMIT
@@ -24,7 +27,7 @@ from .time_lanes import saturation_intervals as saturation_intervals
 from .time_lanes import saturation_mask as saturation_mask
 from .time_panels import Block as Block
 from .time_panels import draw_time_histories as draw_time_histories
-from .time_panels import time_histories
+from .time_panels import time_histories, zoom_sentence
 
 #: At most this many runs are drawn as time histories ...
 MAX_TIME_HISTORIES = 12
@@ -42,8 +45,10 @@ def select_time_histories(res):
     selects them; without it, every variant at one grid point: the one,
     among the points where every variant has an ok run, with the largest
     spread of the tracking error (max/min over the variants of the mean
-    over rows of ``s_j RMS``).  Without swept axes, every run.  At most
-    :data:`MAX_TIME_HISTORIES` runs.
+    over rows of ``s_j RMS``).  Without swept axes, every run.  With
+    repetitions (``res.repeat_key``), the runs of one noise seed (the one
+    most variants ran ok at, the lowest of equals), named in ``how``.  At
+    most :data:`MAX_TIME_HISTORIES` runs.
 
     Returns
     -------
@@ -58,6 +63,9 @@ def select_time_histories(res):
     notes = []
     if show:
         chosen, how = _shown(runs, show, notes)
+    elif not res.axes and res.repeat_key:
+        chosen, drawn = _one_seed(runs, res.repeat_key)
+        how = f"Every variant (the study has no swept axis).{drawn}"
     elif not res.axes:
         chosen = runs
         how = "Every run (the study has no swept axis)."
@@ -101,15 +109,44 @@ def _most_different_point(res):
     mask = np.ones(len(ok), bool)
     for k, val in zip(keys, point):
         mask &= (ok[k] == val).to_numpy()
-    sel = ok[mask].drop_duplicates("variant")
+    sel, drawn = _one_seed(ok[mask], res.repeat_key)
+    sel = sel.drop_duplicates("variant")
     order = {v: i for i, v in enumerate(res.variants)}
     chosen = runs.loc[sorted(sel.index, key=lambda i: order[runs.loc[i, "variant"]])]
     text = grid_point(res, runs.loc[chosen.index[0]])
     how = (
         f"Every variant at {text}: of the grid points where every variant ran ok, the one where the "
-        f"variants' tracking errors differ most (max/min of the mean s_j RMS = {math.exp(best_spread):.3g})."
+        f"variants' tracking errors differ most (max/min of the mean s_j RMS = {math.exp(best_spread):.3g}).{drawn}"
     )
     return chosen, how
+
+
+def _one_seed(sel, repeat_key):
+    """The ok runs at a grid point narrowed to one noise seed (the one most variants ran ok, the lowest of equals).
+
+    Returns the runs and a sentence naming the seed (empty without repetitions).
+    """
+    if not repeat_key or sel.empty:
+        return sel, ""
+    per_seed = sel.groupby(repeat_key)["variant"].nunique()
+    seed = min(per_seed.index[per_seed == per_seed.max()])
+    return sel[sel[repeat_key] == seed], (
+        f" Drawn: noise seed {seed_text(seed)}, one of the {len(per_seed)} repetitions (the tables average over all)."
+    )
+
+
+def seed_text(value):
+    """A stored seed as text (``3``, not ``3.0``)."""
+    v = float(value)
+    return str(int(v)) if v.is_integer() else f"{v:g}"
+
+
+def _block_point(res, row):
+    """The text naming a run's block: its grid point and, with repetitions, its noise seed."""
+    parts = [grid_point(res, row)] if res.axes else []
+    if res.repeat_key and pd.notna(row.get(res.repeat_key)):
+        parts.append(f"noise seed {seed_text(row[res.repeat_key])}")
+    return ", ".join(parts)
 
 
 def time_history_figure(res, path):
@@ -130,7 +167,7 @@ def time_history_figure(res, path):
     chosen, ts = _with_timeseries(res, chosen, notes)
     if chosen.empty:
         return chosen, how, notes
-    points = [grid_point(res, r) if res.axes else "" for _, r in chosen.iterrows()]
+    points = [_block_point(res, r) for _, r in chosen.iterrows()]
     chosen = chosen.assign(point=points)
     distinct = list(dict.fromkeys(points))
     if len(distinct) > MAX_POINTS:
@@ -140,8 +177,38 @@ def time_history_figure(res, path):
         )
         chosen = chosen[chosen["point"].isin(distinct[:MAX_POINTS])]
     desc = res.manifest.get("description") or res.name
-    time_histories(chosen, ts, path, title=desc, colours=res.colours, dpi=DPI, save=save_png)
+    blocks = time_histories(chosen, ts, path, title=desc, colours=res.colours, dpi=DPI, save=save_png)
+    atomic_write_text(caption_path(path), drawn_caption(res, chosen, blocks) + "\n")
     return chosen.drop(columns="point"), how, notes
+
+
+def caption_path(path):
+    """Where the figure at ``path`` keeps the caption sentences of what it drew (``time_histories.txt``).
+
+    A report built without ``timeseries.parquet`` keeps the figure and reads
+    them back, so its caption stays the one written when it was drawn.
+    """
+    return Path(path).with_suffix(".txt")
+
+
+def drawn_caption(res, chosen, blocks):
+    """The caption's sentences on what the figure shows: each block's zoom and, with repetitions, the seed.
+
+    Parameters
+    ----------
+    res : StudyResults
+    chosen : pandas.DataFrame
+        The runs drawn.
+    blocks : list of Block
+        As :func:`time_histories` returns them.
+    """
+    text = zoom_sentence(blocks)
+    if res.repeat_key and res.repeat_key in chosen:
+        seeds = sorted(chosen[res.repeat_key].dropna().unique())
+        n = res.runs[res.repeat_key].nunique()
+        which = ", ".join(seed_text(x) for x in seeds)
+        text += f" Noise seed{'s' if len(seeds) > 1 else ''} drawn: {which} (of the {n} repetitions)."
+    return text
 
 
 def _with_timeseries(res, chosen, notes):

@@ -18,12 +18,14 @@ import numpy as np
 
 #: Relative tolerance of "at the limit" (as :func:`studies.metrics.run_metrics`).
 AT_LIMIT = 1e-9
-#: The zoom window is the saturation window padded by this share of its length on both sides ...
-ZOOM_PAD = 0.3
+#: The zoom window is the main saturation episode padded by this share of its length on both sides ...
+ZOOM_PAD = 0.15
 #: ... and by at least this much (s).
 ZOOM_MIN_PAD = 0.1
-#: Intervals further apart than this share of the run's span are separate episodes; the zoom shows the longest.
-ZOOM_GAP = 0.25
+#: Intervals further apart than this share of the run's span are separate episodes; the zoom shows the main one.
+ZOOM_GAP = 0.1
+#: Two runs whose drawn signals differ by at most this share of the signal's range are drawn once.
+SAME_RUN = 1e-9
 #: Lane geometry (lane ``i`` spans ``i - 0.5 .. i + 0.5``, drawn top to bottom): at-limit bar, held bar.
 AT_LIMIT_BAR = (-0.4, 0.52)  # (offset of the top edge, height)
 HELD_BAR = (0.2, 0.2)
@@ -121,6 +123,12 @@ class Trace:
     limits: tuple
     at_limit: dict = field(default_factory=dict)
     held: dict = field(default_factory=dict)
+    same: tuple = ()  # the variants of the runs drawn identically, drawn by this trace too (see merge_identical)
+
+    @property
+    def label(self):
+        """The legend's text: the variant, and those of the identical runs it stands for (``wls = qp``)."""
+        return " = ".join((self.variant, *self.same))
 
     @property
     def ok(self):
@@ -163,38 +171,112 @@ def make_trace(run, wide, name=None):
     return trace
 
 
-def zoom_window(traces):
-    """The window the zoom column shows, or None if no run is ever at a limit nor holds an input.
+@dataclass
+class Zoom:
+    """What the zoom column shows: ``window`` (s) around the ``main`` one of the saturation ``episodes``.
 
-    Every at-limit and held interval of ``traces`` is gathered; intervals
-    less than :data:`ZOOM_GAP` of the samples' span apart form one episode
-    (so a one-sample saturation at start-up does not stretch the zoom over
-    the whole run).  The window is the union (first start to last end) of
-    the episode covering the most time, padded on both sides by
+    ``basis`` says which intervals make the episodes: ``"at its limit"``
+    (``|u_j| = U_j``), or ``"held"`` when no run is ever at a limit but a
+    strategy holds an input.  ``window`` is None (and ``episodes`` empty)
+    when there is neither.
+    """
+
+    window: tuple | None = None
+    episodes: list = field(default_factory=list)  # (start, end) of each episode (s), in time order
+    main: int | None = None  # index of the episode the window shows
+    basis: str = "at its limit"
+
+
+def identical(a, b, rel=SAME_RUN):
+    """Whether two traces draw the same: same samples, held flags and status, signals equal to ``rel`` of their range.
+
+    Each signal ``x`` of both may differ by at most ``rel * (max - min)`` of
+    ``x`` over both runs' samples (NaN where the other is NaN); a constant
+    signal must be equal to ``rel`` of its magnitude (or 1e-300).
+    """
+    if a.status != b.status or a.limits != b.limits or a.held != b.held or set(a.signals) != set(b.signals):
+        return False
+    if a.t.shape != b.t.shape or not np.array_equal(a.t, b.t):
+        return False
+    for k, x in a.signals.items():
+        y = b.signals[k]
+        if not np.array_equal(np.isnan(x), np.isnan(y)):
+            return False
+        both = np.concatenate([x[np.isfinite(x)], y[np.isfinite(y)]])
+        if not both.size:
+            continue
+        span = float(both.max() - both.min()) or max(float(np.abs(both).max()), 1e-300)
+        with np.errstate(invalid="ignore"):
+            if np.nanmax(np.abs(x - y), initial=0.0) > rel * span:
+                return False
+    return True
+
+
+def merge_identical(traces):
+    """The traces with each run drawn identically to an earlier one folded into it.
+
+    The earlier trace keeps its variant's colour and style; its ``same``
+    lists the folded runs' variants (``label`` reads ``wls = qp``) and its
+    lanes name all of them.
+
+    Parameters
+    ----------
+    traces : list of Trace
+        In drawing order.
+
+    Returns
+    -------
+    list of Trace
+        The kept traces, in order.
+    """
+    kept = []
+    for tr in traces:
+        twin = next((k for k in kept if identical(k, tr)), None)
+        if twin is None:
+            kept.append(tr)
+            continue
+        if tr.variant not in (twin.variant, *twin.same):
+            twin.same = (*twin.same, tr.variant)
+        if tr.name != twin.name:
+            twin.name = f"{twin.name} = {tr.name}"
+    return kept
+
+
+def zoom_window(traces):
+    """The window the zoom column shows: the main saturation episode of ``traces`` with a margin.
+
+    The intervals where some run has an actuator at its limit are gathered
+    (where none is, the intervals where a strategy holds an input);
+    intervals less than :data:`ZOOM_GAP` of the samples' span apart form one
+    episode (so a one-sample saturation at start-up does not stretch the
+    zoom over the whole run).  The window is the episode with the most time
+    at the limit summed over the runs' actuators (the first of equals), from
+    its first start to its last end, padded on both sides by
     :data:`ZOOM_PAD` of its length (at least :data:`ZOOM_MIN_PAD`), clipped
     to the span of the samples.
 
     Returns
     -------
-    window : (float, float) or None
-        Start and end (s).
-    episodes : int
-        How many episodes there are (the others are only in the lanes).
+    Zoom
     """
-    spans = sorted(iv for tr in traces for d in (tr.at_limit, tr.held) for ivs in d.values() for iv in ivs)
+    spans = sorted(iv for tr in traces for ivs in tr.at_limit.values() for iv in ivs)
+    basis = "at its limit"
     if not spans:
-        return None, 0
+        spans, basis = sorted(iv for tr in traces for ivs in tr.held.values() for iv in ivs), "held"
+    if not spans:
+        return Zoom()
     t0 = min(float(tr.t[0]) for tr in traces if tr.t.size)
     t1 = max(float(tr.t[-1]) for tr in traces if tr.t.size)
-    episodes = [[spans[0]]]
+    groups = [[spans[0]]]
     for a, b in spans[1:]:
-        if a - max(e for _, e in episodes[-1]) > ZOOM_GAP * (t1 - t0):
-            episodes.append([])
-        episodes[-1].append((a, b))
-    main = max(episodes, key=lambda ep: sum(b - a for a, b in ep))  # the first of equals
-    a, b = main[0][0], max(e for _, e in main)
+        if a - max(e for _, e in groups[-1]) > ZOOM_GAP * (t1 - t0):
+            groups.append([])
+        groups[-1].append((a, b))
+    episodes = [(g[0][0], max(e for _, e in g)) for g in groups]
+    main = max(range(len(groups)), key=lambda k: (sum(b - a for a, b in groups[k]), -k))
+    a, b = episodes[main]
     pad = max(ZOOM_PAD * (b - a), ZOOM_MIN_PAD)
-    return (max(a - pad, t0), min(b + pad, t1)), len(episodes)
+    return Zoom((max(a - pad, t0), min(b + pad, t1)), episodes, main, basis)
 
 
 # ----------------------------------------------------------------------------- lanes

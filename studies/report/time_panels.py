@@ -19,7 +19,7 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 from matplotlib.transforms import ScaledTranslation
 
-from .time_lanes import HELD_COLOUR, draw_lanes, lanes_of, make_trace, zoom_window
+from .time_lanes import HELD_COLOUR, ZOOM_PAD, Zoom, draw_lanes, lanes_of, make_trace, merge_identical, zoom_window
 
 #: Line style of the k-th variant of the figure (its colour is the report's colour of the variant).
 LINESTYLES = ("-", "--", "-.", ":")
@@ -35,19 +35,30 @@ UNITS = {"s": (1e3, "mm"), "u": (1.0, "N m")}
 class Block:
     """The panels of one grid point.
 
-    ``whole[name]`` and ``zoom[name]`` are the axes of signal ``name``
-    (``s1``, ``u1``, ...) over the whole run and over ``window`` (s; None,
-    and no zoom axes, when no run of the block is at a limit or holds an
-    input); ``lanes`` the lanes axes (whole run, zoom or None).
+    ``traces`` are the runs drawn (identical runs folded into one, see
+    :func:`studies.report.time_lanes.merge_identical`); ``whole[name]`` and
+    ``zoom[name]`` are the axes of signal ``name`` (``s1``, ``u1``, ...) over
+    the whole run and over ``window`` (s; None, and no zoom axes, when no
+    run of the block is at a limit or holds an input); ``lanes`` the lanes
+    axes (whole run, zoom or None).
     """
 
     point: str
     traces: list
-    window: tuple | None
-    episodes: int = 0  # separate saturation episodes (the zoom shows the longest)
+    shown: Zoom = field(default_factory=Zoom)  # what the zoom shows, and why
     whole: dict = field(default_factory=dict)
     zoom: dict = field(default_factory=dict)
     lanes: tuple = (None, None)
+
+    @property
+    def window(self):
+        """Start and end (s) of the zoom, or None."""
+        return self.shown.window
+
+    @property
+    def episodes(self):
+        """How many separate saturation episodes the block has (the zoom shows the main one)."""
+        return len(self.shown.episodes)
 
 
 def time_histories(runs, timeseries, path, title=None, colours=None, dpi=100, save=None):
@@ -105,9 +116,10 @@ def draw_time_histories(runs, timeseries, title=None, colours=None):
     -----
     The k-th variant of ``runs`` is drawn in its colour with line style
     ``LINESTYLES[k % 4]`` and a line width decreasing from 2.6 to 1.4 with
-    k, so variants giving the same run stay visible on top of each other.
-    Torques are drawn as steps (each sample's torque is held until the
-    next).
+    k.  Runs of a block whose drawn signals agree to 1e-9 of their range
+    are drawn once, in the first one's colour and style, with one legend
+    entry naming them all (``wls = qp``).  Torques are drawn as steps (each
+    sample's torque is held until the next).
 
     Raises
     ------
@@ -121,7 +133,7 @@ def draw_time_histories(runs, timeseries, title=None, colours=None):
     blocks = _blocks(runs, timeseries)
     names = _signal_names(blocks)
     lane_h = [max(MIN_LANES_HEIGHT, LANE_HEIGHT * len(lanes_of(b.traces))) for b in blocks]
-    legend, ncol = _legend_handles(runs, variants, colours, styles)
+    legend, ncol = _legend_handles(blocks, colours, styles)
     legend_rows = math.ceil(len(legend) / ncol)
     height = sum(PANEL_HEIGHT * len(names) + h + 0.6 for h in lane_h) + 0.25 * legend_rows + (0.45 if title else 0.1)
     fig = Figure(figsize=(11, height), layout="constrained")
@@ -155,7 +167,8 @@ def _blocks(runs, timeseries):
             again = variants.count(r["variant"]) > 1  # repetitions: the lanes name the run too
             traces.append(make_trace(r, wide, f"{r['variant']} {r.get('label') or r['run_id'][:8]}" if again else None))
         if traces:
-            out.append(Block(point, traces, *zoom_window(traces)))
+            traces = merge_identical(traces)
+            out.append(Block(point, traces, zoom_window(traces)))
     if not out:
         raise ValueError("none of the runs has a stored s, u or held signal to draw")
     return out
@@ -207,7 +220,7 @@ def _signal_panel(ax, traces, name, colours, styles):
         y = scale * tr.signals[name]
         ls, lw = styles[tr.variant]
         steps = "steps-post" if name[0] == "u" else "default"
-        ax.plot(tr.t, y, color=colours[tr.variant], ls=ls, lw=lw, drawstyle=steps, label=tr.variant)
+        ax.plot(tr.t, y, color=colours[tr.variant], ls=ls, lw=lw, drawstyle=steps, label=tr.label)
         if not tr.ok and np.isfinite(y).any():  # where it stopped
             k = np.flatnonzero(np.isfinite(y))[-1]
             ax.plot(tr.t[k], y[k], marker="x", color=colours[tr.variant], ms=7, mew=1.5, ls="none")
@@ -246,26 +259,63 @@ def _decorate(fig, grid, block, names):
     for ax in [*block.whole.values(), block.lanes[0]]:
         for x in (lo, hi):
             ax.axvline(x, color="0.3", lw=0.8, ls=(0, (3, 2)), zorder=1, gid="zoom_window")
-    what = "the saturation window" if block.episodes < 2 else f"the longest of {block.episodes} saturation episodes"
-    block.zoom[names[0]].set_title(f"zoom on {what}: {lo:.2f}-{hi:.2f} s", fontsize=9.5, loc="left")
+    a, b = block.shown.episodes[block.shown.main]
+    what = f"{block.shown.basis} {a:.2f}-{b:.2f} s"
+    if block.episodes > 1:
+        what += f", the main of {block.episodes} episodes"
+    block.zoom[names[0]].set_title(f"zoom {lo:.2f}-{hi:.2f} s: {what}", fontsize=9.5, loc="left")
     block.zoom[names[0]].set_xlim(lo, hi)
 
 
-def _legend_handles(runs, variants, colours, styles):
-    """The legend's handles and number of columns: a row (or more) of variants, a row of the limits, window and bars.
+def zoom_sentence(blocks):
+    """What each block's zoom covers, one sentence for the caption.
 
-    A variant's label names the status of its runs that did not end ok.
+    Parameters
+    ----------
+    blocks : list of Block
+
+    Returns
+    -------
+    str
+        E.g. ``"Zoom: 2.96-7.64 s of the 0-10 s run, the episode where some
+        actuator is at its limit (3.50-7.10 s) with a 15 % margin."``
     """
-    status = runs["status"] if "status" in runs else ["ok"] * len(runs)
-    failed = {}
-    for v, s in zip(runs["variant"], status):
-        if s != "ok":
-            failed.setdefault(v, []).append(s)
+    parts = []
+    for block in blocks:
+        where = f" at {block.point}" if block.point and len(blocks) > 1 else ""
+        z = block.shown
+        if z.window is None:
+            parts.append(f"no zoom{where} (no actuator at its limit, no input held)")
+            continue
+        t0 = min(float(tr.t[0]) for tr in block.traces)
+        t1 = max(float(tr.t[-1]) for tr in block.traces)
+        (lo, hi), (a, b) = z.window, z.episodes[z.main]
+        kind = "some actuator is at its limit" if z.basis == "at its limit" else "a strategy holds an input"
+        text = f"{lo:.2f}-{hi:.2f} s{where} of the {t0:g}-{t1:g} s run, the episode where {kind} ({a:.2f}-{b:.2f} s)"
+        if len(z.episodes) > 1:
+            others = ", ".join(f"{x:.2f}-{y:.2f} s" for k, (x, y) in enumerate(z.episodes) if k != z.main)
+            most = "at the limit" if z.basis == "at its limit" else "held"
+            text += f", of {len(z.episodes)} the one with the most time {most} (the others: {others}, lanes only)"
+        parts.append(text + f", with a {100 * ZOOM_PAD:g} % margin")
+    return "Zoom: " + "; ".join(parts) + "."
+
+
+def _legend_handles(blocks, colours, styles):
+    """The legend's handles and number of columns: a row (or more) of lines, a row of the limits, window and bars.
+
+    One line per drawn trace label (a variant, or identical runs ``wls = qp``),
+    naming the status of its runs that did not end ok.
+    """
+    failed, first = {}, {}
+    for tr in (tr for b in blocks for tr in b.traces):
+        first.setdefault(tr.label, tr)
+        if not tr.ok:
+            failed.setdefault(tr.label, []).append(tr.status)
     lines = []
-    for v in variants:
-        ls, lw = styles[v]
-        label = f"{v} ({', '.join(dict.fromkeys(failed[v]))}; x: where it stopped)" if v in failed else v
-        lines.append(Line2D([], [], color=colours[v], ls=ls, lw=lw, label=label))
+    for label, tr in first.items():
+        ls, lw = styles[tr.variant]
+        text = f"{label} ({', '.join(dict.fromkeys(failed[label]))}; x: where it stopped)" if label in failed else label
+        lines.append(Line2D([], [], color=colours[tr.variant], ls=ls, lw=lw, label=text))
     marks = [
         Line2D([], [], color="k", lw=0.7, label="torque limits ±U_j"),
         Line2D([], [], color="0.3", lw=0.8, ls=(0, (3, 2)), label="zoom window"),

@@ -9,8 +9,9 @@ from matplotlib.colors import to_rgba
 
 from studies import report as rp
 from studies.report.drawing import save_png
+from studies.report.figures import TIME_CAPTION
 from studies.report.time_lanes import make_trace, zoom_window
-from studies.report.time_panels import draw_time_histories, time_histories
+from studies.report.time_panels import draw_time_histories, time_histories, zoom_sentence
 
 T = np.round(np.arange(0.0, 1.0, 0.01), 6)  # s, 100 samples
 U = 0.04  # N m
@@ -69,30 +70,69 @@ def test_lanes_bar_where_u_is_at_its_limit_and_draw_an_input_held_inside_the_box
     assert _bars(zoom_lanes, "at_limit") == at_limit and _bars(zoom_lanes, "held") == held
 
 
-def test_the_zoom_shows_the_padded_union_of_the_saturation_intervals():
+def test_the_zoom_shows_the_at_limit_interval_with_a_margin_not_the_held_one():
     runs = _runs(("r1", "a", "ok", ""), ("r2", "b", "ok", ""))
     _, (block,) = draw_time_histories(runs, pd.concat([saturating(), calm()]), colours=COLOURS)
-    # at the limit 0.2-0.4 s, held 0.6-0.8 s: the union 0.2-0.8 s, padded by 30 % (0.18 s) on both sides
-    assert block.window == pytest.approx((0.02, 0.98))
+    # at the limit 0.2-0.4 s (held inside the box 0.6-0.8 s is only in the lanes): padded by max(15 %, 0.1 s)
+    assert block.window == pytest.approx((0.1, 0.5)) and block.shown.basis == "at its limit"
     for ax in [*block.zoom.values(), block.lanes[1]]:
-        assert ax.get_xlim() == pytest.approx((0.02, 0.98))
+        assert ax.get_xlim() == pytest.approx((0.1, 0.5))
     for ax in [*block.whole.values(), block.lanes[0]]:  # the window marked on the whole run
         marks = sorted(ln.get_xdata()[0] for ln in ax.lines if ln.get_gid() == "zoom_window")
-        assert marks == pytest.approx([0.02, 0.98])
+        assert marks == pytest.approx([0.1, 0.5])
     lo, hi = block.zoom["u1"].get_ylim()
     assert lo < 0.01 and U < hi < U * 1.1  # fitted to the samples inside the window
     assert block.whole["u1"].get_xlim()[1] > 0.98
+    assert block.zoom["s1"].get_title(loc="left") == "zoom 0.10-0.50 s: at its limit 0.20-0.40 s"
 
 
 def test_zoom_window_is_padded_by_at_least_a_tenth_of_a_second_clipped_and_skips_a_distant_brief_episode():
     t = np.round(np.arange(0.0, 10.0, 0.01), 6)
     wide = pd.DataFrame({"u1": np.where(t < 0.05, U, 0.0)}, index=pd.Index(t, name="t"))
     start = make_trace({"run_id": "x", "variant": "a", "limits": U}, wide)
-    assert zoom_window([start]) == (pytest.approx((0.0, 0.15)), 1)  # 30 % of 0.05 s < 0.1 s; clipped at 0
+    zoom = zoom_window([start])
+    assert zoom.window == pytest.approx((0.0, 0.15)) and len(zoom.episodes) == 1  # 15 % of 0.05 s < 0.1 s; at 0
     wide = pd.DataFrame({"u1": np.where((t < 0.01) | ((t >= 5.0) & (t < 6.0)), U, 0.0)}, index=pd.Index(t, name="t"))
     two = make_trace({"run_id": "y", "variant": "a", "limits": U}, wide)
-    assert zoom_window([two]) == (pytest.approx((4.7, 6.3)), 2)  # a one-sample start-up saturation 5 s away: apart
-    assert zoom_window([make_trace({"run_id": "z", "variant": "a", "limits": U}, wide.clip(upper=0.01))]) == (None, 0)
+    zoom = zoom_window([two])  # a one-sample start-up saturation 5 s away: apart
+    assert zoom.window == pytest.approx((4.85, 6.15)) and np.allclose(zoom.episodes, [(0.0, 0.01), (5.0, 6.0)])
+    assert zoom.main == 1
+    assert zoom_window([make_trace({"run_id": "z", "variant": "a", "limits": U}, wide.clip(upper=0.01))]).window is None
+
+
+def test_the_zoom_shows_a_late_saturation_episode_not_most_of_the_run():
+    """At the limit 6-7 s of a 10 s run (and 0-0.02 s at start-up); another run holds an input 2-8 s inside the box."""
+    t = np.round(np.arange(0.0, 10.0, 0.01), 6)
+    late = _tidy("r1", t, s1=1e-3 * np.sin(t), u1=np.where((t < 0.02) | ((t >= 6.0) & (t < 7.0)), -U, 0.01))
+    held = _tidy("r2", t, s1=1e-3 * np.cos(t), u1=0.01 + 0 * t, held1=((t >= 2.0) & (t < 8.0)).astype(float))
+    fig, (block,) = draw_time_histories(_runs(("r1", "a", "ok", ""), ("r2", "b", "ok", "")), pd.concat([late, held]),
+                                        colours=COLOURS)  # fmt: skip
+    lo, hi = block.window
+    assert lo <= 6.0 and hi >= 7.0 and hi - lo < 0.4 * 10.0
+    assert block.shown.episodes[block.shown.main] == pytest.approx((6.0, 7.0)) and block.episodes == 2
+    text = zoom_sentence([block])
+    assert f"{lo:.2f}-{hi:.2f} s of the 0-9.99 s run" in text and "(6.00-7.00 s)" in text and "0.00-0.02 s" in text
+    assert block.zoom["u1"].get_xlim() == pytest.approx((lo, hi))
+
+
+def test_variants_giving_the_same_run_are_drawn_once_and_named_together():
+    """Within 1e-9 of the signals' range: one line, one lane, one legend entry ``a = b``; 1e-6 apart: two."""
+    twin = saturating("r2")
+    twin["value"] += np.where(twin["signal"] == "s1", 1e-13, 0.0)  # far below 1e-9 of the 2 mm range
+    runs = _runs(("r1", "a", "ok", ""), ("r2", "b", "ok", ""))
+    fig, (block,) = draw_time_histories(runs, pd.concat([saturating("r1"), twin]), colours=COLOURS)
+    assert len(block.traces) == 1 and block.traces[0].label == "a = b"
+    curves = [ln for ln in block.whole["s1"].lines if ln.get_gid() is None and len(ln.get_xdata()) > 1]
+    assert [ln.get_label() for ln in curves] == ["a = b"]
+    assert to_rgba(curves[0].get_color()) == to_rgba(COLOURS["a"])
+    assert [t.get_text() for t in block.lanes[0].get_yticklabels()] == ["a = b u1"]
+    legend = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert "a = b" in legend and "a" not in legend and "b" not in legend
+    apart = saturating("r2")
+    apart["value"] += np.where(apart["signal"] == "s1", 2e-9, 0.0)  # 1e-6 of the range
+    fig, (block,) = draw_time_histories(runs, pd.concat([saturating("r1"), apart]), colours=COLOURS)
+    assert [tr.label for tr in block.traces] == ["a", "b"]
+    assert {"a", "b"} <= {t.get_text() for t in fig.legends[0].get_texts()}
 
 
 def test_variants_are_overlaid_on_shared_axes_each_in_its_colour_and_own_line_style():
@@ -157,3 +197,45 @@ def test_time_history_figure_draws_at_most_four_grid_points_and_notes_the_rest(t
     assert list(chosen["run_id"]) == ["r0", "r1", "r2", "r3"] and "point" not in chosen
     assert any("5 grid points" in n and "trajectory.speed=5" in n for n in notes)
     assert (tmp_path / "time_histories.png").stat().st_size > 10_000
+
+
+def _repeated_folder(tmp_path, seeds=(7, 3, 5)):
+    """A results folder of two variants at two speeds, each repeated over noise seeds (``repeat = 3``)."""
+    rows = [
+        {"run_id": f"{s}-{k}-{seed}", "label": "", "strategy": s, "status": "ok", "limits": U,
+         "trajectory.speed": speed, "measurement.seed": seed, "s1_rms": (1 + k) * (2 if s == "seed" else 1) * 1e-3,
+         "u1_peak": U}
+        for k, speed in enumerate((1.0, 2.0)) for s in ("none", "seed") for seed in seeds
+    ]  # fmt: skip
+    runs = pd.DataFrame(rows)
+    runs.to_parquet(tmp_path / "runs.parquet")
+    pd.concat([saturating(r) for r in runs["run_id"]]).to_parquet(tmp_path / "timeseries.parquet")
+    spec = {"repeat": len(seeds), "strategies": [{"name": "none"}, {"name": "seed"}]}
+    (tmp_path / "manifest.json").write_text(json.dumps({"study": "rep", "spec": spec}))
+    return rp.load_results(tmp_path)
+
+
+def test_with_repetitions_one_noise_seed_is_drawn_and_named(tmp_path):
+    res = _repeated_folder(tmp_path)
+    assert res.repeat_key == "measurement.seed"
+    chosen, how, notes = rp.time_history_figure(res, tmp_path / "time_histories.png")
+    assert list(chosen["measurement.seed"]) == [3, 3] and list(chosen["variant"]) == ["none", "seed"]
+    assert "noise seed 3, one of the 3 repetitions" in how
+    caption = (tmp_path / "time_histories.txt").read_text()
+    assert "Noise seed drawn: 3 (of the 3 repetitions)." in caption and caption.startswith("Zoom: 0.10-0.50 s")
+    figs, _, _, _ = rp.build_figures(res, tmp_path / "figures")
+    (fig,) = [f for f in figs if f.file == "time_histories.png"]
+    assert fig.caption.startswith(TIME_CAPTION) and "Noise seed drawn: 3" in fig.caption
+    _, blocks = draw_time_histories(chosen.assign(point="trajectory.speed=1, noise seed 3"),
+                                    res.timeseries(chosen["run_id"]), colours=res.colours)  # fmt: skip
+    assert blocks[0].whole["s1"].get_title(loc="left") == "trajectory.speed=1, noise seed 3: whole run"
+
+
+def test_a_kept_figure_keeps_the_caption_it_was_drawn_with(tmp_path):
+    res = _repeated_folder(tmp_path)
+    figs, *_ = rp.build_figures(res, tmp_path / "figures")
+    drawn = next(f.caption for f in figs if f.file == "time_histories.png")
+    (tmp_path / "timeseries.parquet").unlink()  # the committed results: no time series to redraw from
+    again, *_ = rp.build_figures(rp.load_results(tmp_path), tmp_path / "figures")
+    assert next(f.caption for f in again if f.file == "time_histories.png") == drawn
+    assert "Zoom: " in drawn
