@@ -56,7 +56,7 @@ PARETO_CAPTION = (
 )
 TIME_CAPTION = (
     "The chosen runs, one block per grid point with its variants overlaid on shared axes, each in its colour "
-    "(line style and width tell overlapping variants apart; variants whose runs are identical, to 1e-9 of each "
+    "(line style and width tell overlapping variants apart; variants whose runs are identical, to 1e-6 of each "
     "signal's range, are drawn once and named together, as 'wls = qp'): servo errors s_j (mm) and applied torques "
     "u_j (N m; thin black lines: the limits ±U_j) over the whole run (left) and zoomed on the saturation episode "
     "(right; dashed lines mark it on the left): the intervals where some run has an actuator at its limit (held "

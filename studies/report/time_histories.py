@@ -64,10 +64,10 @@ def select_time_histories(res):
     if show:
         chosen, how = _shown(runs, show, notes)
     elif not res.axes and res.repeat_key:
-        chosen, drawn = _one_seed(runs, res.repeat_key)
+        chosen, drawn = _one_seed(_in_variant_order(res, runs), res.repeat_key)
         how = f"Every variant (the study has no swept axis).{drawn}"
     elif not res.axes:
-        chosen = runs
+        chosen = _in_variant_order(res, runs)
         how = "Every run (the study has no swept axis)."
     else:
         chosen, how = _most_different_point(res)
@@ -75,6 +75,12 @@ def select_time_histories(res):
         notes.append(f"{len(chosen)} runs selected; only the first {MAX_TIME_HISTORIES} are drawn.")
         chosen = chosen.iloc[:MAX_TIME_HISTORIES]
     return chosen, how, notes
+
+
+def _in_variant_order(res, runs):
+    """``runs`` sorted by the report's order of their variants (stable)."""
+    order = {v: i for i, v in enumerate(res.variants)}
+    return runs.iloc[np.argsort([order.get(v, len(order)) for v in runs["variant"]], kind="stable")]
 
 
 def _shown(runs, show, notes):

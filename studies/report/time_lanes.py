@@ -24,8 +24,9 @@ ZOOM_PAD = 0.15
 ZOOM_MIN_PAD = 0.1
 #: Intervals further apart than this share of the run's span are separate episodes; the zoom shows the main one.
 ZOOM_GAP = 0.1
-#: Two runs whose drawn signals differ by at most this share of the signal's range are drawn once.
-SAME_RUN = 1e-9
+#: Two runs whose drawn signals differ by at most this share of the signal's range are drawn once: far below a
+#: pixel (1e-3 of a panel), above a QP solver's tolerance (wls and qp agree to 1.1e-9 of the torque's range).
+SAME_RUN = 1e-6
 #: Lane geometry (lane ``i`` spans ``i - 0.5 .. i + 0.5``, drawn top to bottom): at-limit bar, held bar.
 AT_LIMIT_BAR = (-0.4, 0.52)  # (offset of the top edge, height)
 HELD_BAR = (0.2, 0.2)

@@ -116,7 +116,7 @@ def draw_time_histories(runs, timeseries, title=None, colours=None):
     -----
     The k-th variant of ``runs`` is drawn in its colour with line style
     ``LINESTYLES[k % 4]`` and a line width decreasing from 2.6 to 1.4 with
-    k.  Runs of a block whose drawn signals agree to 1e-9 of their range
+    k.  Runs of a block whose drawn signals agree to 1e-6 of their range
     are drawn once, in the first one's colour and style, with one legend
     entry naming them all (``wls = qp``).  Torques are drawn as steps (each
     sample's torque is held until the next).
@@ -260,10 +260,9 @@ def _decorate(fig, grid, block, names):
         for x in (lo, hi):
             ax.axvline(x, color="0.3", lw=0.8, ls=(0, (3, 2)), zorder=1, gid="zoom_window")
     a, b = block.shown.episodes[block.shown.main]
-    what = f"{block.shown.basis} {a:.2f}-{b:.2f} s"
-    if block.episodes > 1:
-        what += f", the main of {block.episodes} episodes"
-    block.zoom[names[0]].set_title(f"zoom {lo:.2f}-{hi:.2f} s: {what}", fontsize=9.5, loc="left")
+    main = f" (main of {block.episodes})" if block.episodes > 1 else ""
+    block.zoom[names[0]].set_title(f"zoom {lo:.2f}-{hi:.2f} s: {block.shown.basis} {a:.2f}-{b:.2f} s{main}",
+                                   fontsize=9.5, loc="left")  # fmt: skip
     block.zoom[names[0]].set_xlim(lo, hi)
 
 

@@ -116,9 +116,9 @@ def test_the_zoom_shows_a_late_saturation_episode_not_most_of_the_run():
 
 
 def test_variants_giving_the_same_run_are_drawn_once_and_named_together():
-    """Within 1e-9 of the signals' range: one line, one lane, one legend entry ``a = b``; 1e-6 apart: two."""
+    """Within 1e-6 of the signals' range: one line, one lane, one legend entry ``a = b``; 1e-5 apart: two."""
     twin = saturating("r2")
-    twin["value"] += np.where(twin["signal"] == "s1", 1e-13, 0.0)  # far below 1e-9 of the 2 mm range
+    twin["value"] += np.where(twin["signal"] == "s1", 1e-10, 0.0)  # 5e-8 of the 2 mm range
     runs = _runs(("r1", "a", "ok", ""), ("r2", "b", "ok", ""))
     fig, (block,) = draw_time_histories(runs, pd.concat([saturating("r1"), twin]), colours=COLOURS)
     assert len(block.traces) == 1 and block.traces[0].label == "a = b"
@@ -129,7 +129,7 @@ def test_variants_giving_the_same_run_are_drawn_once_and_named_together():
     legend = [t.get_text() for t in fig.legends[0].get_texts()]
     assert "a = b" in legend and "a" not in legend and "b" not in legend
     apart = saturating("r2")
-    apart["value"] += np.where(apart["signal"] == "s1", 2e-9, 0.0)  # 1e-6 of the range
+    apart["value"] += np.where(apart["signal"] == "s1", 2e-8, 0.0)  # 1e-5 of the range
     fig, (block,) = draw_time_histories(runs, pd.concat([saturating("r1"), apart]), colours=COLOURS)
     assert [tr.label for tr in block.traces] == ["a", "b"]
     assert {"a", "b"} <= {t.get_text() for t in fig.legends[0].get_texts()}
