@@ -1,4 +1,4 @@
-"""The committed reports are what `report` writes from the committed files, on a fresh clone, and come from a clean tree.
+"""The committed reports are what `report` writes from the committed files (a fresh clone), from a clean tree.
 
 Each committed results folder is rebuilt with ``servoreduce report DIR --out TMP`` (the source folder is
 never written), and its ``report.md`` and figures must equal the committed ones byte for byte.
@@ -37,8 +37,8 @@ def test_a_committed_report_rebuilds_byte_for_byte_into_another_folder(folder, t
     assert main(["report", str(folder), "--out", str(out)]) == 0
     assert _digests(folder) == before, "report --out wrote into the source folder"
     assert (out / "report.md").read_text() == (folder / "report.md").read_text()
-    committed = {p.name: p.read_bytes() for p in (folder / "figures").glob("*.png")}
-    rebuilt = {p.name: p.read_bytes() for p in (out / "figures").glob("*.png")}
+    committed = {p.name: p.read_bytes() for p in (folder / "figures").iterdir()}
+    rebuilt = {p.name: p.read_bytes() for p in (out / "figures").iterdir()}
     assert sorted(rebuilt) == sorted(committed)
     assert [name for name in committed if rebuilt[name] != committed[name]] == []
 
