@@ -141,6 +141,14 @@ def _cmd_report(args):
     return 0
 
 
+def _cmd_compare(args):
+    from .compare import build_compare
+
+    paths = build_compare(args.dirs, args.out, filters=args.filter, score=args.score)
+    print(f"{paths['html']}\n{paths['md']}\n{paths['explorer']} ({len(paths['comparison'].runs)} runs)")
+    return 0
+
+
 def _cmd_bound(args):
     from .bound import compute_bound
     from .executors import make_executor
@@ -239,6 +247,7 @@ def parser():
         help="what ranks the comparison table, instead of the spec's [report] score (see docs/reports.md)",
     )
     rp.set_defaults(func=_cmd_report)
+    _compare_parser(sub)
     b = sub.add_parser(
         "bound",
         help="the offline optimum per grid point of a results folder (bound.parquet)",
@@ -263,6 +272,22 @@ def parser():
     y = sub.add_parser("systems", help="list systems")
     y.set_defaults(func=_cmd_systems)
     return p
+
+
+def _compare_parser(sub):
+    """The ``compare`` command's options."""
+    c = sub.add_parser(
+        "compare",
+        help="one report over several results folders: rankings, performance profiles, a table explorer",
+        description="Rank the strategies of several results folders (studies) per study and overall, draw "
+        "their performance profiles and write explorer.html with every run; the folders are only read.",
+    )
+    c.add_argument("dirs", nargs="+", metavar="DIR", help="results folders written by 'servoreduce run'")
+    c.add_argument("--out", required=True, help="folder of compare.md, compare.html, explorer.html (not in a DIR)")
+    c.add_argument("--filter", action="append", default=[], metavar="KEY=V1,V2", help="only the matching runs")
+    c.add_argument("--score", default=None, choices=["worst_rms", "priority", "mean_rms", "weighted"],
+                   help="the score of every study (default: each study's own [report] score)")  # fmt: skip
+    c.set_defaults(func=_cmd_compare)
 
 
 def _run_parser(sub):
