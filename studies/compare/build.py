@@ -112,7 +112,7 @@ def _figures(cmp, out):
     if len(cmp.gap_ratios) and cmp.gap_ratios.shape[1]:
         files["gap"] = "figures/profile_gap.png"
         profile_figure(cmp.gap_ratios, out / files["gap"], colours, "Performance profile of the gap to the bound",
-                       save_png)  # fmt: skip
+                       save_png, xlabel="gap within a factor tau of the offline optimum's")  # fmt: skip
     return files
 
 

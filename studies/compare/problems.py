@@ -1,12 +1,15 @@
 """The runs of every study in one table, and the *problems* the profiles count.
 
-A problem is a (study, grid point) pair: a study is a dataset in benchopt's
+A problem is a (study, case, grid point): a study is a dataset in benchopt's
 sense, a grid point one combination of its swept axes' values
 (:class:`studies.report.load.Axis`; repetitions over noise seeds are the same
-point).  Variants are matched across studies by their name
-(:mod:`studies.report.variants`: ``qp[backend=clarabel]``, ``C: seed``).
-A study's ``[report] reference`` variants are shown, never ranked or counted
-in a profile, as in its own report.
+point), and in a study of labelled cases each case is a problem of its own
+(as the study's verdict takes it).  Variants are matched across studies by
+their name (:mod:`studies.report.variants`) without the case label:
+``masses -20%: mpc`` of a study of cases is ``mpc`` on the problem
+``masses -20%``, the same ``mpc`` as in a study without cases.  A study's
+``[report] reference`` variants keep their full name and are shown, never
+ranked or counted in a profile, as in its own report.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ import pandas as pd
 from ..report.score import run_scores
 from ..report.tables import count
 from ..report.values import text
+from ..report.variants import without_label
 
 #: (runs.parquet column, explorer header, scale) of the whole-run metrics the explorer shows where present.
 RUN_METRICS = (
@@ -31,7 +35,7 @@ KEYS = ("study", "variant", "strategy", "label", "status", "point", "reference",
 
 
 def point_labels(res):
-    """The grid point of each run as text (``limits=0.03, trajectory.speed=2``; ``all`` if nothing is swept).
+    """The problem of each run as text: its case label, then its grid point (``B, limits=0.03``; ``all``).
 
     Returns
     -------
@@ -39,16 +43,17 @@ def point_labels(res):
         Index of ``res.runs``.
     """
     runs = res.runs
-    if not res.axes:
-        return pd.Series("all", index=runs.index, dtype=object)
-    parts = []
+    label = runs["label"].astype(str)
+    parts = [label] if (label != "").any() else []
     for ax in res.axes:
         tick = {text(v): t for v, t in zip(ax.values, ax.ticks)}
         parts.append(ax.name + "=" + runs[ax.key].map(lambda v, tick=tick: tick.get(text(v), text(v))).astype(str))
-    label = parts[0]
+    if not parts:
+        return pd.Series("all", index=runs.index, dtype=object)
+    joined = parts[0]
     for p in parts[1:]:
-        label = label + ", " + p
-    return label
+        joined = joined.where(joined == "", joined + ", ").astype(str) + p
+    return joined.replace("", "all")
 
 
 def study_runs(study):
@@ -66,15 +71,17 @@ def study_runs(study):
     res = study.res
     runs = res.runs
     n_s = count(runs, r"s(\d+)_rms")
+    reference = runs["variant"].isin(res.reference)
+    variant = [v if ref else without_label(v, lab) for v, lab, ref in zip(runs["variant"], runs["label"], reference)]
     out = pd.DataFrame(
         {
             "study": study.name,
-            "variant": runs["variant"].astype(str),
+            "variant": variant,
             "strategy": runs["strategy"].astype(str),
             "label": runs["label"].astype(str),
             "status": runs["status"].astype(str),
             "point": point_labels(res),
-            "reference": runs["variant"].isin(res.reference),
+            "reference": reference,
             "run_id": runs["run_id"].astype(str),
             "score": run_scores(runs, res.score, n_s).astype(float) if n_s else np.nan,
             "gap": runs["gap"].astype(float) if "gap" in runs else np.nan,

@@ -111,7 +111,7 @@ def breakpoints(ratios):
     return np.unique(np.concatenate([[1.0], finite, [tau_range(ratios)]]))
 
 
-def profile_figure(ratios, path, colours, title, save):
+def profile_figure(ratios, path, colours, title, save, xlabel="within a factor tau of the best on the problem"):
     """Draw the profiles of ``ratios`` as steps over ``tau`` (log axis, labelled ticks) into ``path``.
 
     Parameters
@@ -126,6 +126,8 @@ def profile_figure(ratios, path, colours, title, save):
         What is profiled (axes title).
     save : callable
         ``save(fig, path)`` (:func:`studies.report.drawing.save_png`).
+    xlabel : str
+        What ``tau`` measures (the axis label, before "(log scale)").
     """
     taus = breakpoints(ratios)
     rho = performance_profile(ratios, taus)
@@ -138,18 +140,28 @@ def profile_figure(ratios, path, colours, title, save):
     top = tau_range(ratios)
     ax.set_xlim(1.0, top)
     ax.set_ylim(-0.02, 1.02)
-    ticks = [t for t in TAU_TICKS if t <= top]
+    ticks = _ticks(top)
     ax.xaxis.set_major_locator(FixedLocator(ticks))
     ax.set_xticklabels([f"{t:g}" for t in ticks])
     ax.xaxis.set_minor_locator(NullLocator())
     ax.xaxis.set_minor_formatter(NullFormatter())
-    ax.set_xlabel("tau: within a factor tau of the best on the problem (log scale)")
+    ax.set_xlabel(f"tau: {xlabel} (log scale)")
     ax.set_ylabel("fraction of problems")
     ax.set_title(f"{title}: {len(ratios)} problems", fontsize=10)
     ax.grid(True, which="major", alpha=0.3)
     ax.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize=8, frameon=False)
     fig.subplots_adjust(left=0.08, right=0.68, bottom=0.13, top=0.92)
     save(fig, path)
+
+
+def _ticks(top):
+    """Labelled ticks of :data:`TAU_TICKS` up to ``top``, at least a 14th of the log axis apart (no overlap)."""
+    gap = math.log(top) / 14
+    ticks = [1.0]
+    for t in TAU_TICKS[1:]:
+        if t <= top and math.log(t) - math.log(ticks[-1]) >= gap:
+            ticks.append(t)
+    return ticks
 
 
 def profile_table(ratios, taus=TABLE_TAUS):

@@ -114,14 +114,19 @@ def test_compare_two_committed_folders(committed, tmp_path, capsys):
     assert (out / "figures" / "profile_score.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     md = (out / "compare.md").read_text()
     assert "## Overall ranking" in md and "[explorer.html](explorer.html)" in md
-    # seed_cases ranks by its priority score (s1 RMS), A is a reference: C: seed (0.615 mm) before B: none (2.45)
+    # seed_cases ranks by its priority score (s1 RMS), case A is a reference: seed (0.615 mm, case C) before none
+    # (2.45, case B); each case a problem of its own, the strategy the variant
     seed = md_table(md.split("### seed_cases")[1], "rank", "score (mm)")
-    assert list(seed["variant"]) == ["C: seed", "B: none", "A: none"]
+    assert list(seed["variant"]) == ["seed", "none", "A: none"]
     assert list(seed["rank"]) == ["1", "2", "reference"] and list(seed["score (mm)"]) == ["0.615", "2.45", "0.615"]
     assert "Reference variants" in md.split("### seed_cases")[1].split("###")[0]
-    overall = md_table(md, "rank", "mean rank")
-    assert overall.set_index("variant").loc["A: none", "rank in seed_cases"] == "-"  # a reference: never ranked
-    assert overall.set_index("variant").loc["A: none", "rank in measurement"] == "1"
+    # measurement (worst_rms): none over cases A and B (1.9 and 3.62 mm) before seed (case C, 7.77 mm)
+    meas = md_table(md.split("### measurement")[1], "rank", "score (mm)")
+    assert list(meas["variant"]) == ["none", "seed"] and list(meas["score (mm)"]) == ["2.76", "7.77"]
+    overall = md_table(md, "rank", "mean rank").set_index("variant")
+    assert list(overall.index) == ["seed", "none"]  # a reference is never ranked
+    assert list(overall["rank"]) == ["1 (tie)", "1 (tie)"] and list(overall["mean rank"]) == ["1.5", "1.5"]
+    assert "Tie at rank 1: `seed`, `none`." in md
     page = (out / "compare.html").read_text()
     assert '<a href="explorer.html">explorer.html</a>' in page and "data:image/png;base64," in page
     assert "explorer.html" in capsys.readouterr().out
@@ -131,7 +136,7 @@ def test_compare_with_a_filter_writes_the_subsets_under_out(committed, tmp_path)
     out = tmp_path / "cmp"
     assert main(["compare", *map(str, committed), "--out", str(out), "--filter", "strategy=seed"]) == 0
     overall = md_table((out / "compare.md").read_text(), "rank", "mean rank")
-    assert set(overall["variant"]) <= {"C: seed", "seed"} and len(overall)
+    assert list(overall["variant"]) == ["seed"] and list(overall["studies"]) == ["2"]
     assert len(list((out / "studies").iterdir())) == 2
 
 

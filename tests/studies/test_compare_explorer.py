@@ -185,7 +185,8 @@ def test_run_series_keeps_each_bins_largest_sample():
     (entry, missing) = run_series(ts, ["a", "b"], points=4)
     assert missing is None and entry["t"] == [0.0, 0.9]
     (s_name, s_unit, s_lo, s_hi, _), (u_name, _, u_lo, u_hi, u_b64) = entry["signals"]
-    assert (s_name, s_unit) == ("‖s‖", "mm") and (s_lo, s_hi) == pytest.approx((2.0, 9.0), rel=1e-12)  # bins of 3, 2, 3, 2 samples: 2, 4, 7, 9 mm
+    # bins of 3, 2, 3, 2 samples: 2, 4, 7, 9 mm
+    assert (s_name, s_unit) == ("‖s‖", "mm") and (s_lo, s_hi) == pytest.approx((2.0, 9.0), rel=1e-12)
     import base64
 
     q = np.frombuffer(base64.b64decode(u_b64), np.uint8)
