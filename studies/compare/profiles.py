@@ -3,7 +3,7 @@
 For problem ``p`` (a study's grid point) and variant ``v`` with value
 ``t_pv`` (lower is better: the score in mm, or the gap to the offline
 optimum), the *performance ratio* is ``r_pv = t_pv / min_w t_pw`` and the
-*profile* of ``v`` is
+*profile* of ``v`` is::
 
     rho_v(tau) = |{p : r_pv <= tau}| / n_p,   tau >= 1,
 
