@@ -104,6 +104,9 @@ LAG_WINDOW = (2.0, 1.0)
 #: Path points within this distance (m) of the nearest count as equally near; the lag is taken to the
 #: one closest in time (a reference at rest, e.g. the flat ends of an arctan, has no single nearest point).
 LAG_TIE = 1e-6
+#: A lag within this (s) of the search window's edge, ``window[0]`` behind or ``window[1]`` ahead, is at the edge:
+#: the nearest path point lies beyond the window, so the lag is at least that large, not measured.
+LAG_EDGE_TOL = 1e-6
 
 
 def path_metrics(res, reference, transient=TRANSIENT, window=LAG_WINDOW):
@@ -127,7 +130,20 @@ def path_metrics(res, reference, transient=TRANSIENT, window=LAG_WINDOW):
     -------
     dict
         ``contour_max_late``, ``contour_rms_late`` (m), ``lag_max_late``,
-        ``lag_mean_late`` (s), over ``t >= transient``.
+        ``lag_mean_late`` (s), ``lag_edge_late`` (count), over ``t >= transient``.
+
+    Notes
+    -----
+    A sample whose nearest point lies at the window's edge (its lag within
+    :data:`LAG_EDGE_TOL` of ``window[0]`` or ``-window[1]``, in whole steps)
+    has no measured lag: the path comes nearer beyond the window.
+    ``lag_edge_late`` counts those samples; where there are any,
+    ``lag_max_late`` is the edge value (a bound: the lag is at least that
+    large; the report shows it as "beyond") and ``lag_mean_late`` is the
+    mean over the other samples (NaN if none).  Runs stored before this
+    rule have no ``lag_edge_late`` and keep their edge values, which the
+    report recognises by value.  ``studies/metrics.py`` does not enter run
+    ids, so ``--resume`` does not recompute stored runs.
     """
     t = res.t
     r = reference(t)
@@ -136,16 +152,41 @@ def path_metrics(res, reference, transient=TRANSIENT, window=LAG_WINDOW):
     back, ahead = int(round(window[0] / h)), int(round(window[1] / h))
     late = np.nonzero(t >= transient)[0]
     if not late.size:
-        return {k: np.nan for k in ("contour_max_late", "contour_rms_late", "lag_max_late", "lag_mean_late")}
+        return {k: np.nan for k in ("contour_max_late", "contour_rms_late", "lag_max_late", "lag_mean_late")} | {
+            "lag_edge_late": 0
+        }
     from ._path_kernels import nearest_on_path  # numba: imported by the first run, not by `validate`
 
     contour, lag = nearest_on_path(np.ascontiguousarray(r), np.ascontiguousarray(p), t, late, back, ahead, LAG_TIE)
+    edge = lag_at_edge(lag, back * h, ahead * h)
+    shown = lag[edge] if edge.any() else lag  # at an edge: the edge value, a bound, never a measured lag
+    inside = lag[~edge]
     return {
         "contour_max_late": float(contour.max()),
         "contour_rms_late": float(np.sqrt(np.mean(contour**2))),
-        "lag_max_late": float(lag[np.argmax(np.abs(lag))]),
-        "lag_mean_late": float(lag.mean()),
+        "lag_max_late": float(shown[np.argmax(np.abs(shown))]),
+        "lag_mean_late": float(inside.mean()) if inside.size else np.nan,
+        "lag_edge_late": int(edge.sum()),
     }
+
+
+def lag_at_edge(lag, behind, ahead, tol=LAG_EDGE_TOL):
+    """Where a lag (s) sits at the search window's edge: ``behind`` (s) or ``-ahead`` (s), within ``tol``.
+
+    Parameters
+    ----------
+    lag : array_like
+        Lags ``t - tau`` (s), any shape.
+    behind, ahead : float or array_like
+        The window's extent behind and ahead of ``t`` (s), broadcast with ``lag``.
+
+    Returns
+    -------
+    numpy.ndarray of bool
+        Same shape as ``lag``; False where ``lag`` is NaN.
+    """
+    lag = np.asarray(lag, dtype=float)
+    return (np.abs(lag - behind) <= tol) | (np.abs(lag + ahead) <= tol)
 
 
 def nearest_on_path_reference(r, p, t, late, back, ahead, tie=LAG_TIE):

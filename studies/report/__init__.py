@@ -15,6 +15,9 @@ installed strategy is asked for anything.  The steps, one module each:
   :mod:`~studies.report.time_panels` and :mod:`~studies.report.time_lanes`,
   and :mod:`~studies.report.drawing`): :func:`build_figures` writes
   ``figures/*.png``;
+* :mod:`~studies.report.caveats`: the headline and the warnings on what the
+  numbers cannot say (margins inside the noise, saturation, tables that rank
+  by different scores);
 * :mod:`~studies.report.outline`: :func:`document`, the report as a
   :class:`Document`, a list of :class:`Section` s (id, title, paragraphs,
   tables, items, notes, figures, folded blocks; :mod:`~studies.report.sections`)
@@ -45,6 +48,7 @@ grid point
     One combination of values of the swept axes.
 """
 
+from .caveats import headline, rank_contrast, saturation_warnings, spread_warnings
 from .build import REPORT_HTML, REPORT_MD, Report, assemble, build_report
 from .drawing import DPI, save_png
 from .figures import FIGURE_PREFIXES, FIGURES, Figure, build_figures, heatmap_figure, metric_axis_figure
@@ -78,10 +82,11 @@ from .tradeoff import pareto_figure, pareto_front, tradeoff_points
 from .values import fmt
 from .variants import recorded_defaults, strategy_variant, variant_names
 from .verdict import verdict
-from .whole_run import BOUND_ROW, gap_display, gap_grid_table, repetition_table, whole_run_table
+from .whole_run import BOUND_ROW, gap_display, gap_grid_table, lag_edge_runs, repetition_table, whole_run_table
 
 __all__ = [
     "BOUND_ROW",
+    "headline", "lag_edge_runs", "rank_contrast", "saturation_warnings", "spread_warnings",
     "gap_display",
     "gap_grid_table",
     "repetition_table",

@@ -19,14 +19,16 @@ RANKING_TEXT = (
     "Lower is better in every column (utilisation: lower leaves more torque headroom; clipped: the torque the "
     "actuator cut off, h sum max(|u_cmd| - U, 0)); the best value of each column is marked (among the variants "
     "whose runs all succeeded). "
-    "Rank orders by the score, lowest first; scores equal as shown tie and share a rank, the next rank "
+    "Rank orders by the score, lowest first; scores equal as shown (or within a relative 1e-9) tie and share a "
+    "rank, the next rank "
     "counting the variants ahead (1, 1, 3); a variant with failed runs "
     "after every variant whose runs all succeeded; reference runs ([report] reference, e.g. the unconstrained "
     "case) are shown last and never ranked or marked."
 )
 RANKS_TEXT = (
     "Each ranked variant's place on every column of the comparison table alone (1 = the lowest value as shown; "
-    "values equal as shown tie and share a place, as in 1, 1, 3): where a variant wins and where it loses, "
+    "values equal as shown or within a relative 1e-9 tie and share a place, as in 1, 1, 3): where a variant wins "
+    "and where it loses, "
     "which one score cannot say."
 )
 SPREAD_TEXT = (
@@ -88,10 +90,42 @@ def study_summary(res):
             f" the other {other} were stored by earlier commands and are kept: this report covers every stored run."
         )
     elif expected is not None and expected != len(runs):
-        summary += (
-            f" The spec expands to {expected} runs; {expected - len(runs)} are not stored (an interrupted sweep?)."
-        )
+        summary += _unstored(res, expected, len(runs))
     return summary
+
+
+def _filters(res):
+    """The ``--filter`` s behind this folder: the run command's, then the report's (``report --filter``)."""
+    m = res.manifest
+    return [list(f) for f in (m.get("filters") or (), m.get("report_filters") or ()) if f]
+
+
+def _unstored(res, expected, stored):
+    """The sentence on the spec's runs this folder lacks: outside the ``--filter`` s, or not stored."""
+    filters = _filters(res)
+    selected = _selected_runs(res, filters) if filters else None
+    if selected is None:
+        return f" The spec expands to {expected} runs; {expected - stored} are not stored (an interrupted sweep?)."
+    shown = " ".join(f"--filter {f}" for group in filters for f in group)
+    outside = expected - selected
+    out = f" The spec expands to {expected} runs; {outside} {'run is' if outside == 1 else 'runs are'} outside the filter ({shown})"
+    if selected > stored:
+        return out + f", and {selected - stored} of the {selected} it selects are not stored (an interrupted sweep?)."
+    return out + f"; the {selected} it selects are all here."
+
+
+def _selected_runs(res, filters):
+    """How many of the spec's runs the ``filters`` (lists, one per command) select (None if one does not read)."""
+    from ..filters import select
+    from ..spec import from_manifest, parse_spec
+
+    try:
+        scenarios = parse_spec(from_manifest(res.manifest["spec"]))[1]
+        for group in filters:  # each command's filters hold together
+            scenarios = select(scenarios, group)
+        return len(scenarios)
+    except Exception:  # an old or foreign manifest, or a filter on a column only runs.parquet has
+        return None
 
 
 def _expected_runs(res):

@@ -2,13 +2,17 @@
 
 Both ``report.md`` and ``report.html`` render the :class:`~studies.report.sections.Document`
 this module builds, section by section (ids and titles in
-:data:`SECTION_TITLES`):
+:data:`SECTION_TITLES`), after a one-line headline
+(:func:`~studies.report.caveats.headline`):
 
-verdict; study, with variants, axes and provenance; comparison, with
-ranks; whole runs, with gaps; repetitions; the figure sections (metrics,
-heat maps, trade-off, time histories); failed runs; every run (folded).
-Sections without content for a study (no verdict, no whole-run metrics, no
-repetitions) are left out of both documents.
+comparison, with ranks (on the first screen); verdict; study, with
+variants and axes; whole runs, with gaps; repetitions; the figure
+sections (metrics, heat maps, trade-off, time histories); failed runs;
+provenance, with the spec; every run (folded).  Sections without content
+for a study (no verdict, no whole-run metrics, no repetitions) are left
+out of both documents.  The comparison's notes warn where its margins lie
+inside the repetition spread or saturation dominates every variant
+(:mod:`~studies.report.caveats`).
 """
 
 from __future__ import annotations
@@ -27,22 +31,22 @@ from .content import (
     table_display,
     variant_rows,
 )
+from .caveats import headline, rank_contrast, saturation_warnings, spread_warnings
 from .figures import FIGURES
 from .score import SCORE
 from .sections import Details, Document, FigureRef, Section, Table
 from .spec_toml import spec_toml
 from .verdict import VERDICT_TEXT
-from .whole_run import GAP_GRID_TEXT, REPETITION_TEXT, WHOLE_RUN_TEXT, display, gap_display
+from .whole_run import GAP_GRID_TEXT, REPETITION_TEXT, WHOLE_RUN_TEXT, display, gap_display, lag_note, whole_run_score
 
 #: Section id -> heading, in report order.
 SECTION_TITLES = {
+    "comparison": "Comparison of strategies",
+    "ranks": "Rank on each metric",
     "verdict": "Verdict",
     "study": "Study",
     "variants": "Variants compared",
     "axes": "Swept axes",
-    "provenance": "Provenance",
-    "comparison": "Comparison of strategies",
-    "ranks": "Rank on each metric",
     "whole": "Whole runs",
     "gaps": "Gap to the bound per grid point",
     "repetitions": "Repetitions",
@@ -51,6 +55,7 @@ SECTION_TITLES = {
     "tradeoff": "Tracking error against utilisation",
     "time": "Time histories",
     "failed": "Failed runs",
+    "provenance": "Provenance",
     "runs": "Every run",
 }
 #: The figure sections (a figure's ``section``), in report order.
@@ -81,9 +86,11 @@ def document(rep):
     Document
     """
     res = rep.res
-    intro = ([res.manifest["description"]] if res.manifest.get("description") else []) + [INTRO]
-    sections = [*_verdict(rep), *_study(res), *_comparison(rep), *_whole_run(rep), *_figures(rep), _failed(rep)]
-    sections.append(_section("runs", tables=[every_run_table(res)]))
+    line = headline(res, rep.table, rep.whole_run, whole_run_score(rep.whole_run), warnings(rep))
+    intro = [line] if line else []
+    intro += ([res.manifest["description"]] if res.manifest.get("description") else []) + [INTRO]
+    sections = [*_comparison(rep), *_verdict(rep), *_study(res), *_whole_run(rep), *_figures(rep), _failed(rep)]
+    sections += [*_provenance(res), _section("runs", tables=[every_run_table(res)])]
     return Document(res.name, tuple(intro), tuple(sections), res.root)
 
 
@@ -93,8 +100,13 @@ def _verdict(rep):
     return [_section("verdict", paragraphs=[VERDICT_TEXT], items=[x.removeprefix("- ") for x in rep.verdict])]
 
 
+def warnings(rep):
+    """The comparison's warnings: margins inside the repetition spread, saturation in every variant."""
+    return [*spread_warnings(rep.table, rep.spread), *saturation_warnings(rep.res, rep.table)]
+
+
 def _study(res):
-    """Study (summary and notes), variants, swept axes, provenance with the spec."""
+    """Study (summary and notes), variants, swept axes."""
     out = [_section("study", paragraphs=[study_summary(res)], notes=res.notes)]
     vr = variant_rows(res)
     out.append(_section("variants", 3, tables=[Table.of(vr, swatches=[res.colours[v] for v in vr["variant"]])]))
@@ -102,11 +114,17 @@ def _study(res):
         out.append(_section("axes", 3, tables=[Table.of(axes_rows(res))]))
     else:
         out.append(_section("axes", 3, paragraphs=[NO_AXIS]))
+    return out
+
+
+def _provenance(res):
+    """Provenance with the spec (after the results: where they come from, not what they say)."""
+    out = []
     prov = provenance_frame(res)
     spec = res.manifest.get("spec")
     if prov is not None or spec:
         out.append(_section(
-            "provenance", 3,
+            "provenance", 2,
             tables=[Table.of(prov)] if prov is not None else [],
             details=[Details(SPEC_SUMMARY, spec_toml(spec).rstrip(), "toml")] if spec else [],
         ))  # fmt: skip
@@ -138,7 +156,8 @@ def _comparison(rep):
     """The comparison table with its notes, and each variant's rank on every column."""
     res = rep.res
     table = comparison_table(res, rep.table, rep.columns, rep.best, rep.spread)
-    out = [_section("comparison", paragraphs=[f"{ranking_text(res)} {MARKED}"], tables=[table], notes=rep.missing)]
+    notes = [*warnings(rep), *rep.missing]
+    out = [_section("comparison", paragraphs=[f"{ranking_text(res)} {MARKED}"], tables=[table], notes=notes)]
     if rep.ranks is not None and len(rep.ranks) > 1:
         ranks = Table.of(ranks_display(rep.ranks, res.score.header, rep.table), keep=2, numeric=True, sortable=True,
                          hover=True)  # fmt: skip
@@ -148,10 +167,12 @@ def _comparison(rep):
 
 def _whole_run(rep):
     """The whole-run comparison, its gaps per grid point and the repetitions, where the runs have them."""
-    out = []
+    out, res = [], rep.res
     if rep.whole_run is not None:
         whole = Table.of(display(rep.whole_run), keep=2, numeric=True, sortable=True, hover=True)
-        out.append(_section("whole", paragraphs=[WHOLE_RUN_TEXT], tables=[whole]))
+        contrast = rank_contrast(rep.table, rep.whole_run, res.score.header, whole_run_score(rep.whole_run))
+        notes = [n for n in (contrast, lag_note(res)) if n]
+        out.append(_section("whole", paragraphs=[WHOLE_RUN_TEXT], tables=[whole], notes=notes))
     if rep.gaps is not None:
         frame, best = gap_display(rep.gaps, bold=False)
         marks = [(k, c) for k, c in best]

@@ -10,7 +10,7 @@ import pandas as pd
 
 from .load import PARAMETER_FIELDS
 from .score import SCORE, rank_key, run_scores, score_value
-from .values import clean, fmt, sort_key
+from .values import clean, sort_key, tie_values, ties_first
 
 
 @dataclass(frozen=True)
@@ -143,7 +143,8 @@ def comparison_table(res):
     table = pd.DataFrame(rows).set_index("variant")
     rms = [c.header for c in cols if c.metric.template == "s{j}_rms"]
     ref = table.index.isin(res.reference)
-    keys = [(f > 0, *rank_key(r, res.score, n_s, rms)) for (_, r), f in zip(table.iterrows(), table["failed"])]
+    tied = table[[SCORE, *rms]].apply(tie_values)  # shown values, values within REL_TIE made equal
+    keys = [(f > 0, *rank_key(r, res.score, n_s, rms)) for (_, r), f in zip(tied.iterrows(), table["failed"])]
     ranked = [k for k, r in zip(keys, ref) if not r]
     table.insert(0, "rank", [np.nan if r else 1 + sum(k < mine for k in ranked) for mine, r in zip(keys, ref)])
     return table.sort_values("rank", kind="stable", na_position="last")  # references after the ranked
@@ -171,7 +172,7 @@ def metric_ranks(table, columns):
     ranked = table[table["rank"].notna()]
     out = pd.DataFrame(index=ranked.index)
     for c in columns:
-        shown = ranked[c].map(lambda v: np.inf if fmt(v) in ("-", "inf") else float(fmt(v)))
+        shown = tie_values(ranked[c])
         out[c] = [1 + int((shown < x).sum()) for x in shown]
     return out
 
@@ -247,13 +248,11 @@ def best_cells(table, columns):
         table = complete
     best = {}
     for c in columns:
-        shown = table[c].map(fmt)
         vals = table[c].dropna()
         if vals.empty or vals.nunique() == 1 and len(table) > 1 and table[c].notna().all():
             best[c] = set()  # all equal: nothing to single out
             continue
-        target = fmt(vals.min())
-        best[c] = set(shown.index[shown == target])
+        best[c] = set(ties_first(table[c]))
     return best
 
 

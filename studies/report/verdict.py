@@ -9,7 +9,14 @@ Ties: values equal as the report shows them (3 significant digits,
 :func:`~studies.report.values.ties_first`) tie, and a tie is never broken:
 the variants are named together in report order (```qp```, ```wls``` tie
 (mean 4.56 mm)), a runner-up that is a tie is "the tie of ..." and a grid
-point won by a tie is "a tie of ...".
+point won by a tie is "tie: `a`, `b`, `c`, ... (9)" (:func:`~studies.report.values.tie_text`).
+Values also tie when they agree within a relative
+:data:`~studies.report.values.REL_TIE` though their shown digits differ.
+
+Names: a variant keeps its case label (``B: none``) unless a strategy runs
+in several labelled cases (:func:`pooled_cases`); then the verdict judges
+each strategy over the cases and says so.  With repetitions, a margin no
+larger than the repetition spread is said to lie inside it.
 """
 
 from __future__ import annotations
@@ -20,7 +27,7 @@ import numpy as np
 
 from .score import run_scores
 from .tables import count, seed_spread
-from .values import fmt, ties_first
+from .values import fmt, tie_text, ties_first
 from .variants import without_label
 
 #: (runs.parquet column, what it measures, aggregate over runs: "mean" or "worst", scale, unit).
@@ -34,7 +41,8 @@ VERDICT_TEXT = (
     "Computed from the ok runs of this folder: for each metric family the best variant (lower is better) "
     "and its margin over the runner-up, the winner at each grid point, and the variants no ranking can separate; "
     "with repetitions, each mean is followed by ± the standard deviation over the noise seeds at a grid point "
-    "(averaged over the points). Values equal to the digits shown tie: tied variants are named together, "
+    "(averaged over the points), and a margin no larger than that spread is said to lie inside it. Values equal "
+    "to the digits shown (or within a relative 1e-9) tie: tied variants are named together, "
     "never one of them as the best."
 )
 #: Relative difference below which two variants' runs count as identical.
@@ -96,15 +104,14 @@ def _winners(res, column, ok):
         means = g.groupby("variant")[column].mean().sort_values()
         if len(means) < 2:  # one variant at this point (a labelled case): nothing to win
             continue
-        tied = ties_first(means)
-        names = ", ".join(f"`{v}`" for v in sorted(tied)) if len(tied) <= 3 else f"{len(tied)} variants"
-        out[text or "all"] = tied[0] if len(tied) == 1 else f"a tie of {names}"
+        tied = ties_first(means.reindex([v for v in res.variants if v in means.index]))
+        out[text or "all"] = tied[0] if len(tied) == 1 else tie_text([f"`{v}`" for v in tied])
     return out
 
 
 def _code(name):
     """A variant as code; a tie as words."""
-    return name if name.startswith("a tie") else f"`{name}`"
+    return name if name.startswith("tie: ") else f"`{name}`"
 
 
 def _strip(variant, res, label=None):
@@ -146,6 +153,14 @@ def _pm(sd, group):
     return f" ± {', '.join(shown)}" if shown else ""
 
 
+def _largest_spread(sd, group):
+    """The largest repetition spread of the variants of ``group`` (None without one)."""
+    if sd is None:
+        return None
+    values = [float(sd[v]) for v in group if v in sd.index and np.isfinite(sd[v])]
+    return max(values) if values else None
+
+
 def _names(group, tie):
     """The variants of ``group`` as code, a tie of several formatted by ``tie`` (``"{names} tie"``)."""
     names = ", ".join(f"`{v}`" for v in group)
@@ -172,7 +187,8 @@ def family_line(what, how, agg, sd=None, unit="", baseline=None):
     -------
     str
         ``- **what**: `a` (mean 1.7), 2.79x better than the tie of `b`, `c` (4.73).``;
-        ``- **what**: `b`, `c` tie (mean 4.73), ...`` where the best values tie.
+        ``- **what**: `b`, `c` tie (mean 4.73), ...`` where the best values tie; with ``sd``, a margin
+        no larger than the larger spread of the two is said to lie inside the repetition spread.
     """
     best = ties_first(agg)
     rest = agg.drop(best)
@@ -182,6 +198,10 @@ def family_line(what, how, agg, sd=None, unit="", baseline=None):
         value = rest[second[0]]
         than = _names(second, "the tie of {names}")
         line += f", {fmt(value / agg[best[0]])}x better than {than} ({fmt(value)}{_pm(sd, second)}{unit})"
+        noise = _largest_spread(sd, (*best, *second))
+        if noise is not None and value - agg[best[0]] <= noise:
+            line += (f", a margin ({fmt(value - agg[best[0]])}{unit}) inside the repetition spread (± {fmt(noise)}"
+                     f"{unit}): the noise seeds do not separate them")  # fmt: skip
     if baseline in agg.index and baseline not in (*best, *second):
         line += f"; the baseline `{baseline}`: {fmt(agg[baseline])}{unit}"
     return line + "."
@@ -230,10 +250,27 @@ def per_value(ok, by, values, families, repeat_key=None, baseline=None):
     return lines
 
 
-def _failures(res, reference):
+def pooled_cases(res, reference=()):
+    """The case labels a verdict pools: those of strategies run in more than one labelled case (empty if none).
+
+    Where each strategy name (the variant without its label) belongs to one
+    variant, the verdict keeps the variants' names, labels included
+    (``B: none``, ``C: seed``); where a name stands for variants of several
+    cases, it judges that strategy over the cases, named without a label.
+    """
+    runs = res.runs[~res.runs["variant"].isin(reference)]
+    names = [_strip(v, res, lab) for v, lab in zip(runs["variant"], runs["label"])]
+    per = runs.assign(_name=names).groupby("_name")["variant"].nunique()
+    if not (per > 1).any():
+        return []
+    return list(dict.fromkeys(lab for lab in runs["label"] if lab))
+
+
+def _failures(res, reference, pooled=True):
     """A sentence per compared variant with failed runs: its means cover only the runs it survived."""
     runs = res.runs[~res.runs["variant"].isin(reference)]
-    runs = runs.assign(variant=[_strip(v, res, lab) for v, lab in zip(runs["variant"], runs["label"])])
+    if pooled:
+        runs = runs.assign(variant=[_strip(v, res, lab) for v, lab in zip(runs["variant"], runs["label"])])
     out = []
     for v, g in runs.groupby("variant", sort=False):
         bad = g[g["status"] != "ok"]
@@ -253,11 +290,12 @@ def verdict(res):
     """
     reference = set(getattr(res, "reference", ()))
     ok = res.ok[~res.ok["variant"].isin(reference)]
-    baseline = _strip(getattr(res, "baseline", None), res)
-    # in a study of labelled cases a variant carries its case's label; the verdict compares strategies over cases
+    pooled = pooled_cases(res, reference)
+    baseline = _strip(getattr(res, "baseline", None), res) if pooled else getattr(res, "baseline", None)
     ok = ok.assign(_o=ok["variant"].map({v: i for i, v in enumerate(res.variants)})).sort_values("_o", kind="stable")
-    ok = ok.assign(variant=[_strip(v, res, lab) for v, lab in zip(ok["variant"], ok["label"])])
-    failures = _failures(res, reference)
+    if pooled:  # a strategy run in several labelled cases is judged over them: named without the label
+        ok = ok.assign(variant=[_strip(v, res, lab) for v, lab in zip(ok["variant"], ok["label"])])
+    failures = _failures(res, reference, pooled)
     ok, families = _with_score_and_rows(ok, res)
     repeat_key = getattr(res, "repeat_key", None)
     by = getattr(res, "verdict_by", None)
@@ -284,6 +322,10 @@ def verdict(res):
     if values:
         lines += per_value(ok, by, values, families, repeat_key, baseline)
     lines += failures
+    if pooled:
+        cases = ", ".join(pooled[:6]) + (", ..." if len(pooled) > 6 else "")
+        lines.append(f"- strategies are named without a case label: each is judged over the {len(pooled)} cases "
+                     f"it runs in ({cases}), its runs of every case pooled.")  # fmt: skip
     for group in identical_groups(res):
         names = ", ".join(f"`{v}`" for v in group)
         lines.append(f"- {names} give identical runs (to 1e-12): no ranking separates them.")

@@ -12,7 +12,8 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from .values import fmt, ties_first
+from ..metrics import LAG_WINDOW, lag_at_edge
+from .values import fmt, same, tie_text, tie_values, ties_first
 from .variants import without_label
 
 #: (runs.parquet column, header, scale, aggregates) of the whole-run table.
@@ -25,6 +26,8 @@ WHOLE_RUN = (
     ("lag_max_late", "lag max (ms)", 1e3, ("worst",)),
     ("u_tv", "torque variation (N m)", 1.0, ("mean",)),
 )
+#: Header of the whole-run table's lag column (values in ms).
+LAG_HEADER = "lag max (ms) worst"
 #: Label of the offline optimum's row.
 BOUND_ROW = "offline optimum (bound, not ranked)"
 
@@ -56,12 +59,16 @@ def whole_run_table(res):
     pandas.DataFrame or None
         Index: variant (rank order), then :data:`BOUND_ROW` when there is
         a bound; columns ``rank`` and one per present metric and aggregate.
+        ``attrs["lag_beyond"]``: the variants whose worst lag is at the lag
+        search window's edge (:func:`lag_edge_runs`), a bound and not a
+        measured lag.
     """
     runs, ok = res.runs, res.ok
     present = [m for m in WHOLE_RUN if m[0] in runs and runs[m[0]].notna().any()]
     if not any(m[0] == "norm_max_late" for m in present):
         return None
-    rows = []
+    rows, beyond = [], set()
+    edge = lag_edge_runs(ok)
     for v in res.variants:
         ok_v = ok[ok["variant"] == v]
         row = {"variant": v}
@@ -74,19 +81,30 @@ def whole_run_table(res):
                 elif agg == "mean":
                     row[key] = vals.mean()
                 else:
-                    row[key] = vals.iloc[int(np.nanargmax(np.abs(vals.to_numpy())))]
+                    worst = int(np.nanargmax(np.abs(vals.to_numpy())))
+                    row[key] = vals.iloc[worst]
+                    if col == "lag_max_late" and edge[vals.index[worst]]:
+                        beyond.add(v)  # the worst lag is the window's edge: a bound, not a measurement
         rows.append(row)
     table = pd.DataFrame(rows).set_index("variant")
     has_gap = any(m[0] == "gap" for m in present)
     score = "gap to the bound (ISE ratio) mean" if has_gap else "‖s‖ RMS (mm)"
-    shown = table[score].map(lambda x: float(fmt(x)) if fmt(x) not in ("-", "inf") else np.inf)
+    shown = tie_values(table[score])
     ref = table.index.isin(getattr(res, "reference", ()))
     ranked = shown[~ref]
     table.insert(0, "rank", ["reference" if r else str(1 + int((ranked < s).sum())) for s, r in zip(shown, ref)])
     table = table.iloc[np.lexsort((shown.to_numpy(), ref))]  # references after the ranked
     if "bound_ise" in runs and runs["bound_ise"].notna().any():
         table.loc[BOUND_ROW] = _bound_row(res, table.columns)
+    table.attrs["lag_beyond"] = sorted(beyond)
     return table
+
+
+def whole_run_score(table):
+    """What :func:`whole_run_table` ranks by, in words: the mean gap where there is one, else the mean ||s|| RMS."""
+    if table is not None and "gap to the bound (ISE ratio) mean" in table.columns:
+        return "mean gap to the bound (ISE ratio)"
+    return "mean ‖s‖ RMS after the transient (mm)"
 
 
 def _bound_row(res, columns):
@@ -120,8 +138,8 @@ def gap_grid_table(res):
         Index: a label of the grid point (its case label and axis values,
         e.g. ``limits=0.02, trajectory.speed=3``); columns ``bound ISE
         (mm^2 s)``, ``best`` (the variant of smallest gap as shown; variants
-        that tie there are all named, ``qp, wls (tie)``, or counted, ``5 tie``,
-        their cells marked) and one per variant.
+        that tie there: ``tie: qp, wls (2)``, ``tie: none, seed, row-drop, ...
+        (9)``, their cells marked) and one per variant.
     """
     ok = res.ok
     if "gap" not in ok or not ok["gap"].notna().any() or "grid_key" not in ok:
@@ -146,9 +164,7 @@ def gap_grid_table(res):
         gaps = g.groupby("_name")["gap"].mean()
         row = {"grid point": text, "bound ISE (mm^2 s)": float(g["bound_ise"].mean()) * 1e6}
         tied = ties_first(gaps.reindex([n for n in names if n in gaps.index]))
-        row["best"] = (
-            tied[0] if len(tied) == 1 else f"{', '.join(tied)} (tie)" if len(tied) <= 3 else f"{len(tied)} tie"
-        )
+        row["best"] = tie_text(tied)
         row.update({n: gaps.get(n, np.nan) for n in names})
         rows.append(row)
     return pd.DataFrame(rows).set_index("grid point")
@@ -170,12 +186,10 @@ def gap_display(table, bold=True):
     for i, (idx, row) in enumerate(table.iterrows()):
         for c in ["bound ISE (mm^2 s)", *variants]:
             out.loc[idx, c] = fmt(row[c])
-        smallest = min((fmt(row[v]) for v in variants if np.isfinite(row[v])), key=float, default=None)
-        for v in variants:
-            if smallest is not None and out.loc[idx, v] == smallest:
-                best.append((i, v))
-                if bold:
-                    out.loc[idx, v] = f"**{smallest}**"
+        for v in ties_first(row[variants].astype(float)):
+            best.append((i, v))
+            if bold:
+                out.loc[idx, v] = f"**{out.loc[idx, v]}**"
     return out.reset_index(), best
 
 
@@ -218,10 +232,72 @@ def repetition_table(res, metric="norm_max_late", scale=1e3):
     return pd.DataFrame(rows) if rows else None
 
 
-def display(table):
-    """``table`` with numbers as the report shows them (3 significant digits) and the variant as a column."""
+def lag_edge_runs(runs, window=LAG_WINDOW):
+    """Which runs' stored ``lag_max_late`` is no measurement: the nearest path point was at the window's edge.
+
+    A run is at the edge where it counts edge samples (``lag_edge_late`` > 0,
+    runs stored since that column exists) or where its stored lag equals
+    the window's edge, ``window[0]`` behind or ``-window[1]`` ahead (s, in
+    whole steps of the run's ``h`` where stored), within
+    :data:`studies.metrics.LAG_EDGE_TOL` (the runs stored before).
+
+    Returns
+    -------
+    pandas.Series of bool
+        Index of ``runs``; all False without a ``lag_max_late`` column.
+    """
+    if "lag_max_late" not in runs:
+        return pd.Series(False, index=runs.index)
+    lag = runs["lag_max_late"].astype(float).to_numpy()
+    h = runs["h"].astype(float).to_numpy() if "h" in runs else np.full(len(runs), np.nan)
+    steps = np.where(np.isfinite(h) & (h > 0), h, 1.0)
+    behind = np.where(np.isfinite(h), np.round(window[0] / steps) * steps, window[0])
+    ahead = np.where(np.isfinite(h), np.round(window[1] / steps) * steps, window[1])
+    edge = lag_at_edge(lag, behind, ahead)
+    if "lag_edge_late" in runs:
+        edge |= runs["lag_edge_late"].fillna(0).astype(float).to_numpy() > 0
+    return pd.Series(edge, index=runs.index)
+
+
+def _beyond(v):
+    """The text of a lag cell (ms) at the search window's edge: ``beyond -1000``."""
+    return f"beyond {v:+.0f}"
+
+
+def display(table, window=LAG_WINDOW):
+    """``table`` with numbers as the report shows them (3 significant digits) and the variant as a column.
+
+    A worst lag (:data:`LAG_HEADER`, ms) at the lag search window's edge
+    (``table.attrs["lag_beyond"]``, or equal to ``window``'s edge) is shown as
+    ``beyond -1000`` (the lag is at least that large; ``beyond the window`` where
+    the run counts edge samples but stores another value), never as a measured value.
+    """
     out = table.copy()
+    beyond = set(table.attrs.get("lag_beyond", ()))
     for c in out.columns:
-        if c not in ("rank", "variant", "case", "n"):
+        if c == LAG_HEADER:
+            ms = out[c].astype(float)
+            at = lag_at_edge(ms / 1e3, window[0], window[1])
+            out[c] = [
+                _beyond(v) if a else "beyond the window" if v_ in beyond and np.isfinite(v) else fmt(v)
+                for v, a, v_ in zip(ms, at, out.index)
+            ]
+        elif c not in ("rank", "variant", "case", "n"):
             out[c] = out[c].map(fmt)
     return out.reset_index() if out.index.name == "variant" else out
+
+
+def lag_note(res, window=LAG_WINDOW):
+    """The whole-run section's sentence on lags at the search window's edge; None if no ok run has one."""
+    ok = res.ok
+    edge = lag_edge_runs(ok, window)
+    if not edge.any():
+        return None
+    per = ok.loc[edge, "variant"].value_counts()
+    names = ", ".join(f"{v} {per[v]} of {int((ok['variant'] == v).sum())}" for v in res.variants if v in per.index)
+    return (
+        f"Lag: in {int(edge.sum())} of {len(ok)} ok runs ({names}) the nearest path point lies at the edge of the "
+        f"lag search window ({window[0]:g} s behind, {window[1]:g} s ahead; studies.metrics.LAG_WINDOW): the lag "
+        f"there is at least that large, not measured. A worst lag at the edge is shown as "
+        f"\"{_beyond(-window[1] * 1e3)}\" or \"{_beyond(window[0] * 1e3)}\" (ms)."
+    )

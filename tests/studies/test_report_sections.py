@@ -157,7 +157,7 @@ def assert_same(md_text, html_text):
 def test_the_written_report_md_and_html_agree(small):
     md = assert_same((small / "report.md").read_text(), (small / "report.html").read_text())
     ids = [s[0] for s in md]
-    assert ids[:2] == ["verdict", "study"] and ids[-2:] == ["failed", "runs"]
+    assert ids[:3] == ["comparison", "ranks", "verdict"] and ids[-3:] == ["failed", "provenance", "runs"]
     assert {"variants", "axes", "provenance", "comparison", "ranks", "metrics", "time"} <= set(ids)
     tables = {s[0]: s[3] for s in md}
     columns, rows, marks = tables["comparison"][0]

@@ -50,7 +50,7 @@ def test_tied_variants_are_named_together_and_share_every_rank(tmp_path, near):
         assert tie in line and "better than `none`" in line, line
     assert not any(re.search(r"\*\*: `qp\[backend=\w+\]` \(", x) for x in lines)  # no backend alone is best
     winners = next(x for x in lines if x.startswith("- **winner per grid point**"))
-    assert "a tie of " + ", ".join(f"`{v}`" for v in QPS) + " at 2 of 2 points" in winners
+    assert "tie: " + ", ".join(f"`{v}`" for v in QPS) + " (3) at 2 of 2 points" in winners
     assert any(x.endswith("give identical runs (to 1e-12): no ranking separates them.") for x in lines) == (not near)
     table, headers = _tables(res)
     assert table["rank"].to_dict() == {**dict.fromkeys(QPS, 1), "none": 4}
@@ -58,7 +58,7 @@ def test_tied_variants_are_named_together_and_share_every_rank(tmp_path, near):
     assert (rp.tables.metric_ranks(table, headers).loc[list(QPS)] == 1).all().all()
     assert rp.whole_run_table(res).loc[list(QPS), "rank"].tolist() == ["1"] * 3
     gaps = rp.gap_grid_table(res)
-    assert (gaps["best"] == ", ".join(QPS) + " (tie)").all()  # more than three: "5 tie"
+    assert (gaps["best"] == "tie: " + ", ".join(QPS) + " (3)").all()  # more than three: "tie: a, b, c, ... (5)"
     frame, marked = rp.gap_display(gaps, bold=False)
     assert sorted(c for _, c in marked) == sorted(QPS * 2)
 
@@ -81,7 +81,7 @@ def test_without_ties_the_best_and_the_runner_up_are_single_variants(tmp_path):
         line = next(x for x in lines if x.startswith(f"- **{family}"))
         assert re.search(r"\*\*: `qp\[backend=daqp\]` \(", line) and "better than `qp[backend=clarabel]` (" in line
         assert "tie" not in line, line
-    assert not any("identical runs" in x or "a tie of" in x for x in lines)
+    assert not any("identical runs" in x or "tie: " in x for x in lines)
     table, headers = _tables(res)
     assert table["rank"].to_dict() == {"qp[backend=daqp]": 1, "qp[backend=clarabel]": 2, "qp[backend=osqp]": 3,
                                        "none": 4}  # fmt: skip
