@@ -135,8 +135,9 @@ def path_metrics(res, reference, transient=TRANSIENT, window=LAG_WINDOW):
     Notes
     -----
     A sample whose nearest point lies at the window's edge (its lag within
-    :data:`LAG_EDGE_TOL` of ``window[0]`` or ``-window[1]``, in whole steps)
-    has no measured lag: the path comes nearer beyond the window.
+    :data:`LAG_EDGE_TOL` of ``window[0]`` or ``-window[1]``, in whole steps,
+    or of the run's start or end where they cut the window short) has no
+    measured lag: the path would come nearer beyond the searched stretch.
     ``lag_edge_late`` counts those samples; where there are any,
     ``lag_max_late`` is the edge value (a bound: the lag is at least that
     large; the report shows it as "beyond") and ``lag_mean_late`` is the
@@ -158,7 +159,8 @@ def path_metrics(res, reference, transient=TRANSIENT, window=LAG_WINDOW):
     from ._path_kernels import nearest_on_path  # numba: imported by the first run, not by `validate`
 
     contour, lag = nearest_on_path(np.ascontiguousarray(r), np.ascontiguousarray(p), t, late, back, ahead, LAG_TIE)
-    edge = lag_at_edge(lag, back * h, ahead * h)
+    k = late  # the window's extent behind and ahead of each late sample, cut at the run's ends
+    edge = lag_at_edge(lag, t[k] - t[np.maximum(k - back, 0)], t[np.minimum(k + ahead, t.size - 1)] - t[k])
     shown = lag[edge] if edge.any() else lag  # at an edge: the edge value, a bound, never a measured lag
     inside = lag[~edge]
     return {
@@ -178,7 +180,8 @@ def lag_at_edge(lag, behind, ahead, tol=LAG_EDGE_TOL):
     lag : array_like
         Lags ``t - tau`` (s), any shape.
     behind, ahead : float or array_like
-        The window's extent behind and ahead of ``t`` (s), broadcast with ``lag``.
+        The window's extent behind and ahead of ``t`` (s), broadcast with
+        ``lag``; an extent of 0 (the run's last sample: nothing ahead) has no edge.
 
     Returns
     -------
@@ -186,7 +189,8 @@ def lag_at_edge(lag, behind, ahead, tol=LAG_EDGE_TOL):
         Same shape as ``lag``; False where ``lag`` is NaN.
     """
     lag = np.asarray(lag, dtype=float)
-    return (np.abs(lag - behind) <= tol) | (np.abs(lag + ahead) <= tol)
+    behind, ahead = np.asarray(behind, dtype=float), np.asarray(ahead, dtype=float)
+    return ((np.abs(lag - behind) <= tol) & (behind > tol)) | ((np.abs(lag + ahead) <= tol) & (ahead > tol))
 
 
 def nearest_on_path_reference(r, p, t, late, back, ahead, tie=LAG_TIE):

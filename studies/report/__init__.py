@@ -48,8 +48,8 @@ grid point
     One combination of values of the swept axes.
 """
 
-from .caveats import headline, rank_contrast, saturation_warnings, spread_warnings
 from .build import REPORT_HTML, REPORT_MD, Report, assemble, build_report
+from .caveats import headline, rank_contrast, saturation_warnings, spread_warnings
 from .drawing import DPI, save_png
 from .figures import FIGURE_PREFIXES, FIGURES, Figure, build_figures, heatmap_figure, metric_axis_figure
 from .html import render_html

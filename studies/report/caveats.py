@@ -72,10 +72,12 @@ def _limit_fractions(runs, j):
 
 
 def saturation_warnings(res, table, threshold=SATURATED):
-    """A sentence per actuator at its limit more than ``threshold`` of the time in every ranked variant.
+    """A sentence per actuator (and case) at its limit more than ``threshold`` of the time in every variant.
 
     The fraction is the mean over a variant's ok runs of ``u<j>_saturated_fraction``
-    (or ``u<j>_time_at_limit`` over the run's duration).
+    (or ``u<j>_time_at_limit`` over the run's duration).  In a study of
+    labelled cases each case is judged alone (its ranked variants, two or
+    more); otherwise the study's ranked variants.
 
     Returns
     -------
@@ -83,16 +85,21 @@ def saturation_warnings(res, table, threshold=SATURATED):
     """
     ranked = list(_ranked(table).index)
     ok = res.ok[res.ok["variant"].isin(ranked)]
+    cases = list(dict.fromkeys(ok["label"])) if "label" in ok and ok["label"].astype(bool).any() else [None]
     out = []
     j = 1
     while (frac := _limit_fractions(ok, j)) is not None:
-        mean = frac.groupby(ok["variant"]).mean().reindex(ranked)
-        if len(ranked) and mean.notna().all() and (mean > threshold).all():
+        for case in cases:
+            rows = ok if case is None else ok[ok["label"] == case]
+            mean = frac[rows.index].groupby(rows["variant"]).mean()
+            if len(mean) < (1 if case is None else 2) or not mean.notna().all() or not (mean > threshold).all():
+                continue
             low, high = fmt(100 * mean.min()), fmt(100 * mean.max())
+            where = "" if case is None else f"in case {case}, "
             out.append(
-                f"Saturation dominates: u{j} is at its limit {low if low == high else f'{low}-{high}'} % of the "
-                f"time in every ranked variant (above {fmt(100 * threshold)} %): the strategies are compared where "
-                "the actuator can do little, and their margins say little about them elsewhere."
+                f"Saturation dominates: {where}u{j} is at its limit {low if low == high else f'{low}-{high}'} % of "
+                f"the time in every ranked variant (above {fmt(100 * threshold)} %): the strategies are compared "
+                "where the actuator can do little, and their margins say little about them elsewhere."
             )
         j += 1
     return out

@@ -108,7 +108,8 @@ def _unstored(res, expected, stored):
         return f" The spec expands to {expected} runs; {expected - stored} are not stored (an interrupted sweep?)."
     shown = " ".join(f"--filter {f}" for group in filters for f in group)
     outside = expected - selected
-    out = f" The spec expands to {expected} runs; {outside} {'run is' if outside == 1 else 'runs are'} outside the filter ({shown})"
+    runs = "run is" if outside == 1 else "runs are"
+    out = f" The spec expands to {expected} runs; {outside} {runs} outside the filter ({shown})"
     if selected > stored:
         return out + f", and {selected - stored} of the {selected} it selects are not stored (an interrupted sweep?)."
     return out + f"; the {selected} it selects are all here."

@@ -17,6 +17,7 @@ inside the repetition spread or saturation dominates every variant
 
 from __future__ import annotations
 
+from .caveats import headline, rank_contrast, saturation_warnings, spread_warnings
 from .content import (
     NO_AXIS,
     RANKS_TEXT,
@@ -31,7 +32,6 @@ from .content import (
     table_display,
     variant_rows,
 )
-from .caveats import headline, rank_contrast, saturation_warnings, spread_warnings
 from .figures import FIGURES
 from .score import SCORE
 from .sections import Details, Document, FigureRef, Section, Table
@@ -86,7 +86,7 @@ def document(rep):
     Document
     """
     res = rep.res
-    line = headline(res, rep.table, rep.whole_run, whole_run_score(rep.whole_run), warnings(rep))
+    line = headline(res, rep.table, rep.whole_run, whole_run_score(rep.whole_run), comparison_warnings(rep))
     intro = [line] if line else []
     intro += ([res.manifest["description"]] if res.manifest.get("description") else []) + [INTRO]
     sections = [*_comparison(rep), *_verdict(rep), *_study(res), *_whole_run(rep), *_figures(rep), _failed(rep)]
@@ -100,7 +100,7 @@ def _verdict(rep):
     return [_section("verdict", paragraphs=[VERDICT_TEXT], items=[x.removeprefix("- ") for x in rep.verdict])]
 
 
-def warnings(rep):
+def comparison_warnings(rep):
     """The comparison's warnings: margins inside the repetition spread, saturation in every variant."""
     return [*spread_warnings(rep.table, rep.spread), *saturation_warnings(rep.res, rep.table)]
 
@@ -156,7 +156,7 @@ def _comparison(rep):
     """The comparison table with its notes, and each variant's rank on every column."""
     res = rep.res
     table = comparison_table(res, rep.table, rep.columns, rep.best, rep.spread)
-    notes = [*warnings(rep), *rep.missing]
+    notes = [*comparison_warnings(rep), *rep.missing]
     out = [_section("comparison", paragraphs=[f"{ranking_text(res)} {MARKED}"], tables=[table], notes=notes)]
     if rep.ranks is not None and len(rep.ranks) > 1:
         ranks = Table.of(ranks_display(rep.ranks, res.score.header, rep.table), keep=2, numeric=True, sortable=True,

@@ -13,7 +13,7 @@ import numpy as np
 import pandas as pd
 
 from ..metrics import LAG_WINDOW, lag_at_edge
-from .values import fmt, same, tie_text, tie_values, ties_first
+from .values import fmt, tie_text, tie_values, ties_first
 from .variants import without_label
 
 #: (runs.parquet column, header, scale, aggregates) of the whole-run table.
@@ -299,5 +299,5 @@ def lag_note(res, window=LAG_WINDOW):
         f"Lag: in {int(edge.sum())} of {len(ok)} ok runs ({names}) the nearest path point lies at the edge of the "
         f"lag search window ({window[0]:g} s behind, {window[1]:g} s ahead; studies.metrics.LAG_WINDOW): the lag "
         f"there is at least that large, not measured. A worst lag at the edge is shown as "
-        f"\"{_beyond(-window[1] * 1e3)}\" or \"{_beyond(window[0] * 1e3)}\" (ms)."
+        f'"{_beyond(-window[1] * 1e3)}" or "{_beyond(window[0] * 1e3)}" (ms).'
     )

@@ -39,7 +39,7 @@ def test_run_writes_report_html_md_and_figures(small):
 
 def test_variants_axes_and_failed_runs_are_reported(small):
     md = (small / "report.md").read_text()
-    variants = md_table(md, "variant")
+    variants = md_table(md, "variant", "strategy")
     assert list(variants["variant"]) == ["none", "seed", "wls[form=redistributed]", "fragile"]
     axes = md_table(md, "axis")
     assert list(axes["axis"]) == ["limits", "trajectory.speed"] and list(axes["values"]) == ["0.03, 0.05", "2, 3"]

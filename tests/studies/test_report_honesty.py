@@ -58,18 +58,30 @@ def _line(t, v=0.05):
 
 @pytest.mark.parametrize("ahead", [0.5, 1.5])
 def test_a_new_run_flags_a_lag_beyond_the_window_and_keeps_measured_lags(ahead):
-    """The point runs ``ahead`` s ahead of the path: measured within the 1 s window, beyond it at 1.5 s."""
-    res = SimpleNamespace(t=T, servo_error=_line(T + ahead) - _line(T), u=np.zeros((T.size, 2)), upper=np.ones(2))
+    """The point runs ``ahead`` s ahead of the path until 4 s, then on it: within the 1 s window at 0.5 s."""
+    p = np.where((T < 4.0)[:, None], _line(T + ahead), _line(T))
+    res = SimpleNamespace(t=T, servo_error=p - _line(T), u=np.zeros((T.size, 2)), upper=np.ones(2))
     m = path_metrics(res, _line)
-    late = int((T >= 2.0).sum())
+    late, early = T >= 2.0, (T >= 2.0) & (T < 4.0)
     if ahead < LAG_WINDOW[1]:
         assert m["lag_edge_late"] == 0
-        assert m["lag_max_late"] == pytest.approx(-ahead, abs=1e-9) and m["lag_mean_late"] == pytest.approx(-ahead)
-    else:  # every late sample's nearest point is the window's edge: no lag is measured, the edge is the bound
-        assert m["lag_edge_late"] == late
-        assert m["lag_max_late"] == pytest.approx(-LAG_WINDOW[1], abs=1e-9) and np.isnan(m["lag_mean_late"])
+        assert m["lag_max_late"] == pytest.approx(-ahead, abs=1e-9)
+        assert m["lag_mean_late"] == pytest.approx(-ahead * early.sum() / late.sum(), abs=1e-9)
+    else:  # the nearest point is the window's edge until 4 s: no lag measured there, the edge is a bound
+        assert m["lag_edge_late"] == early.sum()
+        assert m["lag_max_late"] == pytest.approx(-LAG_WINDOW[1], abs=1e-9)
+        assert m["lag_mean_late"] == pytest.approx(0.0, abs=1e-9)  # over the samples on the path
     runs = pd.DataFrame([{"lag_max_late": m["lag_max_late"], "lag_edge_late": m["lag_edge_late"], "h": H}])
     assert rp.lag_edge_runs(runs).tolist() == [ahead > LAG_WINDOW[1]]
+
+
+def test_a_point_ahead_of_the_paths_end_has_no_measured_lag():
+    """0.5 s ahead all along: inside the window, but past the run's end in its last half second."""
+    res = SimpleNamespace(t=T, servo_error=_line(T + 0.5) - _line(T), u=np.zeros((T.size, 2)), upper=np.ones(2))
+    m = path_metrics(res, _line)
+    cut = (T > 5.5 - H / 2) & (T < T[-1])  # the nearest point is the path's end; the last sample has nothing ahead
+    assert m["lag_edge_late"] == cut.sum()
+    assert m["lag_max_late"] == pytest.approx(-0.5, abs=1e-6)  # t = 5.5: the end is exactly 0.5 s ahead
 
 
 def _lag_study(folder, lags, edges=None):
@@ -147,7 +159,7 @@ def test_a_nine_way_tie_in_the_gap_table_is_named_a_tie(tmp_path):
     assert sorted(c for k, c in marked if k == 1) == sorted(names) and [c for k, c in marked if k == 0] == ["none"]
 
 
-# --- the verdict's names, the two rankings, the filter -----------------------------------------------------------------
+# --- the verdict's names, the two rankings, the filter ----------------------------------------------------------------
 
 
 @pytest.fixture
@@ -169,9 +181,8 @@ def test_strategies_run_in_several_cases_are_pooled_and_the_verdict_says_so(tmp_
         r["run_id"] += r["label"]
     lines = rp.verdict(_write(tmp_path, rows))
     assert any(x.startswith("- **tracking") and "`qp` (mean" in x for x in lines), lines
-    assert "- strategies are named without a case label: each is judged over the 2 cases it runs in (P, Q)" in "\n".join(
-        lines
-    )
+    pooled = "- strategies are named without a case label: each is judged over the 2 cases it runs in (P, Q)"
+    assert any(x.startswith(pooled) for x in lines), lines
 
 
 def test_two_tables_that_rank_differently_say_why(seed_copy):
@@ -236,9 +247,16 @@ def test_a_margin_inside_the_repetition_spread_is_flagged(tmp_path, gap):
 def test_a_study_saturated_in_every_variant_is_flagged(tmp_path, sat):
     res = _repeated(tmp_path, 0.5, sat)
     warned = rp.saturation_warnings(res, rp.comparison_table(res))
-    assert warned == ([f"Saturation dominates: u1 is at its limit 63 % of the time in every ranked variant "
+    assert warned == (["Saturation dominates: u1 is at its limit 63 % of the time in every ranked variant "
                        "(above 50 %): the strategies are compared where the actuator can do little, and their "
                        "margins say little about them elsewhere."] if sat > 0.5 else [])  # fmt: skip
+
+
+def test_a_saturated_case_of_a_labelled_study_is_flagged_alone(tmp_path):
+    """The committed robustness study: under 1 um noise u1 is at its limit most of the time, elsewhere not."""
+    res = rp.load_results(copy_folder(RESULTS / "robustness", tmp_path / "robustness"))
+    warned = rp.saturation_warnings(res, rp.comparison_table(res))
+    assert len(warned) == 1 and warned[0].startswith("Saturation dominates: in case noise 1 um, u1 is at its limit 6")
 
 
 # --- layout -----------------------------------------------------------------------------------------------------------
