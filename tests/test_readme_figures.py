@@ -54,7 +54,7 @@ def test_blocks_are_replaced_between_their_markers():
 
 
 def test_every_block_stands_once_in_its_file_and_nowhere_else():
-    """The writers (this script, benchmarks/run.py --readme, benchmarks/sweep.py --readme) find their markers."""
+    """The writers (this script, benchmarks/run.py --readme, benchmarks/sweep.py --readme [--against]) find them."""
     rf = readme_figures()
     assert set(rf.BLOCK_FILES) == {
         "seed-cases",
@@ -62,6 +62,7 @@ def test_every_block_stands_once_in_its_file_and_nowhere_else():
         "robustness",
         "benchmarks",
         "sweep-benchmark",
+        "sweep-scale",
         "sensors",
         "sensors-five-bar",
     }
