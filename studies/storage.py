@@ -147,6 +147,30 @@ class _Batches:
 #: A batch of runs (``ResultStore(batch=True)``) is written when it holds this many runs, this many stored
 #: values, or this many seconds after its first run finished, whichever comes first.
 BATCH_RUNS, BATCH_VALUES, BATCH_SECONDS = 100, 4_000_000, 5.0
+#: Environment variable setting :data:`BATCH_SECONDS` for a command (fewer files, or less lost at a kill -9).
+BATCH_VARIABLE = "SERVOREDUCE_BATCH_SECONDS"
+
+
+def batch_seconds():
+    """Seconds a batch waits for more runs: ``$SERVOREDUCE_BATCH_SECONDS`` if set (a positive number), else the default.
+
+    Raises
+    ------
+    SpecError
+        The variable is set to something else.
+    """
+    text = os.environ.get(BATCH_VARIABLE)
+    if text is None:
+        return BATCH_SECONDS
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not 0 < value < float("inf"):
+        raise SpecError(f"${BATCH_VARIABLE}: expected a positive number of seconds, got {text!r}")
+    return value
+
+
 #: Row groups (runs) of a batch file the merge reads at a time.
 BATCH_GROUPS = 16
 
@@ -156,6 +180,7 @@ class _Pending:
 
     def __init__(self, parts):
         self.parts, self.runs, self.values, self.first = parts, [], 0, None
+        self.seconds = batch_seconds()  # checked when the store opens, before any run
         self.lock = threading.Lock()
         self.timer = None
 
@@ -165,7 +190,7 @@ class _Pending:
             self.values += timeseries.size
             if self.first is None:
                 self.first = time.monotonic()
-                self.timer = threading.Timer(BATCH_SECONDS, self.flush)
+                self.timer = threading.Timer(self.seconds, self.flush)
                 self.timer.daemon = True
                 self.timer.start()
             full = len(self.runs) >= BATCH_RUNS or self.values >= BATCH_VALUES

@@ -115,3 +115,14 @@ def test_the_merge_of_batches_streams(tmp_path):
                              check=True, cwd=ROOT)  # fmt: skip
         peaks[n] = json.loads(out.stdout)["peak"]
     assert peaks[400] < 1.5 * peaks[50], peaks
+
+
+def test_the_batch_interval_is_set_by_the_environment_and_checked_before_any_run(tmp_path, monkeypatch):
+    from dynamics.errors import SpecError
+
+    monkeypatch.setenv(storage.BATCH_VARIABLE, "0.5")
+    assert storage.batch_seconds() == 0.5
+    for bad in ("0", "-1", "inf", "soon"):
+        monkeypatch.setenv(storage.BATCH_VARIABLE, bad)
+        with pytest.raises(SpecError, match="SERVOREDUCE_BATCH_SECONDS: expected a positive number"):
+            storage.ResultStore(tmp_path / bad, batch=True)

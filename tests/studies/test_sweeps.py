@@ -15,6 +15,7 @@ from studies.cli import main
 from studies.parts import find_parts
 from studies.runner import run_id
 from studies.spec import SpecError, parse_spec
+from studies.storage import BATCH_VARIABLE
 
 Q0 = "[0.0, 0.0, -0.33623458, -0.21667097, -0.18752428, -0.588]"
 
@@ -177,7 +178,10 @@ def test_interrupted_sweep_keeps_finished_runs_and_resume_completes(tmp_path, se
     spec = sweep_spec(tmp_path, head='engine = "python"\n')
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "studies.cli", "run", str(spec), "--out", str(out), "-j", "2", "--quiet"]
-    proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    env = {**os.environ, BATCH_VARIABLE: "0.2"}  # batches of 0.2 s: parts appear while the sweep goes on
+    proc = subprocess.Popen(
+        cmd, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env
+    )
     deadline = time.time() + 120
     while len(_finished_parts(out)) < 3 and time.time() < deadline and proc.poll() is None:
         time.sleep(0.05)
