@@ -8,19 +8,10 @@ import time
 from pathlib import Path
 
 import pytest
+from test_sweeps import _children as _descendants  # tests/studies is on the path (pytest prepends it)
 
 ROOT = Path(__file__).resolve().parents[2]
 SEED = str(ROOT / "studies" / "seed_cases.toml")
-
-
-def _descendants(pid):
-    out = subprocess.run(["ps", "-o", "pid=,ppid=", "-e"], capture_output=True, text=True).stdout.split()
-    pairs = list(zip(map(int, out[::2]), map(int, out[1::2])))
-    found, frontier = set(), {pid}
-    while frontier:
-        frontier = {c for c, p in pairs if p in frontier} - found
-        found |= frontier
-    return found
 
 
 @pytest.mark.parametrize("delay", [0.3, 0.8, 1.5])
