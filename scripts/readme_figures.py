@@ -13,7 +13,7 @@ Usage::
     python scripts/readme_figures.py          # re-simulate the seed cases, rewrite the blocks
 
 The ``predictive`` block summarises the committed predictive, robustness,
-five-bar and three-link results (``results/``), the ``sensors`` blocks the
+five-bar and three-link results (``results/``), the ``sensors`` blocks (``docs/sensors.md``) the
 committed sensors studies; ``tests/test_readme_figures.py`` recomputes them
 from the stored Parquet files.
 """
@@ -36,7 +36,7 @@ BLOCK_FILES = {
     "benchmarks": ROOT / "docs" / "benchmarks.md",
     "sweep-benchmark": ROOT / "docs" / "benchmarks.md",
     "sweep-scale": ROOT / "docs" / "benchmarks.md",
-    "sensors": ROOT / "README.md",
+    "sensors": ROOT / "docs" / "sensors.md",
     "sensors-five-bar": ROOT / "docs" / "sensors.md",
 }
 
@@ -261,6 +261,6 @@ if __name__ == "__main__":
     write_block("sensors", sensors_block("sensors"))
     write_block("sensors-five-bar", sensors_block("sensors_five_bar"))
     print(
-        "README.md: seed-cases and sensors blocks written; docs/findings.md: predictive and robustness blocks; "
-        "docs/sensors.md: the five-bar sensors block"
+        "README.md: seed-cases block written; docs/findings.md: predictive and robustness blocks; "
+        "docs/sensors.md: the sensors blocks"
     )

@@ -13,6 +13,7 @@ allow it.
 
 from __future__ import annotations
 
+import functools
 import math
 import zlib
 
@@ -55,7 +56,19 @@ def srgb_to_lab(colour):
     tuple of float
         ``(L, a, b)``: lightness 0..100 and the two opponent axes.
     """
-    lin = [c / 12.92 if c <= 0.04045 else ((c + 0.055) / 1.055) ** 2.4 for c in to_rgb(colour)]
+    if isinstance(colour, (str, tuple)):  # hashable: remembered (a report's colour choice compares ~1e5 pairs)
+        return _remembered_lab(colour)
+    return _lab(to_rgb(colour))
+
+
+@functools.lru_cache(maxsize=4096)
+def _remembered_lab(colour):
+    return _lab(to_rgb(colour))
+
+
+def _lab(rgb):
+    """:func:`srgb_to_lab` of an RGB triple in 0..1."""
+    lin = [c / 12.92 if c <= 0.04045 else ((c + 0.055) / 1.055) ** 2.4 for c in rgb]
     xyz = (
         (0.4124564 * lin[0] + 0.3575761 * lin[1] + 0.1804375 * lin[2]) / 0.95047,
         0.2126729 * lin[0] + 0.7151522 * lin[1] + 0.0721750 * lin[2],
@@ -116,11 +129,16 @@ def _plugin_bases(name):
 
 def _pick(candidates, taken):
     """The first candidate far enough from ``taken`` (and black); else the one farthest from its nearest."""
-    others = [*taken, *RESERVED]
+    others = [srgb_to_lab(o) for o in (*taken, *RESERVED)]
+
+    def nearest(c):
+        lab = srgb_to_lab(c)
+        return min(math.dist(lab, o) for o in others)
+
     for c in candidates:
-        if _far(c, others):
+        if nearest(c) >= MIN_DELTA_E:
             return c
-    return max(candidates, key=lambda c: min(delta_e(c, o) for o in others))
+    return max(candidates, key=nearest)
 
 
 def variant_colours(runs, variants):

@@ -1,4 +1,4 @@
-"""What the committed sensors studies must show (issue 19; the README's "Sensors and actuators").
+"""What the committed sensors studies must show (issue 19; docs/sensors.md, "The sensors studies").
 
 These tests read ``results/`` on purpose, like ``test_committed_claims.py``: the claims the README
 and docs/sensors.md make of ``results/sensors`` and ``results/sensors_five_bar``.
