@@ -15,9 +15,16 @@ LIMIT = 0.03  # N m: T1 saturates from about 4.5 s on in the seed scenario
 #: so that no test depends on the order in which the others ran).
 VARIANTS = variants() + [(README_STRATEGY, {})]
 IDS = [f"{n}{p or ''}" for n, p in VARIANTS]
+#: Choices that pick the solver of a QP and nothing else: they act only in steps that solve one.
+SOLVER_CHOICES = {"backend", "rate_backend"}
+#: mpc's ``rate_backend`` solves only QPs with rate rows, which need a known rate limit: on the runs
+#: here (no actuator dynamics) its variants are plain ``mpc`` to the bit, so they run in
+#: ``test_mpc_rate.py`` (``test_every_rate_backend_keeps_the_box_and_the_rate``), where the rows bind.
+RUN_VARIANTS = [(n, p) for n, p in VARIANTS if "rate_backend" not in p]
+RUN_IDS = [f"{n}{p or ''}" for n, p in RUN_VARIANTS]
 
 
-@pytest.fixture(scope="module", params=VARIANTS, ids=IDS)
+@pytest.fixture(scope="module", params=RUN_VARIANTS, ids=RUN_IDS)
 def variant_run(request):
     name, params = request.param
     kw = seed_run("C", duration=6.5, limits=LIMIT)
@@ -77,11 +84,18 @@ def test_handles_l_c_zero(mid_run_state, name, params):
 
 
 def test_without_saturation_runs_equal_classical_ctc():
-    """Limits never reached: every strategy's run is case A to the bit."""
+    """Limits never reached: every strategy's run is case A to the bit.
+
+    A run that solves no QP cannot depend on the solver, so of the variants that only choose one
+    (:data:`SOLVER_CHOICES`) none runs here; that no QP is solved is asserted (mpc's gate counts them).
+    """
     ref = simulate(seed_run("A", duration=6.0), engine="python")
     for name, params in VARIANTS:
+        if SOLVER_CHOICES & set(params):
+            continue
         res = simulate(seed_run("A", duration=6.0, limits=0.5), make(name, params), engine="python")
         np.testing.assert_array_equal(res.u_cmd, ref.u_cmd, err_msg=name)
+        assert not res.held.any() and res.strategy_info.get("qp_solves", {}).get("sum", 0) == 0, name
 
 
 SYSTEM_STUDIES = ["five_bar", "three_link", "passive_elbow"]
@@ -92,7 +106,7 @@ def system_run(request):
     return request.param, run_setup(request.param, duration=6.0)
 
 
-@pytest.mark.parametrize("name, params", VARIANTS, ids=IDS)
+@pytest.mark.parametrize("name, params", RUN_VARIANTS, ids=RUN_IDS)
 def test_every_strategy_keeps_the_bounds_on_every_system(system_run, name, params):
     system, kw = system_run
     res = simulate(kw, strategy=make(name, params))

@@ -162,3 +162,15 @@ def test_gate_release_applies_right_after_a_planned_step_only():
     assert strategy._gate_margin(task) == -0.002
     strategy._plan = (4, {})
     assert strategy._gate_margin(task) == 0.003
+
+
+@pytest.mark.parametrize("backend", [b for b in GENERAL_BACKENDS if b != make_strategy("mpc").params["rate_backend"]])
+def test_every_rate_backend_keeps_the_box_and_the_rate(backend):
+    """The conformance suite's ``rate_backend`` variants, run where their QPs are solved: the rows bind from
+    t = 4.4 s (about 190 QPs with rows by 4.6 s; OSQP to its 1e-9 tolerance takes ~0.1 s each)."""
+    setup = run_setup("seed_cases", "C").replace(duration=4.6, actuator=Actuator(rate_limit=RATE, known=True))
+    res = simulate(setup, make_strategy("mpc", rate_backend=backend))
+    assert res.status == "ok", res.message
+    assert res.strategy_info["rate_solves"]["sum"] > 0
+    assert np.nanmax(np.abs(res.u_cmd[:-1]) - setup.upper) <= 1e-9
+    assert np.all(np.abs(np.diff(res.u[:-1], axis=0)) <= RATE * setup.h * (1 + 1e-12))
