@@ -110,7 +110,9 @@ class Friction:
         for name, arr in (("viscous", self.viscous), ("friction.coulomb", self.coulomb)):
             if arr.ndim == 1 and arr.size != l:
                 raise ParameterError(name, f"expected one number or {l} (one per input), got {arr.size}")
-            out.append(np.ascontiguousarray(np.broadcast_to(arr, (l,)), dtype=float))
+            # a writable copy: numba types a read-only array apart, and one would compile the whole
+            # compiled loop again for runs with friction
+            out.append(np.array(np.broadcast_to(arr, (l,)), dtype=float))
         return out[0], out[1], self.smoothing
 
     def stiffness(self, model, q):

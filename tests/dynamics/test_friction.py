@@ -183,3 +183,15 @@ def test_lists_must_have_one_number_per_input_and_stiff_friction_is_refused():
         stiff.check(model, SEED_Q0, 0.002)
     assert info.value.quantity == "smoothing"
     stiff.check(model, SEED_Q0, 0.002 / 3)  # three substeps integrate it
+
+
+def test_a_model_with_friction_has_the_numba_types_of_one_without():
+    """One compiled loop serves runs with and without friction: a read-only coefficient array (a broadcast
+    view) would be typed apart by numba and compile the whole loop again (about a minute per variant)."""
+    from numba import typeof
+
+    from dynamics.compiled import model_data
+
+    model = dynamics.two_link_arm()
+    for friction in (Friction(viscous=0.001, coulomb=0.003), Friction(viscous=[0.005, 0.003], coulomb=[0.01, 0.006])):
+        assert typeof(model_data(model, friction)) == typeof(model_data(model, None))
