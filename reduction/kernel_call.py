@@ -18,6 +18,7 @@ ROW_BEST    ``row-drop`` with ``mode = "best"``
 WLS_AS      ``wls`` with ``form = "active-set"``
 WLS_RED     ``wls`` with ``form = "redistributed"``
 QP          ``qp`` with ``backend = "active-set"``
+MPC         ``mpc`` (the modes and parameters its kernel honours)
 ==========  =================================================
 """
 
@@ -25,7 +26,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-IGNORE, SEED, ROW_PRIO, ROW_BEST, WLS_AS, WLS_RED, QP = 0, 1, 2, 3, 4, 5, 6
+IGNORE, SEED, ROW_PRIO, ROW_BEST, WLS_AS, WLS_RED, QP, MPC = 0, 1, 2, 3, 4, 5, 6, 7
 #: Kernel codes by the name a message uses.
 CODE_NAMES = {
     IGNORE: "none",
@@ -35,7 +36,16 @@ CODE_NAMES = {
     WLS_AS: "wls active-set",
     WLS_RED: "wls redistributed",
     QP: "qp active-set",
+    MPC: "mpc",
 }
+#: ``mpc``'s QP backends by kernel code (the index): ``active-set`` compiled, the others called from the kernel.
+MPC_BACKENDS = ("active-set", "clarabel", "osqp", "daqp")
+#: The numbers of ``KernelCall.mpc``, in order (:class:`reduction.mpc.MPC`'s parameters; ``first_row_factor``
+#: multiplies the weight of the first priority row, 1 in ``weighted`` mode; ``output_reduce`` 0 or 1).
+MPC_FIELDS = (
+    "horizon", "block", "q_v", "q_T", "r", "gate_margin", "gate_release", "warm_start", "first_row_factor",
+    "output_reduce", "backend",
+)  # fmt: skip
 
 
 class KernelCall(NamedTuple):
@@ -50,11 +60,15 @@ class KernelCall(NamedTuple):
         run's priority.
     rho : float
         The ``qp`` regularization ``rho`` ((m/s^2)^2 per (N m)^2).
+    mpc : tuple of float
+        ``MPC``'s numbers, :data:`MPC_FIELDS` in order (the backend as its
+        index in :data:`MPC_BACKENDS`); empty for the other kernels.
     """
 
     code: int
     order: tuple | None = None
     rho: float = 0.0
+    mpc: tuple = ()
 
 
 def declared_by(strategy, cls):

@@ -17,6 +17,8 @@ from dynamics.tolerances import ACTIVE_TOL
 
 from .base import Reduction, ReductionStrategy, RunContext, ServoTask
 from .errors import ParameterError
+from .kernel_call import MPC as MPC_CODE
+from .kernel_call import MPC_BACKENDS, MPC_FIELDS, KernelCall, declared_by
 from .mpc_model import (
     BlockModel,
     box_qp,
@@ -171,7 +173,7 @@ class MPC(ReductionStrategy):
         "rate_backend": "daqp",
     }
     choices = {
-        "backend": tuple(b for b in ("clarabel", "osqp", "daqp") if b in _KNOWN_BACKENDS),
+        "backend": tuple(b for b in ("clarabel", "osqp", "daqp", "active-set") if b in _KNOWN_BACKENDS),
         "mode": ("weighted", "priority"),
         "output": ("hold", "reduce"),
         "rate_backend": GENERAL_BACKENDS,
@@ -198,6 +200,32 @@ class MPC(ReductionStrategy):
                 raise ParameterError(key, f"expected a finite number >= 0, got {p[key]!r}")
         self._solver = PlanSolver(p["backend"], p["rate_backend"], p["warm_start"])
         self._plan, self._means, self._magnitude = None, None, None
+
+    def kernel(self, l):
+        """:data:`~reduction.kernel_call.MPC` with the parameters, or None where the kernel does not honour them.
+
+        The kernel (:mod:`reduction.loop.compiled.mpc`) solves the weighted box
+        QP: ``mode = "weighted"``, and ``"priority"`` where it is the weight
+        ratio (``priority_ratio > 0`` or l != 2); the exact two levels (l = 2,
+        ``priority_ratio = 0``) run the Python loop.  A rate limit the
+        controller knows is the engine's to check (:func:`reduction.loop.choice.compiled_reason`).
+        """
+        p = self.params
+        if not declared_by(self, MPC) or p["backend"] not in MPC_BACKENDS:
+            return None
+        factor = 1.0
+        if p["mode"] == "priority":
+            if p["priority_ratio"] == 0 and l == 2:
+                return None
+            factor = float(p["priority_ratio"]) or PRIORITY_RATIO
+        numbers = {
+            **{key: float(p[key]) for key in ("horizon", "block", "q_v", "q_T", "r", "gate_margin", "gate_release")},
+            "warm_start": float(bool(p["warm_start"])),
+            "first_row_factor": factor,
+            "output_reduce": float(p["output"] == "reduce"),
+            "backend": float(MPC_BACKENDS.index(p["backend"])),
+        }
+        return KernelCall(MPC_CODE, mpc=tuple(numbers[key] for key in MPC_FIELDS))
 
     def reset(self, run: RunContext) -> None:
         self._plan, self._means = None, None
@@ -284,15 +312,9 @@ class MPC(ReductionStrategy):
         return BlockModel(delta=m * h, A=A, u_ref=u_ref, d0=d0, e0=e0, edot0=edot0)
 
     def _block_means(self, preview, m):
-        """Means of ``u_ref`` and ``B_ref`` over the m steps from each step on (the last sample repeated)."""
+        """Means of ``u_ref`` and ``B_ref`` over the m steps from each step on (:func:`block_means`), kept per run."""
         if self._means is None or self._means[0] is not preview or self._means[1] != m:
-
-            def mean(a):
-                padded = np.concatenate([a, np.repeat(a[-1:], m, axis=0)])
-                c = np.concatenate([np.zeros((1,) + a.shape[1:]), np.cumsum(padded, axis=0)])
-                return (c[m:] - c[:-m])[: a.shape[0]] / m
-
-            self._means = (preview, m, mean(preview.u_ref), mean(preview.B_ref))
+            self._means = (preview, m, *block_means(preview, m))
         return self._means[2], self._means[3]
 
     def _weights(self):
@@ -344,6 +366,27 @@ class MPC(ReductionStrategy):
         if not np.isfinite(cond) or cond > MAX_COND:
             return hold_all
         return Reduction(held, values, S, {**info, "cond_SB": float(cond)})
+
+
+def block_means(preview, m):
+    """Means of ``preview.u_ref`` (n_p, l) and ``preview.B_ref`` (n_p, l, l) over the m steps from each step on.
+
+    The last sample is repeated past the end (a cumulative sum's differences).
+
+    Returns
+    -------
+    u_mean : ndarray, shape (n_p, l)
+        N m.
+    B_mean : ndarray, shape (n_p, l, l)
+        (m/s^2)/(N m).
+    """
+
+    def mean(a):
+        padded = np.concatenate([a, np.repeat(a[-1:], m, axis=0)])
+        c = np.concatenate([np.zeros((1,) + a.shape[1:]), np.cumsum(padded, axis=0)])
+        return (c[m:] - c[:-m])[: a.shape[0]] / m
+
+    return mean(preview.u_ref), mean(preview.B_ref)
 
 
 def commanded_error_acceleration(task, e0, edot0):

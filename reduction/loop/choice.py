@@ -28,7 +28,7 @@ from dynamics.errors import ParameterError
 from dynamics.sensors import Sensors
 from dynamics.source_digest import files_digest
 
-from ..kernel_call import IGNORE, KernelCall
+from ..kernel_call import IGNORE, MPC, KernelCall
 
 ENGINES = ("auto", "compiled", "python")
 _DYNAMICS, _REDUCTION = Path(dynamics.__file__).parent, Path(__file__).resolve().parents[1]
@@ -47,6 +47,8 @@ KERNEL_SOURCES = {
         _REDUCTION / "loop" / "compiled" / "records.py",
         _REDUCTION / "loop" / "compiled" / "lsq.py",
         _REDUCTION / "loop" / "compiled" / "strategies.py",
+        _REDUCTION / "loop" / "compiled" / "mpc_qp.py",
+        _REDUCTION / "loop" / "compiled" / "mpc.py",
         _REDUCTION / "loop" / "compiled" / "actuator.py",
         _REDUCTION / "loop" / "compiled" / "loop.py",
     ),
@@ -101,10 +103,13 @@ def compiled_reason(setup, strategy):
     reason = _measurement_reason(setup.measurement)
     if reason is not None:
         return reason
-    if kernel_of(strategy, setup.model.l) is None:
+    call = kernel_of(strategy, setup.model.l)
+    if call is None:
         kind = type(strategy)
         params = ", ".join(f"{k}={v!r}" for k, v in strategy.params.items())
         return f"strategy {strategy.name!r} ({kind.__module__}.{kind.__name__}) with {params or 'no parameters'}"
+    if call.code == MPC and setup.actuator is not None and setup.actuator.known_rates(setup.model.l) is not None:
+        return f"strategy {strategy.name!r} with a rate limit the controller knows (the rate rows between blocks)"
     return None
 
 

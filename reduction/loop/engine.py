@@ -27,18 +27,23 @@ from .choice import ENGINES, choose, compiled_reason, kernel_of
 from .compiled import actuator as _actuator
 from .compiled import loop as _loop
 from .compiled import lsq as _lsq_kernels
+from .compiled import mpc as _mpc
+from .compiled import mpc_qp as _mpc_qp
 from .compiled import records
 from .compiled import strategies as sk
 from .compiled.records import BoundsK, GainsK, MeasureK, OutputK, ServoK, pack_call, pack_task
+from .mpc_pack import model_record, record_for, strategy_info
 from .result import LoopOutput
 
-__all__ = ["ENGINES", "KERNEL_MODULES", "choose", "compiled_reason", "kernel_reduce", "run_compiled"]
+__all__ = [
+    "ENGINES", "KERNEL_MODULES", "choose", "compiled_reason", "kernel_reduce", "mpc_kernel_reduce", "run_compiled",
+]  # fmt: skip
 
 #: The modules of the compiled loop's kernels, which call into one another, and what they read
 #: (their files are :data:`reduction.loop.choice.KERNEL_SOURCES` ``["compiled"]``).
 KERNEL_MODULES = (
     tolerances, joints, compiled.lu, compiled.inplace, compiled.ctc, compiled.sensing, kernel_call, records,
-    _lsq_kernels, sk, _actuator, _loop,
+    _lsq_kernels, sk, _mpc_qp, _mpc, _actuator, _loop,
 )  # fmt: skip
 forget_stale(KERNEL_MODULES)  # before any kernel's first call: a cached one built from older sources compiles anew
 
@@ -70,7 +75,42 @@ def kernel_reduce(strategy, task):
     return None if l_c < 0 else Reduction(held, values, S)
 
 
-def run_compiled(setup, strategy, start):
+def mpc_kernel_reduce(strategy, task, record=None):
+    """``mpc``'s kernel (:func:`reduction.loop.compiled.mpc.mpc_step`) on one task with a preview.
+
+    Parameters
+    ----------
+    strategy : MPC
+        Whose :meth:`~reduction.mpc.MPC.kernel` names ``MPC``.
+    task : ServoTask
+        With ``preview``, ``e0``, ``edot0``, ``h``, ``P``, ``D`` and ``step``.
+    record : MPCK or None
+        The record the previous task of the same run left (its plan and
+        counts); None: a new one (:func:`reduction.loop.mpc_pack.model_record`).
+
+    Returns
+    -------
+    reduction : Reduction or None
+        None where the QP found no solution.
+    record : MPCK
+    """
+    from ..base import Reduction
+
+    call = kernel_of(strategy, task.l)
+    if call is None or call.code != kernel_call.MPC:
+        raise ValueError(f"strategy {strategy!r} has no mpc kernel")
+    if record is None:
+        record = model_record(call, task.h, task.P, task.D, task.priority, task.preview)
+    red = records.reduction_work(task.l)
+    f = np.ascontiguousarray
+    e0, edot0 = f(task.e0, dtype=float), f(task.edot0, dtype=float)
+    l_c = _mpc.mpc_step(pack_task(task), red, record, int(task.step), e0, edot0, task.h, task.P, task.D)
+    if l_c < 0:
+        return None, record
+    return Reduction(red.held.copy(), red.values.copy(), red.S[:l_c].copy()), record
+
+
+def run_compiled(setup, strategy, start, preview=None):
     """The closed loop of :func:`reduction.simulate` by :func:`~reduction.loop.compiled.loop.run_loop`.
 
     The strategy must name a kernel (:func:`~reduction.loop.choice.choose` checked).
@@ -81,6 +121,8 @@ def run_compiled(setup, strategy, start):
     strategy : ReductionStrategy or None
     start : tuple ``(q0, y0)``
         The projected initial state (n,) each.
+    preview : Preview or None
+        The nominal linearization along the reference, for ``mpc``'s kernel.
 
     Returns
     -------
@@ -95,7 +137,9 @@ def run_compiled(setup, strategy, start):
     sensing, sensing_work, sensing_model = sensing_data(meas, model, h, start, n_steps)  # draws the noise
     out = _outputs(T, n, l, start)
     priority = np.asarray(setup.priority, dtype=np.int64)
-    call = pack_call(kernel_of(strategy, l), priority)
+    kernel = kernel_of(strategy, l)
+    call = pack_call(kernel, priority)
+    mp = record_for(kernel, setup, preview)
     gains = GainsK(h, setup.P, setup.D, TOL, MAX_ITER, int(setup.plant_substeps), PROJECTION_ITER)
     bounds = BoundsK(np.array(setup.lower), np.array(setup.upper), np.array(setup.weights), priority)
     w = records.loop_work(newton_work(n, m, l), n, m, l, plant_model.m)
@@ -113,12 +157,17 @@ def run_compiled(setup, strategy, start):
         out,
         w,
         act,
+        mp,
     )
     wall = time.perf_counter() - clock
     if stage == _loop.MEASUREMENT_FAILED:
         status, message = _measurement_failed(newton_out[0], t[k_end], sensing_work)
     else:
         status, message = _outcome(stage, newton_out, t[min(k_end + 1, n_steps)], strategy)
+    qp += int(mp.info[0, 1])  # mpc's QP solves
+    info = strategy_info(mp) if kernel.code == kernel_call.MPC else {}
+    if kernel.code == kernel_call.QP and qp:
+        info = {"qp_solves": {"sum": float(qp), "max": 1.0}}
     keep = slice(0, k_end + 1)
     q, y, u_cmd, held, iters, rounds, cost = (a[keep] for a in out)
     return LoopOutput(
@@ -133,7 +182,7 @@ def run_compiled(setup, strategy, start):
         servo_cost=cost,
         status=status,
         message=message,
-        strategy_info={"qp_solves": {"sum": float(qp), "max": 1.0}} if qp else {},
+        strategy_info=info,
         controller_time=wall,
         plant_time=float("nan"),
         strategy_calls=int(calls),

@@ -82,7 +82,7 @@ def simulate(
     if chosen == "compiled":
         from .engine import run_compiled  # numba: imported by the first compiled run, not by `validate`
 
-        out = run_compiled(setup, strategy, start)
+        out = run_compiled(setup, strategy, start, preview)
     else:
         out = _python_loop(setup, strategy, preview, start)
     return SimulationResult.of(setup, out, chosen)

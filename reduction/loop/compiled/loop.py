@@ -25,9 +25,10 @@ from numba import njit
 from dynamics.compiled import CONVERGED, lu_apply, lu_factor, newton, plant_step, sensing, sensitivity
 from dynamics.tolerances import BOUND_TOL
 
-from ...kernel_call import IGNORE, QP
+from ...kernel_call import IGNORE, MPC, QP
 from .actuator import apply, step_box
 from .lsq import scatter_free
+from .mpc import mpc_step
 from .records import BoundsK, TaskK
 from .strategies import reduce_step
 
@@ -125,7 +126,23 @@ def _servo_cost(R, nm, weights):
 
 
 @njit(cache=True)
-def _rounds(k, model, servo, gains, bounds, call, out, w, counts):
+def _ask(call, task, red, mp, k, w, servo, gains):
+    """The strategy's reduction of ``task`` (:func:`.strategies.reduce_step`, or :func:`.mpc.mpc_step` for ``MPC``)."""
+    if call.code != MPC:
+        return reduce_step(call, task, red)
+    G, l = servo[0], task.u_star.size
+    e0, edot0 = np.empty(l), np.empty(l)
+    for a in range(l):  # phi_s = G q - r and its rate G y + c at the measured state, t_k
+        s = v = 0.0
+        for i in range(G.shape[1]):
+            s += G[a, i] * w.qm[i]
+            v += G[a, i] * w.ym[i]
+        e0[a], edot0[a] = s - mp.r0[k, a], v + mp.c0[k, a]
+    return mpc_step(task, red, mp, k, e0, edot0, gains.h, gains.P, gains.D)
+
+
+@njit(cache=True)
+def _rounds(k, model, servo, gains, bounds, call, out, w, counts, mp):
     """The seed's rounds at step ``k`` (:meth:`reduction.Controller._reduce`): ask, solve reduced, repeat.
 
     Returns ``(stage, newton, reduced)``: a failure's stage (0 if none) and
@@ -142,7 +159,7 @@ def _rounds(k, model, servo, gains, bounds, call, out, w, counts):
         held0 = out.held[k]
         task = TaskK(w.B, fu, trial, b.lower, b.upper, b.weights, b.priority, w.u_prev, held0, trial, n_rounds - 1)
         counts[0] += 1
-        l_c = reduce_step(call, task, red)
+        l_c = _ask(call, task, red, mp, k, w, servo, gains)
         if l_c < 0:
             out.rounds[k], out.cost[k] = n_rounds, 0.0
             return STRATEGY_FAILED, (0, out.iterations[k], 0.0), False
@@ -171,7 +188,7 @@ def _rounds(k, model, servo, gains, bounds, call, out, w, counts):
 
 
 @njit(cache=True)
-def run_loop(model, plant_model, servo_tab, gains, bounds, call, meas, out, w, act):
+def run_loop(model, plant_model, servo_tab, gains, bounds, call, meas, out, w, act, mp):
     """Run the closed loop; the trajectories are written into ``out``.
 
     Parameters
@@ -193,6 +210,9 @@ def run_loop(model, plant_model, servo_tab, gains, bounds, call, meas, out, w, a
     act : ActuatorK
         The actuator (:func:`reduction.loop.compiled.records.actuator_record`);
         ``act.applied`` receives the torques held.
+    mp : MPCK
+        ``mpc``'s model, plan and counts (:func:`reduction.loop.mpc_pack.mpc_record`); a placeholder
+        for the other kernels.  ``MPC`` is asked at every step, the others when a torque leaves the box.
 
     The records are :mod:`reduction.loop.compiled.records`'s.
 
@@ -232,8 +252,8 @@ def run_loop(model, plant_model, servo_tab, gains, bounds, call, meas, out, w, a
             return FULL_FAILED, k, (status, it, res), (counts[0], counts[1])
         guess = True
         u_out, y_out = fu, fy
-        if call.code != IGNORE and _outside(fu, box.lower, box.upper, out.held[k]):
-            stage, newton_out, reduced = _rounds(k, model, servo, gains, box, call, out, w, counts)
+        if call.code != IGNORE and (call.code == MPC or _outside(fu, box.lower, box.upper, out.held[k])):
+            stage, newton_out, reduced = _rounds(k, model, servo, gains, box, call, out, w, counts, mp)
             if stage:
                 return stage, k, newton_out, (counts[0], counts[1])
             if reduced:

@@ -19,6 +19,9 @@ Shapes: n coordinates, m constraints, l inputs (= servo rows), K steps;
   :data:`OutputK`, :data:`WorkK`: the closed loop's gains, torque box,
   servo table, measurement, trajectories and work arrays
   (:func:`reduction.loop.compiled.loop.run_loop`);
+* :data:`MPCK`: ``mpc``'s parameters, its model along the preview (built
+  once per run by :func:`reduction.loop.mpc_pack.mpc_record`), its plan and
+  counts (:mod:`reduction.loop.compiled.mpc`);
 * :data:`ActuatorK`: :class:`dynamics.actuator.ActuatorState`'s parameters
   and state, the step's box and the applied torques
   (:mod:`reduction.loop.compiled.actuator`); :func:`actuator_record`.
@@ -50,6 +53,25 @@ OutputK = namedtuple("OutputK", "q y u_cmd held iterations rounds cost")
 PlantWorkK = namedtuple("PlantWorkK", "Phi H W S f rhs piv")
 #: The loop's work arrays (:func:`loop_work`).
 WorkK = namedtuple("WorkK", "newton rk plant qm ym fy flam fu ry rlam ru B X u_prev u_clip reduction previous")
+#: ``mpc`` (:mod:`reduction.loop.compiled.mpc`).  Parameters: ``m`` steps per block, ``K`` blocks, ``delta =
+#: m h`` (s), ``q_v`` (s^2), ``q_T``, ``r``, ``gate_margin``, ``gate_release`` (N m), ``warm_start``,
+#: ``output_reduce`` (bool), ``backend`` (index in :data:`reduction.kernel_call.MPC_BACKENDS`), ``factor`` (l,)
+#: the weight factor of each servo row.  The model along the preview (n_p its steps): ``A_mean`` (n_p, l, l)
+#: ``B_ref`` block means over kappa ((m/s^2)/(N m)), ``u_mean`` (n_p, l) and ``u_ref`` (n_p, l) N m; ``M``
+#: (K, K), ``Zx`` (K, 2) the error weights, ``Phi`` (K, 2, 2) the gate's closed-loop propagation; ``r0``,
+#: ``c0`` (T, l) the reference ``r(t_k)`` (m) and ``c = -r'(t_k)`` (m/s).  State: ``plan`` (K l,) N m,
+#: ``plan_step`` (1,) int (-1: none), ``info`` (3, 7) sums, maxima and numbers of records of :data:`MPC_INFO`;
+#: work ``Pw``,
+#: ``Lw`` (K l, K l).
+MPCK = namedtuple(
+    "MPCK",
+    "m K delta q_v q_T r gate_margin gate_release warm_start output_reduce backend factor "
+    "A_mean u_mean u_ref M Zx Phi r0 c0 plan plan_step info Pw Lw",
+)
+#: The numbers ``mpc`` reports in ``Reduction.info`` on a step that plans (all but ``qp_time_us``), in
+#: :data:`MPCK` ``info``'s order (``cond_SB`` only where ``output = "reduce"`` keeps rows).
+MPC_INFO = ("active", "qp_solves", "backend_calls", "cold_starts", "qp_inexact", "rate_solves", "cond_SB")
+
 #: Magnitude box ``lower``, ``upper`` (l,) N m; ``step_rate = rate h`` (l,) N m (``inf``: none); ``known``
 #: (the controller plans in the reachable box); lag ``decay``, ``mean`` (l,) (0: none); ``line`` (max(d, 1), l)
 #: the delay line (a ring, slot ``k % d``), ``d`` its length; ``v``, ``x`` (l,) the limiter's output and the lag's
