@@ -1,8 +1,11 @@
 """Cost of ``mpc`` on the seed case: ``python benchmarks/mpc_timing.py [--limit 0.04] [--speed 3] [k=v ...]``.
 
-Times every call of the strategy in a 10 s seed run (5,000 steps), split into
-gated steps (``u*`` returned) and active steps (the QP ran), and the whole
-run: the preview, the controller and the plant.  Best of ``--repeat`` runs.
+Times every call of the strategy in a 10 s seed run (5,000 steps) of the
+Python loop, split into gated steps (``u*`` returned) and active steps (the QP
+ran), and the whole run: the preview, the controller and the plant.  Then the
+same run in the compiled loop (:func:`compiled_steps`): no Python per step, so
+its steps are timed from whole runs, a gated step from the same run without a
+limit (every step gated) and an active one from the rest.  Best of ``--repeat`` runs.
 """
 
 from __future__ import annotations
@@ -59,10 +62,36 @@ def timed_run(limit, speed, params):
     preview = nominal_preview(setup)
     t_preview = time.perf_counter() - t0
     t0 = time.perf_counter()
-    res = simulate(setup, strategy, preview=preview)
+    res = simulate(setup, strategy, preview=preview, engine="python")
     t_sim = time.perf_counter() - t0
     simulate_module.Controller = base
     return res, np.array(calls), np.array(steps), t_preview, t_sim
+
+
+def compiled_steps(limit, speed, params, repeat=3):
+    """Closed-loop µs per step of the compiled ``mpc`` (controller and plant): ``(gated, active, share, run s)``.
+
+    A run without a limit gates every step: its µs per step is the gated
+    step.  The run with ``limit`` has ``n_a`` active steps of ``n``:
+    ``(run - (n - n_a) gated) / n_a`` is the mean active step.
+    """
+    model, servo = seed_arm(speed)
+    kw = dict(h=0.002, duration=10.0, P=25, D=10, priority=[0, 1])
+    setup = RunSetup(model, servo, Q0, limits=limit, **kw)
+    free = RunSetup(model, servo, Q0, **kw)
+    preview = nominal_preview(setup)
+    runs = {}
+    for name, s in (("free", free), ("limit", setup)):
+        simulate(s, make_strategy("mpc", **params), preview=preview, engine="compiled")  # compile, warm up
+        runs[name] = min(
+            (simulate(s, make_strategy("mpc", **params), preview=preview, engine="compiled") for _ in range(repeat)),
+            key=lambda r: r.controller_time,
+        )
+    n = runs["limit"].t.size - 1
+    n_active = int(runs["limit"].strategy_info.get("active", {"sum": 0})["sum"])
+    gated = runs["free"].controller_time / (runs["free"].t.size - 1)
+    active = (runs["limit"].controller_time - (n - n_active) * gated) / max(n_active, 1)
+    return 1e6 * gated, 1e6 * active, n_active / n, runs["limit"].controller_time
 
 
 def main(argv=None):
@@ -101,6 +130,12 @@ def main(argv=None):
     print(
         f"  run: preview {t_preview:.2f} s + simulate {t_sim:.2f} s (controller {res.controller_time:.2f} s, "
         f"plant {res.plant_time:.2f} s) = {t_preview + t_sim:.2f} s"
+    )
+    gated, active_us, share, t_run = compiled_steps(args.limit, args.speed, params, args.repeat)
+    print(
+        f"compiled loop (controller + plant per step; targets: gated <= 8 us, active <= 40 us, run <= 0.15 s "
+        f"with the preview): gated {gated:.1f} us, active {active_us:.1f} us (mean), {100 * share:.1f} % active; "
+        f"run {t_run:.3f} s + preview {t_preview:.2f} s = {t_run + t_preview:.2f} s"
     )
 
 

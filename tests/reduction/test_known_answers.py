@@ -243,7 +243,7 @@ def test_a_subclass_does_not_inherit_its_parents_kernel():
 
 @pytest.mark.parametrize(
     "name, params",
-    [("qp", {"backend": b}) for b in QP_BACKENDS[1:]] + [("lex", {}), ("sns", {}), ("mpc", {})],
+    [("qp", {"backend": b}) for b in QP_BACKENDS[1:]] + [("lex", {}), ("sns", {})],
 )
 def test_strategies_and_parameters_without_kernel_name_none(name, params):
     assert make_strategy(name, **params).kernel(3) is None

@@ -316,8 +316,8 @@ def test_task_without_preview(active_step):
     ids=["no-limit", "weighted", "priority", "reduce"],
 )
 def test_gate_leaves_case_a_unchanged_bit_for_bit(limit, params):
-    ref = seed_run(strategy=None, engine="python")  # mpc runs the Python loop: compared to the bit
     res = seed_run(limit, strategy="mpc", **params)
+    ref = seed_run(strategy=None, engine=res.engine)  # the loop mpc ran (compiled where it has the kernel): to the bit
     np.testing.assert_array_equal(res.u_cmd, ref.u_cmd)
     np.testing.assert_array_equal(res.servo_error, ref.servo_error)
     assert res.strategy_info.get("active", {"sum": 0})["sum"] == 0

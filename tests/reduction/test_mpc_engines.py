@@ -169,3 +169,37 @@ def test_a_parameter_the_kernel_does_not_honour_runs_python_or_is_refused():
             choose("compiled", s, strategy)
     assert choose("auto", setup, make_strategy("mpc", mode="priority", priority_ratio=10.0)) == "compiled"
     assert choose("auto", setup, make_strategy("mpc", output="reduce", backend="daqp")) == "compiled"
+
+
+def kkt_residual(P, q, lb, ub, x):
+    """Largest violation of the box QP's optimality conditions at ``x``: the projected gradient step."""
+    g = P @ x + q
+    return np.abs(x - np.clip(x - g / np.abs(np.diag(P)).max(), lb, ub)).max()
+
+
+@pytest.mark.parametrize("backend", ["daqp", "clarabel"])
+def test_the_active_set_meets_kkt_on_mpcs_real_qps_where_the_libraries_agree(backend, monkeypatch):
+    """The QPs of a seed run: the active set's answer is a KKT point, and the library's optimum is no better.
+
+    (Clarabel's answers differ from the exact optimum by up to ~1e-4 N m in late blocks, along the QP's
+    flat directions, at its tolerance; block 0, the torque applied, and the optimal value agree.)
+    """
+    from reduction.mpc_solve import PlanSolver
+    from reduction.qp import make_backend
+
+    seen, solve = [], PlanSolver.solve
+    monkeypatch.setattr(
+        PlanSolver, "solve", lambda self, P, q, lb, ub, *a: seen.append((P, q, lb, ub)) or solve(self, P, q, lb, ub, *a)
+    )
+    simulate(study_setup("seed_cases", 0.03, duration=2.4), make_strategy("mpc"), engine="python")
+    library = make_backend(backend)
+    for P, q, lb, ub in seen[:: max(1, len(seen) // 40)]:
+        x = box_qp_active_set(P, q, lb, ub, np.zeros(q.size), max_iter=4 * q.size)
+        assert x is not None
+        scale = 1 + np.abs(q).max()
+        assert kkt_residual(P, q, lb, ub, x) < 1e-9 * scale / np.abs(np.diag(P)).max() + 1e-12
+        y = np.clip(library(P, q, lb, ub).x, lb, ub)
+        value = lambda z: 0.5 * z @ P @ z + q @ z  # noqa: E731
+        assert value(x) <= value(y) + 1e-9 * (1 + abs(value(y)))
+        assert value(y) <= value(x) + 1e-6 * (1 + abs(value(x)))  # the library's optimum, to its tolerance
+        np.testing.assert_allclose(x[:2], y[:2], atol=1e-4 * (ub - lb).max())  # the torque applied
