@@ -51,6 +51,7 @@ KERNEL_SOURCES = {
         _REDUCTION / "loop" / "compiled" / "mpc.py",
         _REDUCTION / "loop" / "compiled" / "actuator.py",
         _REDUCTION / "loop" / "compiled" / "loop.py",
+        _REDUCTION / "loop" / "compiled" / "preview.py",
     ),
 }
 

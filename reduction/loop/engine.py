@@ -29,6 +29,7 @@ from .compiled import loop as _loop
 from .compiled import lsq as _lsq_kernels
 from .compiled import mpc as _mpc
 from .compiled import mpc_qp as _mpc_qp
+from .compiled import preview as _preview
 from .compiled import records
 from .compiled import strategies as sk
 from .compiled.records import BoundsK, GainsK, MeasureK, OutputK, ServoK, pack_call, pack_task
@@ -43,7 +44,7 @@ __all__ = [
 #: (their files are :data:`reduction.loop.choice.KERNEL_SOURCES` ``["compiled"]``).
 KERNEL_MODULES = (
     tolerances, joints, compiled.lu, compiled.inplace, compiled.ctc, compiled.sensing, kernel_call, records,
-    _lsq_kernels, sk, _mpc_qp, _mpc, _actuator, _loop,
+    _lsq_kernels, sk, _mpc_qp, _mpc, _actuator, _loop, _preview,
 )  # fmt: skip
 forget_stale(KERNEL_MODULES)  # before any kernel's first call: a cached one built from older sources compiles anew
 

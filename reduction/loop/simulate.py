@@ -63,7 +63,7 @@ def simulate(
         setup.servo.check(setup.model, 0.0, setup.n_steps * setup.h)
     chosen = choose(engine, setup, strategy)
     if strategy is not None and strategy.needs_preview and preview is None:
-        preview = nominal_preview(setup)
+        preview = nominal_preview(setup, engine="python" if chosen == "python" else "auto")
     if strategy is not None:
         strategy.start(  # its reset(); a StrategyError if that raises
             RunContext(

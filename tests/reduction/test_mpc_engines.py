@@ -203,3 +203,18 @@ def test_the_active_set_meets_kkt_on_mpcs_real_qps_where_the_libraries_agree(bac
         assert value(x) <= value(y) + 1e-9 * (1 + abs(value(y)))
         assert value(y) <= value(x) + 1e-6 * (1 + abs(value(x)))  # the library's optimum, to its tolerance
         np.testing.assert_allclose(x[:2], y[:2], atol=1e-4 * (ub - lb).max())  # the torque applied
+
+
+@pytest.mark.parametrize("study, limit", [("seed_cases", 0.03), ("five_bar", 0.015), ("three_link", 0.04)])
+def test_the_compiled_preview_is_the_python_one(study, limit):
+    """Newton to the same tolerance, step for step: u_ref to ~2e-12 N m, B_ref to ~1e-13 relative."""
+    from reduction.loop.preview import nominal_preview
+
+    setup = study_setup(study, limit, duration=2.0)
+    py, cc = (nominal_preview(setup, engine=e) for e in ("python", "compiled"))
+    np.testing.assert_array_equal(cc.t, py.t)
+    np.testing.assert_allclose(cc.u_ref, py.u_ref, rtol=0, atol=1e-11)
+    np.testing.assert_allclose(cc.B_ref, py.B_ref, rtol=0, atol=1e-12 * np.abs(py.B_ref).max())
+    assert np.abs(py.u_ref).max() > 1e-3 and np.all(np.isfinite(cc.B_ref))
+    with pytest.raises(ParameterError, match="engine"):
+        nominal_preview(setup, engine="fast")
