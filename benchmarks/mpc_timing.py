@@ -59,7 +59,7 @@ def timed_run(limit, speed, params):
     simulate_module.Controller = TimedController
     t0 = time.perf_counter()
     setup = RunSetup(model, servo, Q0, h=0.002, duration=10.0, P=25, D=10, limits=limit, priority=[0, 1])
-    preview = nominal_preview(setup)
+    preview = nominal_preview(setup, engine="python")
     t_preview = time.perf_counter() - t0
     t0 = time.perf_counter()
     res = simulate(setup, strategy, preview=preview, engine="python")
@@ -69,7 +69,7 @@ def timed_run(limit, speed, params):
 
 
 def compiled_steps(limit, speed, params, repeat=3):
-    """Closed-loop µs per step of the compiled ``mpc`` (controller and plant): ``(gated, active, share, run s)``.
+    """Closed-loop µs per step of the compiled ``mpc`` (controller and plant): ``(gated, active, share, run, preview)``.
 
     A run without a limit gates every step: its µs per step is the gated
     step.  The run with ``limit`` has ``n_a`` active steps of ``n``:
@@ -79,7 +79,12 @@ def compiled_steps(limit, speed, params, repeat=3):
     kw = dict(h=0.002, duration=10.0, P=25, D=10, priority=[0, 1])
     setup = RunSetup(model, servo, Q0, limits=limit, **kw)
     free = RunSetup(model, servo, Q0, **kw)
-    preview = nominal_preview(setup)
+    nominal_preview(setup, engine="compiled")  # compile, warm up
+    t_preview = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        preview = nominal_preview(setup, engine="compiled")
+        t_preview.append(time.perf_counter() - t0)
     runs = {}
     for name, s in (("free", free), ("limit", setup)):
         simulate(s, make_strategy("mpc", **params), preview=preview, engine="compiled")  # compile, warm up
@@ -91,7 +96,7 @@ def compiled_steps(limit, speed, params, repeat=3):
     n_active = int(runs["limit"].strategy_info.get("active", {"sum": 0})["sum"])
     gated = runs["free"].controller_time / (runs["free"].t.size - 1)
     active = (runs["limit"].controller_time - (n - n_active) * gated) / max(n_active, 1)
-    return 1e6 * gated, 1e6 * active, n_active / n, runs["limit"].controller_time
+    return 1e6 * gated, 1e6 * active, n_active / n, runs["limit"].controller_time, min(t_preview)
 
 
 def main(argv=None):
@@ -131,11 +136,14 @@ def main(argv=None):
         f"  run: preview {t_preview:.2f} s + simulate {t_sim:.2f} s (controller {res.controller_time:.2f} s, "
         f"plant {res.plant_time:.2f} s) = {t_preview + t_sim:.2f} s"
     )
-    gated, active_us, share, t_run = compiled_steps(args.limit, args.speed, params, args.repeat)
+    gated, active_us, share, t_run, t_prev = compiled_steps(args.limit, args.speed, params, args.repeat)
     print(
-        f"compiled loop (controller + plant per step; targets: gated <= 8 us, active <= 40 us, run <= 0.15 s "
-        f"with the preview): gated {gated:.1f} us, active {active_us:.1f} us (mean), {100 * share:.1f} % active; "
-        f"run {t_run:.3f} s + preview {t_preview:.2f} s = {t_run + t_preview:.2f} s"
+        f"compiled loop, controller + plant per step (targets: controller step gated <= 8 us, active <= 40 us): "
+        f"gated {gated:.1f} us, active {active_us:.1f} us (mean), {100 * share:.1f} % active"
+    )
+    print(
+        f"  run (target <= 0.15 s with the preview): compiled preview {t_prev:.3f} s + loop {t_run:.3f} s "
+        f"= {t_prev + t_run:.3f} s; Python: {t_preview + t_sim:.2f} s"
     )
 
 

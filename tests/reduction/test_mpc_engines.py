@@ -62,6 +62,28 @@ def test_the_kernel_qp_is_its_reference_and_the_enumerated_optimum(seed):
         np.testing.assert_allclose(x, enumerated(P, q, lb, ub), atol=1e-10)
 
 
+def test_the_updated_factor_is_the_factor_of_the_free_entries():
+    """Entries removed (Givens) and appended (a new row) in turn: ``L L^T = P[free, free]`` each time."""
+    from reduction.loop.compiled.mpc_qp import factor, factor_append, factor_delete
+
+    rng = np.random.default_rng(3)
+    P = random_qp(rng, 9)[0]
+    free, L = np.arange(9), np.zeros((9, 9))
+    assert factor(P, free, 9, L)
+    f = 9
+    for step in range(12):
+        if step % 3 == 2:
+            j = int(rng.choice(np.setdiff1d(np.arange(9), free[:f])))
+            assert factor_append(P, free, f, j, L)
+            f += 1
+        else:
+            factor_delete(free, f, int(rng.integers(f)), L)
+            f -= 1
+        F, T = free[:f], np.tril(L[:f, :f])
+        np.testing.assert_allclose(T @ T.T, P[np.ix_(F, F)], atol=1e-12 * np.abs(P).max())
+        assert np.all(np.diag(T) > 0)
+
+
 def test_the_kernel_qp_stops_at_its_cap_and_refuses_an_indefinite_matrix():
     rng = np.random.default_rng(7)
     P, q, lb, ub = random_qp(rng, 8)

@@ -134,13 +134,14 @@ def condensed_qp(A, u_ref, d0, e0, edot0, w, mp, P):
     M, Zx, r = mp.M, mp.Zx, mp.r
     for b in range(K):
         for c in range(l):
-            for i in range(K):
+            for i in range(b, K):  # the upper blocks, mirrored: P is symmetric
                 for d in range(l):
                     s = 0.0
                     for j in range(l):
                         s += A[b, j, c] * (w[j] * A[i, j, d])
-                    P[b * l + c, i * l + d] = 2.0 * (M[b, i] * s)
-            P[b * l + c, b * l + c] += 2.0 * r
+                    P[b * l + c, i * l + d] = P[i * l + d, b * l + c] = 2.0 * (M[b, i] * s)
+    for i in range(K * l):
+        P[i, i] += 2.0 * r
     cw = np.empty((K, l))  # w = Y U + c: the block accelerations' constant part
     for b in range(K):
         for a in range(l):

@@ -3,7 +3,9 @@
 The kernel of :func:`reduction.mpc_model.box_qp_active_set`, its NumPy
 reference, operation for operation: from the feasible start, the variables at
 a bound form the working set; the free ones minimise the QP with the working
-set at its bounds (a Cholesky solve of ``P_FF``); a step that leaves the box
+set at its bounds (a Cholesky solve of ``P_FF``, whose factor is updated as
+the working set changes by one entry, O(f^2), instead of factored anew, O(f^3):
+:func:`factor_append` and :func:`factor_delete`); a step that leaves the box
 stops at the first bound and adds it; at a feasible point the bound
 multiplier ``lam_j`` (``g_j`` at a lower, ``-g_j`` at an upper bound, ``g = P x
 + q``) most negative is released, until none is below
@@ -22,31 +24,68 @@ MULTIPLIER_TOL = 1e-12
 
 
 @njit(cache=True)
-def cholesky_solve(P, free, f, rhs, L):
-    """Solve ``P[free, free] z = rhs`` (f,) in place by Cholesky into ``L`` (>= f, f); False if not pos. definite."""
+def factor(P, free, f, L):
+    """Cholesky factor ``L`` (lower, first f rows and columns) of ``P[free, free]``; False if not positive definite."""
     for a in range(f):
-        ia = free[a]
-        for b in range(a + 1):
-            s = P[ia, free[b]]
-            for c in range(b):
-                s -= L[a, c] * L[b, c]
-            if a == b:
-                if not s > 0.0:
-                    return False
-                L[a, a] = np.sqrt(s)
-            else:
-                L[a, b] = s / L[b, b]
-    for a in range(f):  # L z' = rhs
+        if not factor_row(P, free, a, free[a], L):
+            return False
+    return True
+
+
+@njit(cache=True)
+def factor_row(P, free, a, j, L):
+    """Row a of the factor for entry j after the entries ``free[:a]``; sets ``free[a] = j``; False if not pos. def."""
+    for b in range(a):
+        s = P[j, free[b]]
+        for c in range(b):
+            s -= L[a, c] * L[b, c]
+        L[a, b] = s / L[b, b]
+    s = P[j, j]
+    for c in range(a):
+        s -= L[a, c] * L[a, c]
+    if not s > 0.0:
+        return False
+    L[a, a] = np.sqrt(s)
+    free[a] = j
+    return True
+
+
+@njit(cache=True)
+def factor_append(P, free, f, j, L):
+    """Append entry j to the f free ones: the factor's new last row (O(f^2)); False if not positive definite."""
+    return factor_row(P, free, f, j, L)
+
+
+@njit(cache=True)
+def factor_delete(free, f, pos, L):
+    """Remove the free entry at position ``pos`` of the f: drop its row, restore the triangle by Givens rotations."""
+    for a in range(pos, f - 1):
+        free[a] = free[a + 1]
+        for c in range(a + 2):
+            L[a, c] = L[a + 1, c]
+    for a in range(pos, f - 1):  # zero L[a, a + 1] by rotating columns a and a + 1
+        x, y = L[a, a], L[a, a + 1]
+        r = np.hypot(x, y)
+        c, s = x / r, y / r
+        for i in range(a, f - 1):
+            u, v = L[i, a], L[i, a + 1]
+            L[i, a] = c * u + s * v
+            L[i, a + 1] = c * v - s * u
+
+
+@njit(cache=True)
+def factor_solve(L, f, rhs):
+    """Solve ``L L^T z = rhs`` (first f entries) in place."""
+    for a in range(f):
         s = rhs[a]
         for c in range(a):
             s -= L[a, c] * rhs[c]
         rhs[a] = s / L[a, a]
-    for a in range(f - 1, -1, -1):  # L^T z = z'
+    for a in range(f - 1, -1, -1):
         s = rhs[a]
         for c in range(a + 1, f):
             s -= L[c, a] * rhs[c]
         rhs[a] = s / L[a, a]
-    return True
 
 
 @njit(cache=True)
@@ -63,7 +102,7 @@ def box_qp_active_set(P, q, lb, ub, x0, max_iter, x, L):
     x : ndarray, shape (k,)
         Receives the solution.
     L : ndarray, shape (k, k)
-        Work for the Cholesky factors.
+        Work for the Cholesky factor of ``P_FF``.
 
     Returns
     -------
@@ -74,47 +113,47 @@ def box_qp_active_set(P, q, lb, ub, x0, max_iter, x, L):
     k = q.size
     held, at_up = np.empty(k, dtype=np.bool_), np.empty(k, dtype=np.bool_)
     free, rhs, target = np.empty(k, dtype=np.int64), np.empty(k), np.empty(k)
-    scale = 0.0
+    scale, f = 0.0, 0
     for j in range(k):
         x[j] = min(max(x0[j], lb[j]), ub[j])
         at_up[j] = x[j] >= ub[j]
         held[j] = at_up[j] or x[j] <= lb[j]
         scale = max(scale, abs(q[j]))
+        if not held[j]:
+            free[f] = j
+            f += 1
     scale += 1.0
+    if not factor(P, free, f, L):
+        return False
     for _ in range(max_iter):
-        f = 0
         for j in range(k):
             target[j] = x[j]
-            if not held[j]:
-                free[f] = j
-                f += 1
-        if f:
-            for a in range(f):
-                i, s = free[a], -q[free[a]]
-                for j in range(k):
-                    if held[j]:
-                        s -= P[i, j] * x[j]
-                rhs[a] = s
-            if not cholesky_solve(P, free, f, rhs, L):
-                return False
-            for a in range(f):
-                target[free[a]] = rhs[a]
-        room_j, room = -1, np.inf
+        for a in range(f):
+            i, s = free[a], -q[free[a]]
+            for j in range(k):
+                if held[j]:
+                    s -= P[i, j] * x[j]
+            rhs[a] = s
+        factor_solve(L, f, rhs)
+        room_a, room = -1, np.inf
         for a in range(f):
             j = free[a]
+            target[j] = rhs[a]
             p = target[j] - x[j]
             if p != 0.0:
                 r = (ub[j] - x[j]) / p if p > 0 else (lb[j] - x[j]) / p
-                if r < room:
-                    room_j, room = j, r
-        if room_j >= 0 and room < 1.0:
-            alpha, up = max(room, 0.0), target[room_j] > x[room_j]
+                if r < room or (r == room and j < free[room_a]):  # the first entry of the least room
+                    room_a, room = a, r
+        if room_a >= 0 and room < 1.0:
+            j_in = free[room_a]
+            alpha, up = max(room, 0.0), target[j_in] > x[j_in]
             for a in range(f):
                 j = free[a]
                 x[j] = x[j] + alpha * (target[j] - x[j])
-            x[room_j] = ub[room_j] if up else lb[room_j]
-            held[room_j] = True
-            at_up[room_j] = up
+            x[j_in] = ub[j_in] if up else lb[j_in]
+            held[j_in], at_up[j_in] = True, up
+            factor_delete(free, f, room_a, L)
+            f -= 1
             continue
         for j in range(k):
             x[j] = target[j]
@@ -133,4 +172,7 @@ def box_qp_active_set(P, q, lb, ub, x0, max_iter, x, L):
                     return False
             return True
         held[j_min] = False
+        if not factor_append(P, free, f, j_min, L):
+            return False
+        f += 1
     return False
