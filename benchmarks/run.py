@@ -13,7 +13,7 @@
   unconstrained CTC step, and seconds for the seed case C run;
 * ``mpc`` on seed case C: the whole controller step when the gate returns
   ``u*`` and when the QP runs, the share of active steps, and the run's
-  seconds (preview included), as in ``mpc_timing.py``;
+  seconds (preview included), as in ``mpc_timing.py``, Python and compiled;
 * the offline optimum of one grid point (seed case C, started from the
   ``qp`` run) on one core, as in ``bound.py``.
 Timings are the best of several repeats (the minimum is the least noisy).
@@ -178,7 +178,7 @@ def bench_systems(repeat):
 
 def bench_mpc(repeat):
     """``mpc`` (defaults) on seed case C: controller step gated / active, share active, run seconds."""
-    from mpc_timing import timed_run
+    from mpc_timing import compiled_steps, timed_run
 
     timed_run(0.04, 3.0, {})  # compile and warm up
     runs = [timed_run(0.04, 3.0, {}) for _ in range(repeat)]
@@ -195,6 +195,14 @@ def bench_mpc(repeat):
     FIGURES.append(("`mpc` controller step, gated / active (median), seed case C", steps_us))
     FIGURES.append(("`mpc` steps active in seed case C", share))
     FIGURES.append(("seed case C with `mpc`, preview + run", f"{t_preview:.2f} + {t_sim:.2f} s"))
+    gated, active_c, _, t_run, t_prev = compiled_steps(0.04, 3.0, {}, repeat)
+    print(
+        f"mpc compiled on seed case C: closed-loop step (controller + plant) gated {gated:.1f} us, active "
+        f"{active_c:.1f} us (mean); run {t_prev:.3f} s preview + {t_run:.3f} s"
+    )
+    steps_c = f"{gated:.0f} / {active_c:.0f} µs"
+    FIGURES.append(("`mpc` compiled, closed-loop step gated / active (mean), seed case C", steps_c))
+    FIGURES.append(("seed case C with `mpc` compiled, preview + run", f"{t_prev:.3f} + {t_run:.3f} s"))
 
 
 def bench_bound():
