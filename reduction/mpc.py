@@ -133,9 +133,11 @@ class MPC(ReductionStrategy):
         Factor of the last block's state weight.
     r : float
         Torque weight (m^2 / (N m)^2).
-    backend : str
+    backend : {"clarabel", "osqp", "daqp", "active-set"}
         QP backend by name (``make_backend``), for the QPs the warm start
-        does not settle.
+        and the cold start do not settle (``"active-set"``: the exact primal
+        active set of :mod:`reduction.qp.active_set_backend`, compiled in the
+        compiled loop; a library is called from the kernel there).
     mode : {"weighted", "priority"}
     output : {"hold", "reduce"}
     priority_ratio : float
