@@ -36,6 +36,9 @@ from dynamics.compiled import phi_q_dense as _phi_q
 from dynamics.compiled import plant_step_dense as plant_step
 from dynamics.tolerances import PROJECTION_ITER
 
+from . import tangent
+from .tangent import basis
+
 #: Relative step of the finite-difference linearization.
 FD_STEP = 1e-6
 
@@ -165,16 +168,9 @@ def tangent_basis(q, y, A, b):
     """Orthonormal basis (2n, 2n-2m) of the tangent space of ``{phi = 0, Phi_q y = 0}`` at ``(q, y)``.
 
     The null space of ``[[Phi_q, 0], [R_y, Phi_q]]``, ``R_y[k] = (A_k y)^T``
-    the derivative of ``Phi_q y`` with respect to ``q``.
+    the derivative of ``Phi_q y`` with respect to ``q`` (:func:`.tangent.basis`).
     """
-    m, n = b.shape
-    Phi = _phi_q(A, b, q)
-    C = np.zeros((2 * m, 2 * n))
-    C[:m, :n] = Phi
-    C[m:, :n] = _rows(A, y)
-    C[m:, n:] = Phi
-    _, _, Vt = np.linalg.svd(C)
-    return np.ascontiguousarray(Vt[2 * m :].T)
+    return basis(_phi_q(A, b, q), _rows(A, y))
 
 
 @njit(cache=True)
@@ -234,7 +230,7 @@ def linearize(qs, ys, U, dt, substeps, M_inv, A, b, c, E, Q, iterations):
 
 #: This module's kernels call :mod:`dynamics.compiled.kernels`'s: a cached one built against older sources
 #: compiles anew (numba watches the defining file only).
-forget_stale([sys.modules[__name__]], sources=[kernels, tolerances])
+forget_stale([sys.modules[__name__]], sources=[kernels, tolerances, tangent])
 
 
 def plant_map(plant_model, substeps, h, analytic=True):
@@ -293,13 +289,12 @@ class FiniteDifferenceMap:
         return qs, ys
 
     def tangent_basis(self, q, y):
-        """Null space of ``[[Phi_q, 0], [d(Phi_q y)/dq, Phi_q]]`` (orthonormal, (2n, r))."""
+        """Null space of ``[[Phi_q, 0], [d(Phi_q y)/dq, Phi_q]]`` (orthonormal, (2n, r); :func:`.tangent.basis`)."""
         model = self.model
-        m, n = model.m, model.n
+        m = model.m
         Phi = model.constraint_jacobian(q)
         Yq = np.stack([model.constraint_hessian_product(q, e) @ y for e in np.eye(m)])
-        C = np.block([[Phi, np.zeros((m, n))], [Yq, Phi]])
-        return np.linalg.svd(C)[2][2 * m :].T
+        return basis(np.ascontiguousarray(Phi, dtype=float), np.ascontiguousarray(Yq, dtype=float))
 
     def tangent_bases(self, qs, ys):
         return np.stack([self.tangent_basis(q, y) for q, y in zip(qs, ys)])

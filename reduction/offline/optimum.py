@@ -18,10 +18,14 @@ Method: sequential convex programming with a trust region.
    natural coordinates are redundant, ``phi(q) = 0``, ``Phi_q y = 0``; every
    state change the map produces lies in the tangent space, so ``z_k``
    (2n - 2m) with ``dx_k = T_k z_k`` describes it without redundancy).
-3. Solve the sparse QP in (z, du) of :mod:`reduction.offline.qp` within the
-   torque box intersected with the trust region ``|du_j| <= radius u_scale_j``.
+3. Solve the QP in (z, du) of :mod:`reduction.offline.qp` within the
+   torque box intersected with the trust region ``|du_j| <= radius u_scale_j``
+   (by default with the Riccati interior-point method of
+   :mod:`reduction.offline.riccati`).
 4. Re-simulate with the new (clipped) torques; accept if the true ISE fell,
-   else shrink the region.  With ``ratio`` = true over predicted decrease,
+   else shrink the region and solve again: a rejected step leaves the
+   trajectory, so the linearization and the QP's stage data are reused and
+   only the box changes.  With ``ratio`` = true over predicted decrease,
    the radius doubles after a step that reached the region's edge with
    ``ratio > 0.75``, halves after ``ratio < 0.25`` or a rejection with
    ``ratio > -1`` and quarters after a worse rejection.
@@ -73,7 +77,8 @@ class OfflineResult:
     history : tuple of dict
         Per iteration: ``ise`` (after it), ``trial`` (the trial's true ISE),
         ``predicted`` (the linear model's ISE), ``radius``, ``accepted``,
-        ``qp_status``, ``qp_time``, ``linearize_time``.
+        ``qp_status``, ``qp_time``, ``linearize_time`` (linearization and QP
+        assembly; 0 after a rejected step, whose QP is reused).
     status : str
         ``"converged"``, ``"iteration_limit"``, ``"stalled"`` (the trust
         region collapsed), ``"qp_failed"``, ``"start_failed"`` or ``"failed"``.
@@ -117,7 +122,7 @@ def offline_optimum(
     *,
     max_iter=60,
     tol=1e-4,
-    backend="clarabel",
+    backend="riccati",
     radius=RADIUS_START,
 ) -> OfflineResult:
     """The offline optimum of a run, started from ``u_start`` (see the module text).
@@ -137,7 +142,9 @@ def offline_optimum(
         Most QPs.
     tol : float
         Relative ISE improvement below which the iteration stops.
-    backend : {"clarabel", "osqp"}
+    backend : {"riccati", "clarabel", "osqp"}
+        The QP solver (:data:`reduction.offline.qp.BACKENDS`): the compiled
+        Riccati interior-point method, or the sparse references.
     radius : float
         Initial trust-region radius, fraction of the torque scale (the limit,
         or the start's largest torque where there is none).
@@ -258,9 +265,10 @@ def _iterate(run, state, max_iter, tol, backend, radius):
     u_scale = _torque_scale(state[0], run.lower, run.upper)
     history, status, message = [], "iteration_limit", f"stopped after {max_iter} QPs"
     qp_failures = 0
+    qp = None  # the QP of the current trajectory: kept over rejected steps, only the box changes
     try:
         while len(history) < max_iter:
-            entry, x, qp = _solve_step(run, state, u_scale, radius, backend)
+            entry, x, qp = _solve_step(run, state, u_scale, radius, backend, qp)
             ise = state[4]
             if x is None:
                 qp_failures += 1
@@ -284,7 +292,7 @@ def _iterate(run, state, max_iter, tol, backend, radius):
             at_edge = np.max(np.abs(V)) >= radius * (1 - 1e-3)
             if accepted:
                 gain = (ise - ise_new) / ise
-                state = trial
+                state, qp = trial, None
                 if gain < tol and pred_rel < 10 * tol:
                     status, message = "converged", f"relative ISE improvement {gain:.2g} < tol {tol:g}"
                     break
@@ -300,8 +308,8 @@ def _iterate(run, state, max_iter, tol, backend, radius):
     return state, status, message, history
 
 
-def _solve_step(run, state, u_scale, radius, backend):
-    """Linearize along ``state`` and solve the trust-region QP.
+def _solve_step(run, state, u_scale, radius, backend, qp=None):
+    """Linearize along ``state`` (unless ``qp``, its QP, is given) and solve the trust-region QP.
 
     Returns
     -------
@@ -313,9 +321,10 @@ def _solve_step(run, state, u_scale, radius, backend):
     """
     U, qs, ys, s, ise = state
     c0 = time.perf_counter()
-    C, Az, Bz = run.fmap.linearize(qs, ys, U, run.servo, run.t)
+    if qp is None:
+        C, Az, Bz = run.fmap.linearize(qs, ys, U, run.servo, run.t)
+        qp = offline_qp.assemble(Az, Bz, C, s[1:], run.w, run.h, u_scale, ise)
     c1 = time.perf_counter()
-    qp = offline_qp.assemble(Az, Bz, C, s[1:], run.w, run.h, u_scale, ise)
     lo = (np.maximum(run.lower - U, -radius * u_scale) / u_scale).ravel()
     hi = (np.minimum(run.upper - U, radius * u_scale) / u_scale).ravel()
     x, qp_status = offline_qp.solve(qp, lo, hi, backend)
