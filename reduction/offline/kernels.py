@@ -14,8 +14,8 @@
 
 Natural-coordinate models use the compiled kernels below: ``A_k T_k`` and
 ``B_k`` are the directional derivatives of one RK4 step with projection
-(forward mode, the operations of :func:`dynamics.compiled.kernels.plant_step`
-differentiated by hand).  They lie in the tangent space at ``x_{k+1}``
+(forward mode, :func:`.derivative.step_jvp`: the operations of
+:func:`dynamics.compiled.kernels.plant_step` differentiated by hand).  They lie in the tangent space at ``x_{k+1}``
 because the step ends with the projection onto the manifold, so
 ``T_{k+1}^T`` loses nothing.  Other models (or ``analytic=False``) use
 central finite differences of :meth:`dynamics.Plant.step` along the tangent
@@ -31,118 +31,17 @@ from numba import njit
 
 from dynamics import Plant, tolerances
 from dynamics.compiled import forget_stale, kernels
-from dynamics.compiled import input_matrix_dense as _input_matrix
 from dynamics.compiled import phi_q_dense as _phi_q
 from dynamics.compiled import plant_step_dense as plant_step
 from dynamics.tolerances import PROJECTION_ITER
 
-from . import tangent
+from . import derivative, tangent
+from .derivative import mm, mtm, step_jvp
+from .derivative import rows as _rows
 from .tangent import basis
 
 #: Relative step of the finite-difference linearization.
 FD_STEP = 1e-6
-
-
-@njit(cache=True)
-def _rows(A, v):
-    """``R`` (m, n) with ``R[k] = A_k v``."""
-    m, n = A.shape[0], A.shape[1]
-    R = np.empty((m, n))
-    for k in range(m):
-        R[k] = A[k] @ v
-    return R
-
-
-@njit(cache=True)
-def _combine(A, w):
-    """``sum_k w_k A_k`` (n, n)."""
-    K = np.zeros((A.shape[1], A.shape[2]))
-    for k in range(A.shape[0]):
-        K += w[k] * A[k]
-    return K
-
-
-@njit(cache=True)
-def _acc_jvp(q, y, u, Dq, Dy, Du, M_inv, A, b, E, Q):
-    """Accelerations ``a`` of the plant and their derivatives ``Da`` along directions (n, d).
-
-    ``M a + Phi^T lam = Q + H(q) u``, ``Phi a = -gamma``, ``gamma_k = y^T A_k y``.
-    With ``g = H Du + (sum_j u_j E_j - sum_k lam_k A_k) Dq``:
-    ``Dlam = S^{-1} (R_a Dq + 2 R_y Dy + W^T g)``, ``Da = M^{-1} g - W Dlam``,
-    ``W = M^{-1} Phi^T``, ``S = Phi W``, ``R_v[k] = (A_k v)^T``.
-    """
-    Phi = _phi_q(A, b, q)
-    H = _input_matrix(E, q)
-    W = M_inv @ Phi.T
-    S = Phi @ W
-    a0 = M_inv @ (Q + H @ u)
-    m = b.shape[0]
-    gamma = np.empty(m)
-    for k in range(m):
-        gamma[k] = y @ (A[k] @ y)
-    lam = np.linalg.solve(S, Phi @ a0 + gamma)
-    a = a0 - W @ lam
-    g = H @ Du + (_combine(E, u) - _combine(A, lam)) @ Dq
-    Dlam = np.linalg.solve(S, _rows(A, a) @ Dq + 2.0 * (_rows(A, y) @ Dy) + W.T @ g)
-    return a, M_inv @ g - W @ Dlam
-
-
-@njit(cache=True)
-def _project_jvp(q, y, Dq, Dy, M_inv, A, b, c, iterations):
-    """The plant's projection and its derivative.
-
-    Each position iteration ``q <- q - W mu``, ``mu = S^{-1} phi``, and the
-    velocity projection ``y <- y - W nu``, ``nu = S^{-1} Phi y``, differentiated.
-    The first position iteration is always differentiated: a perturbed state
-    leaves ``phi = 0`` at first order even where the unperturbed one is within
-    round-off (the kernel's early exit).
-    """
-    m = b.shape[0]
-    for it in range(iterations):
-        Phi = _phi_q(A, b, q)
-        phi = np.empty(m)
-        for k in range(m):
-            phi[k] = 0.5 * np.dot(Phi[k] + b[k], q) + c[k]
-        if it > 0 and np.max(np.abs(phi)) < 1e-15:
-            break
-        W = M_inv @ Phi.T
-        S = Phi @ W
-        mu = np.linalg.solve(S, phi)
-        Lmu = _combine(A, mu)
-        dmu = np.linalg.solve(S, Phi @ Dq - _rows(A, W @ mu) @ Dq - W.T @ (Lmu @ Dq))
-        Dq = Dq - M_inv @ (Lmu @ Dq) - W @ dmu
-        q = q - W @ mu
-    Phi = _phi_q(A, b, q)
-    W = M_inv @ Phi.T
-    S = Phi @ W
-    nu = np.linalg.solve(S, Phi @ y)
-    Lnu = _combine(A, nu)
-    dnu = np.linalg.solve(S, _rows(A, y) @ Dq + Phi @ Dy - _rows(A, W @ nu) @ Dq - W.T @ (Lnu @ Dq))
-    Dy = Dy - M_inv @ (Lnu @ Dq) - W @ dnu
-    return q, y - W @ nu, Dq, Dy
-
-
-@njit(cache=True)
-def step_jvp(q, y, u, Dq, Dy, Du, dt, substeps, M_inv, A, b, c, E, Q, iterations):
-    """One plant step (RK4 substeps with projection) and its derivative along (Dq, Dy, Du)."""
-    dt = dt / substeps
-    for _ in range(substeps):
-        a1, D1 = _acc_jvp(q, y, u, Dq, Dy, Du, M_inv, A, b, E, Q)
-        q2, y2 = q + 0.5 * dt * y, y + 0.5 * dt * a1
-        Dq2, Dy2 = Dq + 0.5 * dt * Dy, Dy + 0.5 * dt * D1
-        a2, D2 = _acc_jvp(q2, y2, u, Dq2, Dy2, Du, M_inv, A, b, E, Q)
-        q3, y3 = q + 0.5 * dt * y2, y + 0.5 * dt * a2
-        Dq3, Dy3 = Dq + 0.5 * dt * Dy2, Dy + 0.5 * dt * D2
-        a3, D3 = _acc_jvp(q3, y3, u, Dq3, Dy3, Du, M_inv, A, b, E, Q)
-        q4, y4 = q + dt * y3, y + dt * a3
-        Dq4, Dy4 = Dq + dt * Dy3, Dy + dt * D3
-        a4, D4 = _acc_jvp(q4, y4, u, Dq4, Dy4, Du, M_inv, A, b, E, Q)
-        q = q + dt / 6 * (y + 2 * y2 + 2 * y3 + y4)
-        y = y + dt / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
-        Dq = Dq + dt / 6 * (Dy + 2 * Dy2 + 2 * Dy3 + Dy4)
-        Dy = Dy + dt / 6 * (D1 + 2 * D2 + 2 * D3 + D4)
-        q, y, Dq, Dy = _project_jvp(q, y, Dq, Dy, M_inv, A, b, c, iterations)
-    return q, y, Dq, Dy
 
 
 @njit(cache=True)
@@ -215,10 +114,10 @@ def linearize(qs, ys, U, dt, substeps, M_inv, A, b, c, E, Q, iterations):
         _, _, Dq, Dy = step_jvp(qs[k], ys[k], U[k], Dq, Dy, Du, dt, substeps, M_inv, A, b, c, E, Q, iterations)
         J = np.empty((2 * n, d))
         J[:n], J[n:] = Dq, Dy
-        Z = T[k + 1].T @ J
+        Z = mtm(T[k + 1], J)
         Az[k] = Z[:, :r]
         Bz[k] = Z[:, r:]
-        out = J - T[k + 1] @ Z
+        out = J - mm(T[k + 1], Z)
         size = np.max(np.abs(J))
         if size > 0:
             leak = max(leak, np.max(np.abs(out)) / size)
@@ -230,7 +129,7 @@ def linearize(qs, ys, U, dt, substeps, M_inv, A, b, c, E, Q, iterations):
 
 #: This module's kernels call :mod:`dynamics.compiled.kernels`'s: a cached one built against older sources
 #: compiles anew (numba watches the defining file only).
-forget_stale([sys.modules[__name__]], sources=[kernels, tolerances, tangent])
+forget_stale([sys.modules[__name__], derivative, tangent], sources=[kernels, tolerances])
 
 
 def plant_map(plant_model, substeps, h, analytic=True):
