@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import time
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
@@ -206,22 +205,30 @@ def bench_mpc(repeat):
 
 
 def bench_bound():
-    """The offline optimum of seed case C (limit 0.04 N m, speed 3 1/s) from the ``qp`` run, one core."""
-    from reduction.offline import offline_optimum
+    """The offline optimum of seed case C (limit 0.04 N m, speed 3 1/s) from the ``qp`` run, one core.
+
+    Both QP backends in one run (``bound.py``): the Riccati interior-point
+    method (the default) and the sparse Clarabel reference, with the relative
+    difference of their optima's ISE.
+    """
+    from bound import timed_optima
+
     from reduction.registry import make_strategy
 
     _, scenarios = load_spec(SEED)
     setup, _ = build(scenarios[2])
     run = simulate(setup, make_strategy("qp"))
-    offline_optimum(setup, run.u[:50], max_iter=1)  # compile / load kernels
-    t0 = time.perf_counter()
-    opt = offline_optimum(setup, run.u[:-1])
-    wall = time.perf_counter() - t0
+    backends = ("riccati", "clarabel")
+    timed_optima(setup, run.u[:50], backends, max_iter=1)  # compile / load kernels
+    (_, opt, wall), (_, ref, wall_ref) = timed_optima(setup, run.u[:-1], backends)
+    rel = abs(opt.ise / ref.ise - 1)
     print(
         f"offline optimum of seed case C from qp: ISE {opt.ise_start:.3e} -> {opt.ise:.3e} m^2 s "
-        f"({opt.ise / opt.ise_start:.3f}), {opt.iterations} QPs, {wall:.1f} s, {opt.status}"
+        f"({opt.ise / opt.ise_start:.3f}), {opt.iterations} QPs, {wall:.2f} s ({opt.status}); "
+        f"clarabel {wall_ref:.2f} s, {ref.iterations} QPs, ISE relative difference {rel:.1e}"
     )
-    FIGURES.append(("offline optimum, one grid point (seed case C, 5,000 steps), one core", f"{wall:.0f} s"))
+    FIGURES.append(("offline optimum, one grid point (seed case C, 5,000 steps), one core", f"{wall:.1f} s"))
+    FIGURES.append(("offline optimum with the Clarabel reference backend, same grid point", f"{wall_ref:.1f} s"))
 
 
 #: The parts of the benchmark, in the order they run.

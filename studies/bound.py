@@ -106,7 +106,7 @@ def _is_causal(scenario):
         return False
 
 
-def bound_point(item, max_iter=60, tol=1e-4, plugins=()):
+def bound_point(item, max_iter=60, tol=1e-4, plugins=(), backend="riccati"):
     """The bound of one grid point; never raises.
 
     Parameters
@@ -114,6 +114,8 @@ def bound_point(item, max_iter=60, tol=1e-4, plugins=()):
     item : tuple
         ``(key, runs)``, ``runs`` a list of ``(run_id, scenario, status, ise)``,
         ``ise`` the stored metric or NaN.
+    max_iter, tol, backend
+        :func:`reduction.offline.offline_optimum`'s (the spec's ``[bound]``).
 
     Returns
     -------
@@ -152,7 +154,7 @@ def bound_point(item, max_iter=60, tol=1e-4, plugins=()):
         else:
             rid, sc = min(causal, key=lambda c: ise[c[0]])
             res, setup = results[rid] if rid in results else closed_loop(sc)
-            opt = offline_optimum(setup, res.u[:-1], max_iter=max_iter, tol=tol)
+            opt = offline_optimum(setup, res.u[:-1], max_iter=max_iter, tol=tol, backend=backend)
             row.update(
                 ise_bound=opt.ise,
                 start_strategy=strategy_label(sc),
@@ -205,10 +207,10 @@ def _plain(v):
     return None if np.isnan(v) else float(v)
 
 
-def compute_bound(root, *, max_iter=None, tol=None, executor=None, log=None):
+def compute_bound(root, *, max_iter=None, tol=None, backend=None, executor=None, log=None):
     """Write ``bound.parquet`` of a results folder (see the module text) and return it.
 
-    ``max_iter`` and ``tol`` default to the spec's ``[bound]`` table; the grid
+    ``max_iter``, ``tol`` and ``backend`` (the QP solver) default to the spec's ``[bound]`` table; the grid
     points are solved on ``executor`` (serial if None), which the caller closes;
     ``log`` receives one line per grid point (``logging``, logger
     ``studies.bound`` at INFO, if None).
@@ -223,6 +225,7 @@ def compute_bound(root, *, max_iter=None, tol=None, executor=None, log=None):
         max_iter=spec.bound.max_iter if max_iter is None else max_iter,
         tol=spec.bound.tol if tol is None else tol,
         plugins=tuple(spec.plugins),
+        backend=spec.bound.backend if backend is None else backend,
     )
     executor = executor or SerialExecutor()
     rows = []

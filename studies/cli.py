@@ -162,7 +162,9 @@ def _cmd_bound(args):
     executor = make_executor("local", args.jobs)
     try:
         with folder_lock(args.dir, create=False):  # bound.parquet: not while a run writes the folder
-            table = compute_bound(args.dir, max_iter=args.max_iter, tol=args.tol, executor=executor)
+            table = compute_bound(
+                args.dir, max_iter=args.max_iter, tol=args.tol, backend=args.backend, executor=executor
+            )
     finally:
         executor.close()
     missing = int(table["ise_bound"].isna().sum()) if len(table) else 0
@@ -257,6 +259,12 @@ def parser():
     b.add_argument("dir", help="results folder written by 'servoreduce run'")
     b.add_argument("--max-iter", type=int, default=None, help="most QPs per grid point (default: the spec's [bound])")
     b.add_argument("--tol", type=float, default=None, help="relative ISE improvement that ends the iteration")
+    b.add_argument(
+        "--backend",
+        choices=["riccati", "clarabel", "osqp"],
+        default=None,
+        help="QP solver (default: the spec's [bound] backend, riccati)",
+    )
     b.add_argument("-j", "--jobs", type=int, default=1, help="worker processes (default 1)")
     b.add_argument("--quiet", action="store_true", help="only the summary")
     b.set_defaults(func=_cmd_bound)

@@ -251,6 +251,11 @@ class BoundSpec(_Frozen):
     enabled: bool = False
     max_iter: int = Field(60, ge=0, description="most QPs per grid point")
     tol: float = Field(1e-4, ge=0, description="relative ISE improvement that ends the iteration")
+    backend: Literal["riccati", "clarabel", "osqp"] = Field(
+        "riccati",
+        description="QP solver of the offline optimum: the compiled Riccati interior-point method, "
+        "or the sparse references clarabel and osqp",
+    )
 
 
 class ClusterSpec(_Frozen):

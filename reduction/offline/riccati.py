@@ -125,16 +125,30 @@ def input_gradient(Az, Bs, a, b, grad):
 
 
 @njit(cache=True)
-def _product(A, B, C, transpose_a):
-    """``C = A B`` or ``C = A^T B`` (small dense, in place)."""
-    n, p = C.shape
-    inner = A.shape[0] if transpose_a else A.shape[1]
+def _mul(A, B, C):
+    """``C = A B`` (small dense, in place)."""
+    n, p, inner = C.shape[0], C.shape[1], A.shape[1]
     for i in range(n):
         for j in range(p):
-            s = 0.0
-            for m in range(inner):
-                s += (A[m, i] if transpose_a else A[i, m]) * B[m, j]
-            C[i, j] = s
+            C[i, j] = 0.0
+        for m in range(inner):
+            a = A[i, m]
+            for j in range(p):
+                C[i, j] += a * B[m, j]
+
+
+@njit(cache=True)
+def _mul_t(A, B, C):
+    """``C = A^T B`` (small dense, in place)."""
+    n, p, inner = C.shape[0], C.shape[1], A.shape[0]
+    for i in range(n):
+        for j in range(p):
+            C[i, j] = 0.0
+    for m in range(inner):
+        for i in range(n):
+            a = A[m, i]
+            for j in range(p):
+                C[i, j] += a * B[m, j]
 
 
 @njit(cache=True)
@@ -150,23 +164,31 @@ def factor(Az, Bs, Hz, R, K, L):
     P = Hz[N - 1].copy()
     PB, PA, Pn = np.empty((r, l)), np.empty((r, r)), np.empty((r, r))
     Quu, Qux = np.empty((l, l)), np.empty((l, r))
-    rhs, col = np.empty(l), np.empty(l)
     for k in range(N - 1, -1, -1):
-        _product(P, Bs[k], PB, False)
-        _product(Bs[k], PB, Quu, True)
+        _mul(P, Bs[k], PB)
+        _mul_t(Bs[k], PB, Quu)
         for i in range(l):
             Quu[i, i] += R[k, i]
         if not _cholesky(Quu, L[k]):
             return False
         if k == 0:
             break
-        _product(P, Az[k], PA, False)
-        _product(Bs[k], PA, Qux, True)
-        for j in range(r):
-            rhs[:] = Qux[:, j]
-            _cholesky_solve(L[k], rhs, col)
-            K[k, :, j] = col
-        _product(Az[k], PA, Pn, True)
+        _mul(P, Az[k], PA)
+        _mul_t(Bs[k], PA, Qux)
+        for j in range(r):  # K[k] = -L^{-T} L^{-1} Qux, column by column
+            for i in range(l):
+                s = Qux[i, j]
+                for m in range(i):
+                    s -= L[k, i, m] * K[k, m, j]
+                K[k, i, j] = s / L[k, i, i]
+            for i in range(l - 1, -1, -1):
+                s = K[k, i, j]
+                for m in range(i + 1, l):
+                    s -= L[k, m, i] * K[k, m, j]
+                K[k, i, j] = s / L[k, i, i]
+            for i in range(l):
+                K[k, i, j] = -K[k, i, j]
+        _mul_t(Az[k], PA, Pn)
         for i in range(r):
             for j in range(r):
                 s = Hz[k - 1, i, j] + Pn[i, j]

@@ -99,6 +99,22 @@ def test_linearization_matches_finite_differences_of_the_plant_map(seed, substep
     np.testing.assert_allclose(Ca, Cf, atol=1e-12)
 
 
+def test_tangent_basis_is_an_orthonormal_basis_of_the_svd_null_space(seed, rng):
+    from reduction.offline.tangent import basis
+
+    model, _ = seed
+    for _ in range(5):
+        q, y = dynamics.project(model, Q0 + 0.1 * rng.standard_normal(model.n), rng.standard_normal(model.n))
+        Phi = model.constraint_jacobian(q)
+        Ry = np.stack([model.constraint_hessian_product(q, e) @ y for e in np.eye(model.m)])
+        C = np.block([[Phi, np.zeros_like(Phi)], [Ry, Phi]])
+        T = basis(np.ascontiguousarray(Phi), np.ascontiguousarray(Ry))
+        N_svd = np.linalg.svd(C)[2][2 * model.m :].T
+        np.testing.assert_allclose(T.T @ T, np.eye(T.shape[1]), atol=1e-14)
+        assert np.abs(C @ T).max() < 1e-13 * np.abs(C).max()
+        np.testing.assert_allclose(T @ T.T, N_svd @ N_svd.T, atol=1e-13)  # the same subspace
+
+
 def test_linear_model_predicts_a_small_torque_change(seed, rng):
     """z_{k+1} = Az z_k + Bz du_k in tangent coordinates reproduces the plant's response to first order."""
     model, servo = seed

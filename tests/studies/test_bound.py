@@ -163,6 +163,19 @@ def test_bound_spec_is_validated(tmp_path, capsys):
     assert "bound.max_iter" in capsys.readouterr().err
 
 
+def test_bound_backend_is_a_spec_field(tmp_path, capsys):
+    from reduction.offline.qp import BACKENDS
+    from studies.spec_fields import BoundSpec
+
+    assert BoundSpec().backend == BACKENDS[0] == "riccati"
+    assert set(BoundSpec.model_fields["backend"].annotation.__args__) == set(BACKENDS)
+    assert main(["validate", str(write_spec(tmp_path, bound='[bound]\nbackend = "clarabel"\n'))]) == 0
+    capsys.readouterr()
+    assert main(["validate", str(write_spec(tmp_path, bound='[bound]\nbackend = "gurobi"\n'))]) == 2
+    err = capsys.readouterr().err
+    assert "bound.backend" in err and "riccati" in err
+
+
 def test_stored_runs_are_found_by_their_parameters_when_their_ids_changed(seed_study, tmp_path):
     """A folder written before a strategy's code (so its run ids) changed: bound still finds every run."""
     import shutil
