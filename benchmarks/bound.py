@@ -39,12 +39,16 @@ def seed_case(speed):
 
 
 def timed_optima(setup, u_start, backends, **kwargs):
-    """``[(backend, OfflineResult, wall seconds)]``: the offline optimum from ``u_start`` with each QP backend."""
+    """``[(backend, OfflineResult, wall s, CPU s)]``: the offline optimum from ``u_start`` with each QP backend.
+
+    The CPU seconds (this process's) are the wall seconds of an idle core: on a machine shared with
+    other work, the wall clock also counts the time the process waited.
+    """
     out = []
     for backend in backends:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         opt = offline_optimum(setup, u_start, backend=backend, **kwargs)
-        out.append((backend, opt, time.perf_counter() - t0))
+        out.append((backend, opt, time.perf_counter() - t0, time.process_time() - c0))
     return out
 
 
@@ -74,7 +78,8 @@ def main(argv=None):
     )
     print(
         f"{'limit':>7} {'backend':>9} {'ISE start':>11} {'ISE opt':>11} {'ratio':>7} {'max|s| start':>13} "
-        f"{'max|s| opt':>11} {'QPs':>4} {'wall s':>7} {'lin s':>6} {'QP s':>6} {'ISE rel diff':>12}  status"
+        f"{'max|s| opt':>11} {'QPs':>4} {'wall s':>7} {'CPU s':>6} {'lin s':>6} {'QP s':>6} "
+        f"{'ISE rel diff':>12}  status"
     )
     for limit in args.limits:
         setup = RunSetup(model, servo, Q0, h=h, duration=args.duration, P=25.0, D=10.0, limits=limit)
@@ -83,16 +88,20 @@ def main(argv=None):
         late = run.t >= 2.0
         optima = timed_optima(setup, run.u[:-1], args.backends, max_iter=args.max_iter, tol=args.tol)
         first = optima[0][1].ise
-        for backend, opt, wall in optima:
+        for backend, opt, wall, cpu in optima:
             lin = sum(e["linearize_time"] for e in opt.history)
             qp = sum(e["qp_time"] for e in opt.history)
             print(
                 f"{limit:7.3f} {backend:>9} {ise_run:11.4e} {opt.ise:11.4e} {opt.ise / ise_run:7.3f} "
                 f"{1e3 * np.abs(run.servo_error[late]).max():10.2f} mm "
                 f"{1e3 * np.abs(opt.servo_error[late]).max():8.2f} mm "
-                f"{opt.iterations:4d} {wall:7.2f} {lin:6.2f} {qp:6.2f} {abs(opt.ise / first - 1):12.1e}  {opt.status}"
+                f"{opt.iterations:4d} {wall:7.2f} {cpu:6.2f} {lin:6.2f} {qp:6.2f} "
+                f"{abs(opt.ise / first - 1):12.1e}  {opt.status}"
             )
-    print("max|s|: largest servo error component after t = 2 s; ISE rel diff: from the first backend's optimum")
+    print(
+        "max|s|: largest servo error component after t = 2 s; CPU s: this process's; lin s, QP s: wall; "
+        "ISE rel diff: from the first backend's optimum"
+    )
 
 
 if __name__ == "__main__":

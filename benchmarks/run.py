@@ -220,11 +220,11 @@ def bench_bound():
     run = simulate(setup, make_strategy("qp"))
     backends = ("riccati", "clarabel")
     timed_optima(setup, run.u[:50], backends, max_iter=1)  # compile / load kernels
-    (_, opt, wall), (_, ref, wall_ref) = timed_optima(setup, run.u[:-1], backends)
+    (_, opt, wall, cpu), (_, ref, wall_ref, _) = timed_optima(setup, run.u[:-1], backends)
     rel = abs(opt.ise / ref.ise - 1)
     print(
         f"offline optimum of seed case C from qp: ISE {opt.ise_start:.3e} -> {opt.ise:.3e} m^2 s "
-        f"({opt.ise / opt.ise_start:.3f}), {opt.iterations} QPs, {wall:.2f} s ({opt.status}); "
+        f"({opt.ise / opt.ise_start:.3f}), {opt.iterations} QPs, {wall:.2f} s ({cpu:.2f} s CPU, {opt.status}); "
         f"clarabel {wall_ref:.2f} s, {ref.iterations} QPs, ISE relative difference {rel:.1e}"
     )
     FIGURES.append(("offline optimum, one grid point (seed case C, 5,000 steps), one core", f"{wall:.1f} s"))

@@ -143,6 +143,34 @@ def _spd_solve_vec(L, b):
 
 
 @njit(cache=True)
+def _axpy(X, alpha, Y):
+    """``X + alpha Y`` (one new array)."""
+    out = np.empty_like(X)
+    Xf, Yf, of = X.reshape(X.size), Y.reshape(Y.size), out.reshape(out.size)
+    for i in range(of.size):
+        of[i] = Xf[i] + alpha * Yf[i]
+    return out
+
+
+@njit(cache=True)
+def _rk4(X, w, K1, K2, K3, K4):
+    """``X + w (K1 + 2 K2 + 2 K3 + K4)`` (one new array)."""
+    out = np.empty_like(X)
+    Xf, of = X.reshape(X.size), out.reshape(out.size)
+    f1, f2, f3, f4 = K1.reshape(X.size), K2.reshape(X.size), K3.reshape(X.size), K4.reshape(X.size)
+    for i in range(of.size):
+        of[i] = Xf[i] + w * (f1[i] + 2.0 * f2[i] + 2.0 * f3[i] + f4[i])
+    return out
+
+
+@njit(cache=True)
+def _mass_weighted(M_inv, Phi):
+    """``W = M^{-1} Phi^T`` and the Cholesky factor of ``S = Phi W``."""
+    W = _mmt(M_inv, Phi)
+    return W, _spd_factor(mm(Phi, W))
+
+
+@njit(cache=True)
 def _acc_jvp(q, y, u, Dq, Dy, Du, M_inv, A, b, E, Q):
     """Accelerations ``a`` of the plant and their derivatives ``Da`` along directions (n, d).
 
@@ -151,17 +179,25 @@ def _acc_jvp(q, y, u, Dq, Dy, Du, M_inv, A, b, E, Q):
     ``Dlam = S^{-1} (R_a Dq + 2 R_y Dy + W^T g)``, ``Da = M^{-1} g - W Dlam``,
     ``W = M^{-1} Phi^T``, ``S = Phi W``, ``R_v[k] = (A_k v)^T``.
     """
+    n, m = q.size, b.shape[0]
     Phi = _phi_q(A, b, q)
     H = _input_matrix(E, q)
-    W = _mmt(M_inv, Phi)
-    Ls = _spd_factor(mm(Phi, W))
-    a0 = _mv(M_inv, Q + _mv(H, u))
+    W, Ls = _mass_weighted(M_inv, Phi)
+    a = _mv(M_inv, Q + _mv(H, u))  # a0, then a
     Ry = rows(A, y)
-    lam = _spd_solve_vec(Ls, _mv(Phi, a0) + _mv(Ry, y))
-    a = a0 - _mv(W, lam)
-    g = mm(H, Du) + mm(_combine(E, u) - _combine(A, lam), Dq)
-    Dlam = _spd_solve(Ls, mm(rows(A, a), Dq) + 2.0 * mm(Ry, Dy) + mtm(W, g))
-    return a, mm(M_inv, g) - mm(W, Dlam)
+    lam = _spd_solve_vec(Ls, _mv(Phi, a) + _mv(Ry, y))
+    for i in range(n):
+        for k in range(m):
+            a[i] -= W[i, k] * lam[k]
+    Kc = _combine(E, u)
+    for k in range(m):
+        for i in range(n):
+            for j in range(n):
+                Kc[i, j] -= lam[k] * A[k, i, j]
+    g = mm(H, Du) + mm(Kc, Dq)
+    R = mm(rows(A, a), Dq)
+    R += 2.0 * mm(Ry, Dy) + mtm(W, g)
+    return a, mm(M_inv, g) - mm(W, _spd_solve(Ls, R))
 
 
 @njit(cache=True)
@@ -182,21 +218,21 @@ def _project_jvp(q, y, Dq, Dy, M_inv, A, b, c, iterations):
             phi[k] = 0.5 * np.sum((Phi[k] + b[k]) * q) + c[k]
         if it > 0 and np.max(np.abs(phi)) < 1e-15:
             break
-        W = _mmt(M_inv, Phi)
-        Ls = _spd_factor(mm(Phi, W))
+        W, Ls = _mass_weighted(M_inv, Phi)
         mu = _spd_solve_vec(Ls, phi)
+        Wmu = _mv(W, mu)
         LDq = mm(_combine(A, mu), Dq)
-        dmu = _spd_solve(Ls, mm(Phi, Dq) - mm(rows(A, _mv(W, mu)), Dq) - mtm(W, LDq))
+        dmu = _spd_solve(Ls, mm(Phi - rows(A, Wmu), Dq) - mtm(W, LDq))
         Dq = Dq - mm(M_inv, LDq) - mm(W, dmu)
-        q = q - _mv(W, mu)
+        q = q - Wmu
     Phi = _phi_q(A, b, q)
-    W = _mmt(M_inv, Phi)
-    Ls = _spd_factor(mm(Phi, W))
+    W, Ls = _mass_weighted(M_inv, Phi)
     nu = _spd_solve_vec(Ls, _mv(Phi, y))
+    Wnu = _mv(W, nu)
     LDq = mm(_combine(A, nu), Dq)
-    dnu = _spd_solve(Ls, mm(rows(A, y), Dq) + mm(Phi, Dy) - mm(rows(A, _mv(W, nu)), Dq) - mtm(W, LDq))
+    dnu = _spd_solve(Ls, mm(rows(A, y) - rows(A, Wnu), Dq) + mm(Phi, Dy) - mtm(W, LDq))
     Dy = Dy - mm(M_inv, LDq) - mm(W, dnu)
-    return q, y - _mv(W, nu), Dq, Dy
+    return q, y - Wnu, Dq, Dy
 
 
 @njit(cache=True)
@@ -205,18 +241,16 @@ def step_jvp(q, y, u, Dq, Dy, Du, dt, substeps, M_inv, A, b, c, E, Q, iterations
     dt = dt / substeps
     for _ in range(substeps):
         a1, D1 = _acc_jvp(q, y, u, Dq, Dy, Du, M_inv, A, b, E, Q)
-        q2, y2 = q + 0.5 * dt * y, y + 0.5 * dt * a1
-        Dq2, Dy2 = Dq + 0.5 * dt * Dy, Dy + 0.5 * dt * D1
+        q2, y2 = _axpy(q, 0.5 * dt, y), _axpy(y, 0.5 * dt, a1)
+        Dq2, Dy2 = _axpy(Dq, 0.5 * dt, Dy), _axpy(Dy, 0.5 * dt, D1)
         a2, D2 = _acc_jvp(q2, y2, u, Dq2, Dy2, Du, M_inv, A, b, E, Q)
-        q3, y3 = q + 0.5 * dt * y2, y + 0.5 * dt * a2
-        Dq3, Dy3 = Dq + 0.5 * dt * Dy2, Dy + 0.5 * dt * D2
+        q3, y3 = _axpy(q, 0.5 * dt, y2), _axpy(y, 0.5 * dt, a2)
+        Dq3, Dy3 = _axpy(Dq, 0.5 * dt, Dy2), _axpy(Dy, 0.5 * dt, D2)
         a3, D3 = _acc_jvp(q3, y3, u, Dq3, Dy3, Du, M_inv, A, b, E, Q)
-        q4, y4 = q + dt * y3, y + dt * a3
-        Dq4, Dy4 = Dq + dt * Dy3, Dy + dt * D3
+        q4, y4 = _axpy(q, dt, y3), _axpy(y, dt, a3)
+        Dq4, Dy4 = _axpy(Dq, dt, Dy3), _axpy(Dy, dt, D3)
         a4, D4 = _acc_jvp(q4, y4, u, Dq4, Dy4, Du, M_inv, A, b, E, Q)
-        q = q + dt / 6 * (y + 2 * y2 + 2 * y3 + y4)
-        y = y + dt / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
-        Dq = Dq + dt / 6 * (Dy + 2 * Dy2 + 2 * Dy3 + Dy4)
-        Dy = Dy + dt / 6 * (D1 + 2 * D2 + 2 * D3 + D4)
+        q, y = _rk4(q, dt / 6, y, y2, y3, y4), _rk4(y, dt / 6, a1, a2, a3, a4)
+        Dq, Dy = _rk4(Dq, dt / 6, Dy, Dy2, Dy3, Dy4), _rk4(Dy, dt / 6, D1, D2, D3, D4)
         q, y, Dq, Dy = _project_jvp(q, y, Dq, Dy, M_inv, A, b, c, iterations)
     return q, y, Dq, Dy
