@@ -21,7 +21,8 @@ Method: sequential convex programming with a trust region.
 3. Solve the QP in (z, du) of :mod:`reduction.offline.qp` within the
    torque box intersected with the trust region ``|du_j| <= radius u_scale_j``
    (by default with the Riccati interior-point method of
-   :mod:`reduction.offline.riccati`).
+   :mod:`reduction.offline.riccati`; Clarabel solves again a QP it fails,
+   the step's ``qp_status`` names both).
 4. Re-simulate with the new (clipped) torques; accept if the true ISE fell,
    else shrink the region and solve again: a rejected step leaves the
    trajectory, so the linearization and the QP's stage data are reused and
@@ -54,6 +55,8 @@ from .kernels import plant_map
 RADIUS_START, RADIUS_MIN, RADIUS_MAX = 0.5, 1e-6, 4.0
 #: Torques closer than this fraction of ``u_scale`` to a bound are put on it.
 SNAP = 1e-7
+#: A QP the Riccati backend returns no solution for is solved again by the sparse reference.
+FAST_BACKEND, FALLBACK_BACKEND = "riccati", "clarabel"
 
 
 @dataclass(frozen=True, eq=False)
@@ -328,6 +331,9 @@ def _solve_step(run, state, u_scale, radius, backend, qp=None):
     lo = (np.maximum(run.lower - U, -radius * u_scale) / u_scale).ravel()
     hi = (np.minimum(run.upper - U, radius * u_scale) / u_scale).ravel()
     x, qp_status = offline_qp.solve(qp, lo, hi, backend)
+    if x is None and backend == FAST_BACKEND:  # the sparse reference takes over the rare QP the fast one fails
+        x, fallback = offline_qp.solve(qp, lo, hi, FALLBACK_BACKEND)
+        qp_status = f"{backend} {qp_status}; {FALLBACK_BACKEND} {fallback}"
     entry = dict(radius=radius, qp_status=qp_status, linearize_time=c1 - c0, qp_time=time.perf_counter() - c1)
     return entry, x, qp
 

@@ -21,6 +21,11 @@ work; predictor and corrector share the factorization.
 Stops when the duality gap ``sum(t y)`` and the dual residual
 ``||grad F - y_lo + y_hi||_inf`` are below ``tol`` times
 ``1 + |F|`` and ``1 + ||grad F||_inf``.
+
+The factorization depends on the iterate (through ``D``), so nothing of it
+carries over from one QP to the next; the offline optimum keeps the QP's
+data (linearization, ``Hz``, ``gz``) over a rejected trust-region step, whose
+QP differs only in the box.
 """
 
 from __future__ import annotations

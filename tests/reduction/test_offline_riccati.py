@@ -185,3 +185,19 @@ def test_a_rejected_step_reuses_the_linearization(seed_setup, monkeypatch):
     assert opt.history[1]["radius"] == 0.25 * opt.history[0]["radius"]
     # one linearization for the start and one after each accepted step but the last: none after the rejection
     assert len(calls) == 1 + sum(accepted[:-1])
+
+
+def test_a_failed_riccati_qp_is_solved_by_the_reference(seed_setup, monkeypatch):
+    from reduction.offline import riccati
+
+    setup, run = seed_setup
+    real = riccati.interior_point
+
+    def failing(*args):
+        V, Z, _, it = real(*args)
+        return V, Z, riccati.NUMERICAL_ERROR, it
+
+    monkeypatch.setattr(riccati, "interior_point", failing)
+    opt = offline_optimum(setup, run.u[:-1], max_iter=2)
+    assert opt.history[0]["qp_status"] == "riccati NumericalError; clarabel Solved"
+    assert opt.ise < opt.ise_start
