@@ -16,7 +16,8 @@ diagonal ``y_lo / t_lo + y_hi / t_hi``) is the equality-constrained LQ
 problem in ``(dz, dv)`` with input weight ``rho I + D``, solved by a backward
 Riccati recursion (the factorization: per step a Cholesky factor of
 ``Quu_k`` (l, l) and the gain ``K_k`` (l, r)) and a forward rollout, O(N)
-work; predictor and corrector share the factorization.
+work; predictor, corrector and up to :data:`CORRECTORS` of Gondzio's
+centrality correctors (taken while the step stays short) share the factorization.
 
 Stops when the duality gap ``sum(t y)`` and the dual residual
 ``||grad F - y_lo + y_hi||_inf`` are below ``tol`` times
@@ -40,6 +41,8 @@ STATUS = {SOLVED: "Solved", MAX_ITERATIONS: "MaxIterations", NUMERICAL_ERROR: "N
 START_MARGIN = 0.1
 #: Fraction of the way to the boundary a step may go.
 STEP_FRACTION = 0.99
+#: Most centrality correctors per iteration (each one more solve with the iteration's factorization).
+CORRECTORS = 2
 
 
 @njit(cache=True)
@@ -293,6 +296,31 @@ def _newton(Az, Bs, K, L, a, dz, rho, v, y_lo, y_hi, t_lo, t_hi, rc_lo, rc_hi, d
 
 
 @njit(cache=True)
+def _centrality(Az, Bs, K, L, a, dz, rho, v, y_lo, y_hi, t_lo, t_hi, rc_lo, rc_hi, dv, dy_lo, dy_hi, alpha, target):
+    """One of Gondzio's centrality correctors: ``(dv, dy_lo, dy_hi, alpha, better)``.
+
+    At a longer trial step, the complementarity products outside
+    ``[0.1, 10] target`` are pulled back into it by one more solve with the
+    same factorization; the corrected direction is kept if it allows a longer step.
+    """
+    trial = min(1.0, 1.5 * alpha + 0.1)
+    p_lo = (t_lo + trial * dv) * (y_lo + trial * dy_lo)
+    p_hi = (t_hi - trial * dv) * (y_hi + trial * dy_hi)
+    c_lo = np.maximum(np.minimum(p_lo, 10.0 * target), 0.1 * target) - p_lo
+    c_hi = np.maximum(np.minimum(p_hi, 10.0 * target), 0.1 * target) - p_hi
+    c_lo, c_hi = np.maximum(c_lo, -10.0 * target), np.maximum(c_hi, -10.0 * target)
+    rc2_lo, rc2_hi = rc_lo + c_lo, rc_hi + c_hi
+    dv2 = np.empty_like(dv)
+    _newton(Az, Bs, K, L, a, dz, rho, v, y_lo, y_hi, t_lo, t_hi, rc2_lo, rc2_hi, dv2)
+    dy2_lo, dy2_hi, alpha2 = _step(t_lo, t_hi, y_lo, y_hi, dv2, rc2_lo, rc2_hi, STEP_FRACTION)
+    if alpha2 >= 1.01 * alpha:
+        rc_lo[:] = rc2_lo
+        rc_hi[:] = rc2_hi
+        return dv2, dy2_lo, dy2_hi, alpha2, True
+    return dv, dy_lo, dy_hi, alpha, False
+
+
+@njit(cache=True)
 def interior_point(Az, Bs, Hz, gz, lo, hi, rho, tol, max_iter):
     """Mehrotra predictor-corrector on the LQ problem of the module text.
 
@@ -351,6 +379,14 @@ def interior_point(Az, Bs, Hz, gz, lo, hi, rho, tol, max_iter):
         rc_hi = rc_hi + sigma * mu + dv * dy_hi
         _newton(Az, Bs, K, L, a, dz, rho, v, y_lo, y_hi, t_lo, t_hi, rc_lo, rc_hi, dv)
         dy_lo, dy_hi, alpha = _step(t_lo, t_hi, y_lo, y_hi, dv, rc_lo, rc_hi, STEP_FRACTION)
+        for _ in range(CORRECTORS):
+            if alpha >= 0.9:
+                break
+            dv, dy_lo, dy_hi, alpha, better = _centrality(
+                Az, Bs, K, L, a, dz, rho, v, y_lo, y_hi, t_lo, t_hi, rc_lo, rc_hi, dv, dy_lo, dy_hi, alpha, sigma * mu
+            )
+            if not better:
+                break
         v += alpha * dv
         t_lo += alpha * dv
         t_hi -= alpha * dv
