@@ -201,7 +201,7 @@ def test_bad_arguments_are_refused(seed):
 def test_osqp_backend_agrees_on_a_short_run(seed):
     model, servo = seed
     # 0.4 s: OSQP (ADMM) is slow on the chain of near-identity Az blocks the continuous tangent basis gives
-    # (measured on the first 0.6 s QP: 7.2 s, 0.45 s with the former SVD basis; Clarabel and Riccati ~0.05 s)
+    # (measured on the first QP of the 0.6 s run: 7.2 s, against 0.45 s with the former SVD basis)
     run = closed_loop(seed, 0.02, "qp", duration=0.4)
     kw = dict(max_iter=2)
     a = offline_optimum(setup_of(seed, 0.02), run.u[:-1], backend="clarabel", **kw)
