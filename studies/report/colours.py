@@ -63,6 +63,7 @@ def srgb_to_lab(colour):
 
 @functools.lru_cache(maxsize=4096)
 def _remembered_lab(colour):
+    """:func:`_lab` of a hashable matplotlib colour, remembered."""
     return _lab(to_rgb(colour))
 
 
