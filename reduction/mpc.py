@@ -19,6 +19,7 @@ from .base import Reduction, ReductionStrategy, RunContext, ServoTask
 from .errors import ParameterError
 from .kernel_call import MPC as MPC_CODE
 from .kernel_call import MPC_BACKENDS, MPC_FIELDS, KernelCall, declared_by
+from .mpc_blocks import block_means
 from .mpc_model import (
     BlockModel,
     box_qp,
@@ -368,27 +369,6 @@ class MPC(ReductionStrategy):
         if not np.isfinite(cond) or cond > MAX_COND:
             return hold_all
         return Reduction(held, values, S, {**info, "cond_SB": float(cond)})
-
-
-def block_means(preview, m):
-    """Means of ``preview.u_ref`` (n_p, l) and ``preview.B_ref`` (n_p, l, l) over the m steps from each step on.
-
-    The last sample is repeated past the end (a cumulative sum's differences).
-
-    Returns
-    -------
-    u_mean : ndarray, shape (n_p, l)
-        N m.
-    B_mean : ndarray, shape (n_p, l, l)
-        (m/s^2)/(N m).
-    """
-
-    def mean(a):
-        padded = np.concatenate([a, np.repeat(a[-1:], m, axis=0)])
-        c = np.concatenate([np.zeros((1,) + a.shape[1:]), np.cumsum(padded, axis=0)])
-        return (c[m:] - c[:-m])[: a.shape[0]] / m
-
-    return mean(preview.u_ref), mean(preview.B_ref)
 
 
 def commanded_error_acceleration(task, e0, edot0):

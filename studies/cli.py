@@ -8,7 +8,6 @@ Errors are one line; ``--debug`` adds the traceback.
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import logging
 import os
@@ -22,6 +21,7 @@ single_thread_env()  # before numpy loads: one BLAS thread per process
 
 from reduction.errors import ServoreduceError, SpecError  # noqa: E402
 
+from .cli_parser import parser  # noqa: E402
 from .limits import interrupted, mark_interrupted  # noqa: E402
 
 
@@ -60,25 +60,6 @@ def _overrides(args):
     if getattr(args, "engine", None) is not None:
         extra.append(f"engine={args.engine}")
     return [*args.set, *extra]
-
-
-def _spec_options(p):
-    """``--set``, ``--filter`` and ``--repeat``, shared by ``run`` and ``validate``."""
-    p.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="PATH=VALUE",
-        help="override a spec field by its dotted path, e.g. scenario.limits=0.03 or 'axes.product.limits=[0.02,0.04]'",
-    )
-    p.add_argument(
-        "--filter",
-        action="append",
-        default=[],
-        metavar="KEY=V1,V2",
-        help="keep the runs whose parameter KEY (strategy, label, limits, ...) takes one of the values",
-    )
-    p.add_argument("--repeat", type=int, default=None, metavar="N", help="repeat noisy runs over N noise seeds")
 
 
 def _cmd_run(args):
@@ -218,130 +199,20 @@ def _cmd_strategies(args):
     return 0
 
 
-def parser():
-    p = argparse.ArgumentParser(
-        prog="servoreduce", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    p.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
-    p.add_argument("--debug", action="store_true", help="show the traceback of an error")
-    sub = p.add_subparsers(dest="command", required=True)
-    _run_parser(sub)
-    rp = sub.add_parser(
-        "report",
-        help="regenerate report.html, report.md and figures/ of a results folder from its stored files",
-        description="Regenerate report.html (one self-contained page), report.md and figures/ of a results "
-        "folder from runs.parquet, timeseries.parquet and manifest.json alone; nothing is rerun.",
-    )
-    rp.add_argument("dir", help="results folder (e.g. results/strategies)")
-    rp.add_argument(
-        "--filter", action="append", default=[], metavar="KEY=V1,V2", help="report only the matching runs (needs --out)"
-    )
-    rp.add_argument(
-        "--out",
-        default=None,
-        metavar="DIR",
-        help="write the report (of the filtered runs) into DIR with a copy of the study files, not into the source",
-    )
-    rp.add_argument(
-        "--score",
-        default=None,
-        choices=["worst_rms", "priority", "mean_rms", "weighted"],
-        help="what ranks the comparison table, instead of the spec's [report] score (see docs/reports.md)",
-    )
-    rp.set_defaults(func=_cmd_report)
-    _compare_parser(sub)
-    b = sub.add_parser(
-        "bound",
-        help="the offline optimum per grid point of a results folder (bound.parquet)",
-        description="For every grid point (runs differing only in the strategy) of a results folder, start the "
-        "offline optimum from the best causal run's torques and write bound.parquet.",
-    )
-    b.add_argument("dir", help="results folder written by 'servoreduce run'")
-    b.add_argument("--max-iter", type=int, default=None, help="most QPs per grid point (default: the spec's [bound])")
-    b.add_argument("--tol", type=float, default=None, help="relative ISE improvement that ends the iteration")
-    b.add_argument(
-        "--backend",
-        choices=["riccati", "clarabel", "osqp"],
-        default=None,
-        help="QP solver (default: the spec's [bound] backend, riccati)",
-    )
-    b.add_argument("-j", "--jobs", type=int, default=1, help="worker processes (default 1)")
-    b.add_argument("--quiet", action="store_true", help="only the summary")
-    b.set_defaults(func=_cmd_bound)
-    v = sub.add_parser("validate", help="validate a spec and print its run matrix")
-    v.add_argument("spec")
-    v.add_argument("--rows", type=int, default=10, help="rows of the run matrix to print")
-    v.add_argument("--plugin", action="append", default=[], metavar="PATH", help="load strategies from a .py file")
-    _spec_options(v)
-    v.set_defaults(func=_cmd_validate)
-    s = sub.add_parser("strategies", help="list reduction strategies")
-    s.add_argument("--plugin", action="append", default=[], metavar="PATH", help="load strategies from a .py file")
-    s.set_defaults(func=_cmd_strategies)
-    y = sub.add_parser("systems", help="list systems")
-    y.set_defaults(func=_cmd_systems)
-    return p
-
-
-def _compare_parser(sub):
-    """The ``compare`` command's options."""
-    c = sub.add_parser(
-        "compare",
-        help="one report over several results folders: rankings, performance profiles, a table explorer",
-        description="Rank the strategies of several results folders (studies) per study and overall, draw "
-        "their performance profiles and write explorer.html with every run; the folders are only read.",
-    )
-    c.add_argument("dirs", nargs="+", metavar="DIR", help="results folders written by 'servoreduce run'")
-    c.add_argument("--out", required=True, help="folder of compare.md, compare.html, explorer.html (not in a DIR)")
-    c.add_argument("--filter", action="append", default=[], metavar="KEY=V1,V2", help="only the matching runs")
-    c.add_argument("--score", default=None, choices=["worst_rms", "priority", "mean_rms", "weighted"],
-                   help="the score of every study (default: each study's own [report] score)")  # fmt: skip
-    c.set_defaults(func=_cmd_compare)
-
-
-def _run_parser(sub):
-    """The ``run`` command's options."""
-    r = sub.add_parser("run", help="run a study spec and write its results")
-    r.add_argument("spec", help="study spec (TOML)")
-    r.add_argument("--out", help="results folder (default results/<study>)")
-    r.add_argument("--resume", action="store_true", help="skip runs already stored with the same id")
-    r.add_argument("--retry-failed", action="store_true", help="with --resume: rerun the stored runs that failed")
-    r.add_argument(
-        "--timeout", type=float, default=None, metavar="SECONDS", help="time limit of one run (default [resources])"
-    )
-    r.add_argument(
-        "--engine",
-        choices=["auto", "compiled", "python"],
-        default=None,
-        help="closed loop: compiled where it applies (auto, the spec's default), compiled, or the Python reference",
-    )
-    chatter = r.add_mutually_exclusive_group()
-    chatter.add_argument("--quiet", action="store_true", help="no progress bar or output but the summary")
-    chatter.add_argument("--verbose", action="store_true", help="one line per finished run")
-    r.add_argument("-j", "--jobs", type=int, default=None, help="worker processes (default: all cores; 1 = serial)")
-    r.add_argument("--executor", choices=["local", "dask"], default="local", help="local process pool or Dask")
-    r.add_argument("--scheduler", default=None, metavar="ADDR", help="address of a running Dask scheduler")
-    r.add_argument(
-        "--cluster",
-        choices=["slurm", "pbs"],
-        default=None,
-        help="Dask on -j batch jobs of Slurm or PBS (dask-jobqueue; the jobs' resources in the spec's [cluster])",
-    )
-    r.add_argument("--plugin", action="append", default=[], metavar="PATH", help="load strategies from a .py file")
-    _spec_options(r)
-    r.set_defaults(func=_cmd_run)
-
-
-def _version():
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        return version("servoreduce")
-    except PackageNotFoundError:  # run from a source tree that is not installed
-        return "unknown (not installed)"
+#: Each command's function, by the name the parser gives it.
+COMMANDS = {
+    "run": _cmd_run,
+    "report": _cmd_report,
+    "compare": _cmd_compare,
+    "bound": _cmd_bound,
+    "validate": _cmd_validate,
+    "strategies": _cmd_strategies,
+    "systems": _cmd_systems,
+}
 
 
 def main(argv=None):
-    args = parser().parse_args(argv)
+    args = parser(COMMANDS, __doc__).parse_args(argv)
     previous = signal.signal(signal.SIGINT, _interrupt)
     _logging(_level(args))  # before the redirection below, which takes this handler over
     try:

@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..kernel_call import MPC, MPC_FIELDS
-from ..mpc import block_means
+from ..mpc_blocks import block_means
 from ..mpc_model import _error_weights, closed_loop
 from .compiled.records import MPC_INFO, MPCK
 
