@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._linalg import solve
+from .model import fused as model_fused
 from .tolerances import MAX_ITER, TOL
 
 
@@ -107,7 +108,7 @@ class CTCStep:
         self.tol, self.max_iter = tol, max_iter
         self.n, self.m, self.l = model.n, model.m, model.l
         self._M_h = model.mass / self.h
-        fused = hasattr(model, "kernel_data") and hasattr(servo, "linear_terms")
+        fused = model_fused(model) and hasattr(servo, "linear_terms")
         self._residual = self._fused_residual if fused else self.residual_jacobian
         self._data = model.kernel_data() if fused else None
         if fused:  # numba loads with the kernels, here (not when the model is built, as ``validate`` does)

@@ -13,7 +13,9 @@ systems in natural coordinates, where every term has a closed form:
 * every constraint is a quadratic polynomial
   ``phi_k(q) = 1/2 q^T A_k q + b_k^T q + c_k``, so ``Phi_q = A q + b`` and the
   Hessians ``A_k`` are constant;
-* every input column is linear in ``q``: ``H(q)[:, j] = E_j q``;
+* every input column is linear in ``q``, ``H(q)[:, j] = E_j q``, or, for a
+  spatial torque between two moving bodies about a joint axis, quadratic:
+  ``H(q)[i, j] = (E_j q)_i + q^T W_ji q`` (:mod:`dynamics.spatial`);
 * ``C = 0`` and ``Q`` is constant (gravity).
 """
 
@@ -108,8 +110,9 @@ class NaturalCoordinateModel(ConstrainedModel):
     gravity_force : ndarray, shape (n,)
         Constant generalized gravity force ``Q`` (N).
     input_names : tuple of str, length l
-    point_names : tuple of str, length n // 2
-        Names of the points whose (x, y) make up ``q``.
+    point_names : tuple of str
+        Names of the points whose coordinates are in ``q`` (planar: all of
+        ``q``, (x, y) each; spatial: (x, y, z) each, beside unit vectors).
     joints : tuple of Joint
         The revolute joints an encoder reads (:mod:`dynamics.joints`):
         every actuated one, and the passive ones the system declares.
@@ -118,6 +121,15 @@ class NaturalCoordinateModel(ConstrainedModel):
         (T, 2): ``ok`` (T,) bool and ``reason(k)`` a text for point k; used
         by :meth:`check_reachable`.
     name : str
+    W : ndarray, shape (l, n, n, n), or None
+        Quadratic part of the input columns, symmetric in its last two
+        axes: ``H(q)[i, j] = (E_j q)_i + q^T W[j, i] q``; None where every
+        column is linear (the planar systems, torques about fixed axes).
+    dim : int
+        2 for a planar system, 3 for a spatial one.
+    point_index : tuple of int or None
+        Index in ``q`` of each named point's first coordinate (its ``dim``
+        coordinates follow); None: ``dim * k`` for the k-th point.
     """
 
     mass: np.ndarray
@@ -132,6 +144,9 @@ class NaturalCoordinateModel(ConstrainedModel):
     reach: object = None
     name: str = "natural"
     parameters: dict = field(default_factory=dict)
+    W: np.ndarray | None = None
+    dim: int = 2
+    point_index: tuple | None = None
 
     def __post_init__(self):
         n = self.mass.shape[0]
@@ -143,6 +158,12 @@ class NaturalCoordinateModel(ConstrainedModel):
         object.__setattr__(self, "_A_flat", self.A.reshape(m, n * n))
         object.__setattr__(self, "_E_rows", self.E.reshape(l * n, n))
         object.__setattr__(self, "_E_flat", self.E.reshape(l, n * n))
+        if self.W is not None:
+            if self.W.shape != (l, n, n, n):
+                raise ParameterError("tensors", f"{self.name}: W has shape {self.W.shape}, expected {(l, n, n, n)}")
+            object.__setattr__(self, "_W_rows", self.W.reshape(l * n * n, n))
+        if self.point_index is None:
+            object.__setattr__(self, "point_index", tuple(self.dim * k for k in range(len(self.point_names))))
 
     @property
     def n(self):
@@ -161,6 +182,8 @@ class NaturalCoordinateModel(ConstrainedModel):
         return self.mass, self.A, self.b, self.c, self.E, self.gravity_force
 
     def accelerations(self, q, y, u):
+        if self.W is not None:
+            return ConstrainedModel.accelerations(self, q, y, u)
         # the generic ConstrainedModel.accelerations, fused and compiled; numba loads at the first call,
         # not when the model is built (``servoreduce validate`` builds models and never steps them)
         from .compiled.kernels import accelerations
@@ -190,23 +213,29 @@ class NaturalCoordinateModel(ConstrainedModel):
         return z, z
 
     def input_matrix(self, q):
-        return (self._E_rows @ q).reshape(self.l, q.size).T
+        H = (self._E_rows @ q).reshape(self.l, q.size)
+        if self.W is not None:
+            H = H + ((self._W_rows @ q).reshape(self.l * q.size, q.size) @ q).reshape(self.l, q.size)
+        return H.T
 
     def input_matrix_jacobian(self, q, u):
         n = q.size
-        return (u @ self._E_flat).reshape(n, n)
+        K = (u @ self._E_flat).reshape(n, n)
+        if self.W is not None:  # d(q^T W_ji q)/dq = 2 W_ji q (W_ji symmetric)
+            K = K + 2.0 * np.tensordot(u, self.W, axes=1) @ q
+        return K
 
     def point(self, q, name):
-        """Coordinates (x, y) in m of the point ``name``; ``q`` (..., n)."""
-        k = self.point_names.index(name)
-        return q[..., 2 * k : 2 * k + 2]
+        """Coordinates (x, y) or (x, y, z) in m of the point ``name``; ``q`` (..., n)."""
+        i = self.point_index[self.point_names.index(name)]
+        return q[..., i : i + self.dim]
 
     def check_reachable(self, points, times):
         """Raise WorkspaceError at the first path point that is unreachable.
 
         Parameters
         ----------
-        points : ndarray, shape (T, 2)
+        points : ndarray, shape (T, dim)
             Required positions (m) of the tracked point.
         times : ndarray, shape (T,)
             Times (s) of those positions.
@@ -218,11 +247,16 @@ class NaturalCoordinateModel(ConstrainedModel):
         ok, reason = self.reach(points)
         if not np.all(ok):
             k = int(np.argmin(ok))
-            x, y = points[k]
+            where = ", ".join(f"{v:.4g}" for v in points[k])
             raise WorkspaceError(
-                f"reference path leaves the workspace of {self.name} at "
-                f"t={times[k]:.4g} s: point ({x:.4g}, {y:.4g}) m {reason(k)}"
+                f"reference path leaves the workspace of {self.name} at t={times[k]:.4g} s: "
+                f"point ({where}) m {reason(k)}"
             )
+
+
+def fused(model):
+    """Whether the compiled kernels of :mod:`dynamics.compiled` take ``model`` (its tensors, linear inputs)."""
+    return hasattr(model, "kernel_data") and getattr(model, "W", None) is None
 
 
 # --- natural-coordinate primitives -----------------------------------------

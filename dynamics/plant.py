@@ -16,6 +16,7 @@ import numpy as np
 
 from ._linalg import solve
 from .errors import ParameterError
+from .model import fused
 from .tolerances import PROJECTION_ITER
 
 
@@ -38,7 +39,7 @@ class Plant:
         if int(substeps) < 1:
             raise ParameterError("substeps", f"expected an integer >= 1, got {substeps!r}")
         self.model, self.substeps, self.friction = model, int(substeps), friction
-        self._compiled = compiled and hasattr(model, "kernel_data")
+        self._compiled = compiled and fused(model)
         if self._compiled:
             _, A, b, c, E, Q = model.kernel_data()
             self._data = (model._mass_inverse(), A, b, c, E, Q, PROJECTION_ITER)

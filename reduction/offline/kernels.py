@@ -33,6 +33,7 @@ from dynamics import Plant, tolerances
 from dynamics.compiled import forget_stale, kernels
 from dynamics.compiled import phi_q_dense as _phi_q
 from dynamics.compiled import plant_step_dense as plant_step
+from dynamics.model import fused
 from dynamics.tolerances import PROJECTION_ITER
 
 from . import derivative, tangent
@@ -134,7 +135,7 @@ forget_stale([sys.modules[__name__], derivative, tangent], sources=[kernels, tol
 
 def plant_map(plant_model, substeps, h, analytic=True):
     """The discrete map of ``plant_model`` with step ``h`` (s) and ``substeps`` RK4 substeps."""
-    if analytic and hasattr(plant_model, "kernel_data"):
+    if analytic and fused(plant_model):
         return CompiledMap(plant_model, substeps, h)
     return FiniteDifferenceMap(plant_model, substeps, h)
 
