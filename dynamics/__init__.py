@@ -18,6 +18,7 @@ from .estimators import Estimator, EstimatorRun, make_estimator
 from .friction import Friction, joint_rates
 from .joints import Joint
 from .model import ConstrainedModel, NaturalCoordinateModel
+from .pick_and_place import PickAndPlacePath
 from .plant import Measurement, Plant, actuator_bounds, project
 from .sensors import Sensors, resolution_from_bits
 from .servo import ArctanPath, LinearServo, PointTracking, QuinticPath, SinusoidPath, make_path
@@ -54,6 +55,7 @@ __all__ = [
     "joint_rates",
     "make_estimator",
     "make_path",
+    "PickAndPlacePath",
     "resolution_from_bits",
     "passive_elbow",
     "project",

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import ParameterError
+from .pick_and_place import PickAndPlacePath
 
 
 @dataclass(frozen=True)
@@ -54,7 +55,7 @@ class ArctanPath:
 
 @dataclass(frozen=True)
 class QuinticPath:
-    """Minimum-jerk point-to-point move from ``start`` to ``end`` (m).
+    """Minimum-jerk point-to-point move from ``start`` to ``end`` (m), in the plane (x, y) or in space (x, y, z).
 
     ``r_d = start + (end - start) s(tau)``, ``s = 10 tau^3 - 15 tau^4 + 6 tau^5``,
     ``tau = (t - t_start) / (t_end - t_start)`` clipped to [0, 1].
@@ -66,8 +67,8 @@ class QuinticPath:
     t_end: float = 4.0
 
     def __post_init__(self):
-        _require_pair("start", self.start)
-        _require_pair("end", self.end)
+        _require_point("start", self.start)
+        _require_point("end", self.end, len(self.start))
         if not self.t_end > self.t_start:
             raise ParameterError("t_end", f"expected a time after t_start={self.t_start} s, got {self.t_end}")
 
@@ -86,8 +87,8 @@ class QuinticPath:
 class SinusoidPath:
     """``r_d = center + amplitude * sin(2 pi frequency t + phase)`` per axis.
 
-    ``center``, ``amplitude`` (m) and ``phase`` (rad) are (x, y) pairs;
-    ``frequency`` in Hz.
+    ``center``, ``amplitude`` (m) and ``phase`` (rad) are (x, y) pairs or
+    (x, y, z) triples; ``frequency`` in Hz.
     """
 
     center: tuple = (0.0, -0.6)
@@ -97,7 +98,7 @@ class SinusoidPath:
 
     def __post_init__(self):
         for name in ("center", "amplitude", "phase"):
-            _require_pair(name, getattr(self, name))
+            _require_point(name, getattr(self, name), len(self.center))
         _require_positive("frequency", self.frequency)
 
     def evaluate(self, t):
@@ -112,11 +113,11 @@ class SinusoidPath:
         )
 
 
-PATHS = {"arctan": ArctanPath, "quintic": QuinticPath, "sinusoid": SinusoidPath}
+PATHS = {"arctan": ArctanPath, "quintic": QuinticPath, "sinusoid": SinusoidPath, "pick_and_place": PickAndPlacePath}
 
 
 def make_path(kind, **params):
-    """Build a reference path by name (``arctan``, ``quintic``, ``sinusoid``)."""
+    """Build a reference path by name (``arctan``, ``quintic``, ``sinusoid``, ``pick_and_place``)."""
     if kind not in PATHS:
         raise ParameterError("kind", f"expected one of {sorted(PATHS)}, got {kind!r}")
     try:
@@ -142,9 +143,9 @@ class LinearServo:
         Error signal names (``s1``, ``s2``, ...).
     path_axes : tuple of int
         Path components followed by the first rows (0 = x, 1 = y).
-    reach_offset : ndarray, shape (2,)
+    reach_offset : ndarray, shape (2,) or (3,), or ()
         Added to the path's points for the workspace check (the point whose
-        reach limits the path, e.g. a wrist behind the end point).
+        reach limits the path, e.g. a wrist behind the end point); () for none.
     rotation : float
         Angle (rad) of the axes the two path rows are expressed in:
         ``r[:2] = R(rotation)^T r_d`` (``G``'s rows rotated alike, see
@@ -155,7 +156,7 @@ class LinearServo:
     path: object
     names: tuple
     path_axes: tuple = (0, 1)
-    reach_offset: tuple = (0.0, 0.0)
+    reach_offset: tuple = ()
     rotation: float = 0.0
 
     def __post_init__(self):
@@ -235,7 +236,8 @@ class LinearServo:
     def check(self, model, t0, t1, samples=2001):
         """Refuse before a run a path the model cannot follow (WorkspaceError)."""
         times = np.linspace(t0, t1, samples)
-        model.check_reachable(self.path.evaluate(times)[0] + np.asarray(self.reach_offset), times)
+        points = self.path.evaluate(times)[0]
+        model.check_reachable(points + np.asarray(self.reach_offset) if len(self.reach_offset) else points, times)
 
 
 def point_rows(n, point, rotation=0.0):
@@ -290,7 +292,10 @@ def _require_positive(field, value):
         raise ParameterError(field, f"expected a positive number, got {value!r}")
 
 
-def _require_pair(field, value):
+def _require_point(field, value, dims=None):
+    """A point (m): two numbers [x, y] or three [x, y, z], or exactly ``dims`` of them."""
     arr = np.asarray(value, dtype=float)
-    if arr.shape != (2,) or not np.all(np.isfinite(arr)):
-        raise ParameterError(field, f"expected two finite numbers [x, y] in m, got {value!r}")
+    allowed = (2, 3) if dims is None else (dims,)
+    if arr.ndim != 1 or arr.size not in allowed or not np.all(np.isfinite(arr)):
+        expected = "two finite numbers [x, y] or three [x, y, z]" if dims is None else f"{dims} finite numbers"
+        raise ParameterError(field, f"expected {expected} in m, got {value!r}")

@@ -8,7 +8,7 @@ window's vertices bounds the nearest distance (``d_min <= min |p - r_i|``);
 a segment ``a -> b`` whose start is farther than that bound plus ``tie`` plus
 its own length cannot hold a near point and is skipped, so only a few
 segments per sample are evaluated exactly; blocks of segments whose bounding
-circle is farther than the bound are skipped without visiting their vertices.
+sphere is farther than the bound are skipped without visiting their vertices.
 """
 
 from __future__ import annotations
@@ -21,15 +21,27 @@ BLOCK = 32
 
 
 @njit(cache=True)
+def _d2(a, i, b, k):
+    """Squared distance (m^2) between the points ``a[i]`` and ``b[k]`` of any dimension."""
+    s = 0.0
+    for c in range(a.shape[1]):
+        s += (a[i, c] - b[k, c]) ** 2
+    return s
+
+
+@njit(cache=True)
 def _segment(r, p, t, ia, ib, k):
     """Distance (m) from ``p[k]`` to segment ``r[ia] -> r[ib]`` and the path time of its nearest point."""
-    ax, ay = r[ia, 0], r[ia, 1]
-    dx, dy = r[ib, 0] - ax, r[ib, 1] - ay
-    px, py = p[k, 0] - ax, p[k, 1] - ay
-    lam = (px * dx + py * dy) / max(dx * dx + dy * dy, 1e-300)
-    lam = min(max(lam, 0.0), 1.0)
-    ex, ey = ax + lam * dx - p[k, 0], ay + lam * dy - p[k, 1]
-    return np.sqrt(ex * ex + ey * ey), t[ia] + lam * (t[ib] - t[ia])
+    dot, dd = 0.0, 0.0
+    for c in range(r.shape[1]):
+        d = r[ib, c] - r[ia, c]
+        dot += (p[k, c] - r[ia, c]) * d
+        dd += d * d
+    lam = min(max(dot / max(dd, 1e-300), 0.0), 1.0)
+    e2 = 0.0
+    for c in range(r.shape[1]):
+        e2 += (r[ia, c] + lam * (r[ib, c] - r[ia, c]) - p[k, c]) ** 2
+    return np.sqrt(e2), t[ia] + lam * (t[ib] - t[ia])
 
 
 @njit(cache=True)
@@ -38,8 +50,8 @@ def nearest_on_path(r, p, t, late, back, ahead, tie):
 
     Parameters
     ----------
-    r, p : ndarray, shape (T, 2)
-        Reference points and tracked points (m).
+    r, p : ndarray, shape (T, d)
+        Reference points and tracked points (m), planar (d = 2) or spatial (d = 3).
     t : ndarray, shape (T,)
     late : ndarray of int, shape (K,)
         Samples to evaluate.
@@ -53,7 +65,7 @@ def nearest_on_path(r, p, t, late, back, ahead, tie):
     contour, lag = np.empty(K), np.empty(K)
     seg = np.zeros(T)  # segment i -> i + 1: length (m)
     for i in range(T - 1):
-        seg[i] = np.hypot(r[i + 1, 0] - r[i, 0], r[i + 1, 1] - r[i, 1])
+        seg[i] = np.sqrt(_d2(r, i + 1, r, i))
     blocks = _blocks(r, seg, BLOCK)
     found = np.empty(back + ahead + 2, dtype=np.int64)
     dist, tau = np.empty(back + ahead + 4), np.empty(back + ahead + 4)
@@ -91,7 +103,7 @@ def _blocks(r, seg, B):
         c = (i0 + min(i1, T - 1)) // 2
         centre[b] = c
         for i in range(i0, min(i1 + 1, T)):
-            radius[b] = max(radius[b], np.hypot(r[i, 0] - r[c, 0], r[i, 1] - r[c, 1]))
+            radius[b] = max(radius[b], np.sqrt(_d2(r, i, r, c)))
     return centre, radius
 
 
@@ -101,25 +113,24 @@ def _candidates(r, p, k, lo, hi, seg, blocks, B, tie, found):
 
     First the nearest vertex (``d_min`` is at most its distance), then the
     segments whose start is within that plus ``tie`` plus their length; in
-    both passes a block of ``B`` segments whose bounding circle lies farther
+    both passes a block of ``B`` segments whose bounding sphere lies farther
     than the bound is skipped whole.  Returns ``(count, bound)``.
     """
     centre, radius = blocks
-    px, py = p[k, 0], p[k, 1]
     first, last = lo // B, (hi - 1) // B + 1
-    near2 = (r[k, 0] - px) ** 2 + (r[k, 1] - py) ** 2  # vertex k is in the window
+    near2 = _d2(r, k, p, k)  # vertex k is in the window
     for b in range(first, last):
-        if np.hypot(r[centre[b], 0] - px, r[centre[b], 1] - py) - radius[b] > np.sqrt(near2):
+        if np.sqrt(_d2(r, centre[b], p, k)) - radius[b] > np.sqrt(near2):
             continue
         for i in range(max(lo, b * B), min(hi, b * B + B)):
-            near2 = min(near2, (r[i, 0] - px) ** 2 + (r[i, 1] - py) ** 2)
+            near2 = min(near2, _d2(r, i, p, k))
     cand = np.sqrt(near2) + tie + 1e-12
     n = 0
     for b in range(first, last):
-        if np.hypot(r[centre[b], 0] - px, r[centre[b], 1] - py) - radius[b] > cand:
+        if np.sqrt(_d2(r, centre[b], p, k)) - radius[b] > cand:
             continue
         for i in range(max(lo, b * B), min(hi, b * B + B)):
-            if (r[i, 0] - px) ** 2 + (r[i, 1] - py) ** 2 <= (cand + seg[i]) ** 2:
+            if _d2(r, i, p, k) <= (cand + seg[i]) ** 2:
                 found[n] = i
                 n += 1
     return n, cand

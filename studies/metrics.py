@@ -124,7 +124,8 @@ def path_metrics(res, reference, transient=TRANSIENT, window=LAG_WINDOW):
     ----------
     res : SimulationResult
     reference : callable
-        ``reference(t) -> (T, 2)`` path points (m) at times ``t`` (T,).
+        ``reference(t) -> (T, d)`` path points (m) at times ``t`` (T,), d = 2 or 3;
+        the first d servo errors are the tracked point's offsets from them.
 
     Returns
     -------
@@ -148,7 +149,7 @@ def path_metrics(res, reference, transient=TRANSIENT, window=LAG_WINDOW):
     """
     t = res.t
     r = reference(t)
-    p = r + res.servo_error[:, :2]
+    p = r + res.servo_error[:, : r.shape[1]]
     h = t[1] - t[0]
     back, ahead = int(round(window[0] / h)), int(round(window[1] / h))
     late = np.nonzero(t >= transient)[0]

@@ -358,8 +358,9 @@ def execute(scenario, storage=None, plugins=(), timeout=None, override=(), engin
     record.update(status=res.status, message=res.message, engine=res.engine)
     record.update(run_metrics(res, weights=scenario.weights))
     servo = setup.servo
-    if tuple(getattr(servo, "path_axes", ())) == (0, 1) and res.t.size > 2:
-        record.update(path_metrics(res, lambda t: servo.reference(t)[0][:, :2]))
+    axes = tuple(getattr(servo, "path_axes", ()))
+    if axes in ((0, 1), (0, 1, 2)) and res.t.size > 2:  # a path in the plane or in space
+        record.update(path_metrics(res, lambda t: servo.reference(t)[0][:, : len(axes)]))
     record.update(
         wall_time=time.perf_counter() - wall0,
         controller_time=res.controller_time,

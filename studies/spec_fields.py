@@ -162,7 +162,7 @@ class Scenario(_Frozen):
     @classmethod
     def _has_kind(cls, v):
         if "kind" not in v or not isinstance(v["kind"], str):
-            raise ValueError("expected a 'kind' (arctan, quintic or sinusoid)")
+            raise ValueError("expected a 'kind' (arctan, quintic, sinusoid or pick_and_place)")
         for key, value in v.items():
             if key != "kind" and isinstance(value, str):
                 raise ValueError(f"{key}: expected a number, got the string {value!r}")

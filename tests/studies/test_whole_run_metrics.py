@@ -83,3 +83,20 @@ def test_compiled_nearest_point_search_is_the_numpy_reference(case):
     np.testing.assert_allclose(got[0], ref[0], rtol=1e-9, atol=1e-15)
     np.testing.assert_allclose(got[1], ref[1], rtol=0, atol=1e-9)
     assert np.abs(ref[1]).max() > 1e-3 and ref[0].max() > 1e-4  # lags and contour errors to reproduce
+
+
+def test_compiled_nearest_point_search_is_the_numpy_reference_in_space():
+    """A 3-D helix tracked with a lag and an offset: the compiled search agrees with the reference per sample."""
+    from studies._path_kernels import nearest_on_path
+    from studies.metrics import LAG_TIE, nearest_on_path_reference
+
+    t = np.linspace(0.0, 4.0, 2001)
+    helix = lambda s: np.column_stack([0.3 * np.cos(s), 0.3 * np.sin(s), 0.05 * s])  # noqa: E731
+    r = helix(t)
+    p = helix(t - 0.05 * np.sin(t) ** 2) + np.array([0.0, 0.0, 2e-3]) * np.cos(3 * t)[:, None]
+    late = np.nonzero(t >= 1.0)[0]
+    got = nearest_on_path(r, np.ascontiguousarray(p), t, late, 200, 100, LAG_TIE)
+    ref = nearest_on_path_reference(r, p, t, late, 200, 100)
+    np.testing.assert_allclose(got[0], ref[0], rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(got[1], ref[1], rtol=0, atol=1e-9)
+    assert ref[1].max() > 0.04 and ref[0].max() > 1e-3  # lags and a contour error out of the helix's plane
