@@ -22,6 +22,8 @@ from .pick_and_place import PickAndPlacePath
 from .plant import Measurement, Plant, actuator_bounds, project
 from .sensors import Sensors, resolution_from_bits
 from .servo import ArctanPath, LinearServo, PointTracking, QuinticPath, SinusoidPath, make_path
+from .spatial import SpatialSystem
+from .spatial_systems import delta, spatial_arm
 from .systems import assemble, five_bar, passive_elbow, three_link_arm, two_link_arm
 
 __all__ = [
@@ -44,6 +46,7 @@ __all__ = [
     "QuinticPath",
     "ServoreduceError",
     "SinusoidPath",
+    "SpatialSystem",
     "SpecError",
     "StepResult",
     "StrategyError",
@@ -51,6 +54,7 @@ __all__ = [
     "WorkspaceError",
     "actuator_bounds",
     "assemble",
+    "delta",
     "five_bar",
     "joint_rates",
     "make_estimator",
@@ -59,6 +63,7 @@ __all__ = [
     "resolution_from_bits",
     "passive_elbow",
     "project",
+    "spatial_arm",
     "three_link_arm",
     "two_link_arm",
 ]

@@ -16,7 +16,7 @@ from dynamics.model import ConstrainedModel
 from dynamics.systems import SYSTEMS, assemble
 from reduction import RunSetup, simulate
 
-NAMES = sorted(SYSTEMS)
+NAMES = sorted(name for name, entry in SYSTEMS.items() if entry.build().dim == 2)  # spatial: test_spatial_*.py
 GAUSS = (np.array([-np.sqrt(3 / 5), 0.0, np.sqrt(3 / 5)]) + 1) / 2, np.array([5, 8, 5]) / 18
 
 

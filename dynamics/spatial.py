@@ -1,0 +1,233 @@
+"""A builder of spatial systems in natural coordinates.
+
+``q`` holds blocks of three coordinates: the points (x, y, z in m) and the
+unit vectors (dimensionless) in the order they are added.  A body is an
+origin point and up to three basis vectors (each linear in q: a difference
+of points, a unit vector, a fixed axis, or the cross product of a fixed axis
+with one of those) with its mass, centre of mass and inertia tensor; the
+constant mass matrix is derived from them (:mod:`dynamics.spatial_terms`).
+Constraints are dot products of such vectors: distances, perpendicularity;
+the joints follow García de Jalón & Bayo (1994, ch. 3):
+
+* spherical joint: the two bodies share a point (no constraint);
+* revolute joint: they share a point and a unit vector (the axis); each
+  body's other vectors keep their angle to it (:meth:`SpatialSystem.revolute`);
+* universal joint: a shared point, an axis on each body, the two axes
+  perpendicular (:meth:`SpatialSystem.universal`).
+
+Fixed points are coordinates with three linear constraints (as in
+:class:`~dynamics.builder.PlanarSystem`), so the input columns stay
+homogeneous in q.  Gravity acts along -z.  A torque about a fixed axis gives
+an input column linear in q; one about a moving joint axis a quadratic one
+(``W``).
+
+Example: a spherical pendulum driven about the vertical axis::
+
+    s = SpatialSystem("pendulum", gravity=9.81)
+    top, tip = s.point("top", fixed=(0, 0, 0)), s.point("tip")
+    s.bar("rod", top, tip, length=0.5, mass=0.3)
+    s.torque("T", axis=s.axis((0, 0, 1)), vector=tip - top, length=0.5)
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import ParameterError
+from .model import NaturalCoordinateModel
+from .spatial_terms import (
+    Vec,
+    body_gravity,
+    body_mass,
+    constant,
+    coordinate,
+    dot_constraint,
+    second_moments,
+    torque_tensors,
+)
+
+
+class SpatialSystem:
+    """Collects points, unit vectors, bodies, constraints and torques; :meth:`build` makes the model.
+
+    Parameters
+    ----------
+    name : str
+    gravity : float
+        Gravitational acceleration (m/s^2) along -z.
+    """
+
+    def __init__(self, name, gravity=9.81):
+        if not np.isfinite(gravity):
+            raise ParameterError("gravity", f"expected a finite number (m/s^2) for {name}, got {gravity!r}")
+        self.name, self.gravity = name, float(gravity)
+        self.blocks, self.points = [], []  # block names; (name, block) of the points
+        self.bodies, self.point_masses, self.cons, self.torques = [], [], [], []
+
+    def _block(self, name):
+        if name in self.blocks:
+            raise ParameterError("point", f"{name!r} defined twice in {self.name}")
+        self.blocks.append(name)
+        return len(self.blocks) - 1
+
+    def point(self, name, fixed=None, mass=0.0):
+        """A point (3 coordinates, m); ``fixed=(x, y, z)`` pins it; ``mass`` (kg) a point mass on it."""
+        k = self._block(name)
+        self.points.append((name, k))
+        r = coordinate(k)
+        if fixed is not None:
+            fixed = _vector(f"{self.name}.{name}.fixed", fixed)
+            for d in range(3):
+                e = np.zeros(3)
+                e[d] = 1.0
+                self.cons.append(("fixed", r, constant(e), fixed[d]))
+        if mass:
+            self.point_masses.append((r, _positive(f"{self.name}.{name}.mass", mass)))
+        return r
+
+    def unit_vector(self, name):
+        """A unit vector (3 coordinates) with its constraint ``|u|^2 = 1``."""
+        u = coordinate(self._block(name))
+        self.cons.append((f"|{name}|", u, u, 1.0))
+        return u
+
+    def axis(self, direction):
+        """A fixed (ground) unit axis ``direction`` (3,), normalised."""
+        a = _vector(f"{self.name}.axis", direction)
+        norm = np.linalg.norm(a)
+        if norm == 0:
+            raise ParameterError(f"{self.name}.axis", "expected a non-zero direction")
+        return constant(a / norm)
+
+    def dot(self, a, b, value, label="dot"):
+        """The constraint ``a . b = value`` between two vectors (m^2, or m, or 1)."""
+        if not np.isfinite(value):
+            raise ParameterError(f"{self.name}.{label}", f"expected a finite number, got {value!r}")
+        if a.fixed and b.fixed:
+            raise ParameterError(f"{self.name}.{label}", "a constraint between two fixed vectors constrains nothing")
+        self.cons.append((label, a, b, float(value)))
+
+    def distance(self, a, b, length, label="distance"):
+        """The constraint ``|b - a| = length`` (m) between two points (or vectors)."""
+        length = _positive(f"{self.name}.{label}", length)
+        self.dot(b - a, b - a, length**2, label)
+
+    def revolute(self, axis, *vectors):
+        """A revolute joint about ``axis`` (fixed or a unit vector the bodies share): each body
+        vector in ``vectors`` stays perpendicular to it."""
+        for v in vectors:
+            self.dot(axis, v, 0.0, "revolute")
+
+    def universal(self, axis_1, axis_2):
+        """A universal joint: the axes on the two bodies (sharing a point) stay perpendicular."""
+        self.dot(axis_1, axis_2, 0.0, "universal")
+
+    def body(self, name, origin, basis, frame, mass, com, inertia):
+        """A rigid body ``r = r_origin + sum_k c_k basis_k``.
+
+        Parameters
+        ----------
+        name : str
+        origin : Vec
+            A point of the system.
+        basis : sequence of Vec, length k <= 3
+            Body vectors linear in q (their rigidity is constrained
+            separately: :meth:`distance`, :meth:`dot`).
+        frame : array_like, shape (k, 3)
+            Coordinates of the basis vectors in a body-fixed orthonormal frame.
+        mass : float
+            kg.
+        com : array_like, shape (3,)
+            Centre of mass relative to the origin, body frame (m).
+        inertia : array_like, shape (3, 3)
+            Inertia tensor about the centre of mass, body frame (kg m^2).
+        """
+        mass = _positive(f"{self.name}.{name}.mass", mass)
+        frame = np.atleast_2d(np.asarray(frame, dtype=float))
+        if frame.shape != (len(basis), 3) or not np.all(np.isfinite(frame)):
+            raise ParameterError(f"{name}.frame", f"expected {len(basis)} rows of 3 finite numbers")
+        c_bar, J = second_moments(name, frame, mass, com, inertia)
+        self.bodies.append((origin, tuple(basis), mass, c_bar, J))
+
+    def bar(self, name, a, b, length, mass):
+        """A homogeneous slender bar from point a to point b, with its length constraint."""
+        length, mass = _positive(f"{name}.length", length), _positive(f"{name}.mass", mass)
+        self.distance(a, b, length, f"{name}.length")
+        inertia = mass * length**2 / 12 * np.diag([0.0, 1.0, 1.0])
+        self.body(name, a, [b - a], [[length, 0.0, 0.0]], mass, [length / 2, 0.0, 0.0], inertia)
+
+    def torque(self, name, axis, vector, length, reaction=None, reaction_length=None):
+        """An actuator torque (N m) about ``axis`` on a body, its reaction on another (None: ground).
+
+        Parameters
+        ----------
+        axis : Vec
+            A fixed axis (:meth:`axis`: H linear in q) or a unit vector the
+            two bodies share (H quadratic in q).
+        vector : Vec
+            A vector of the driven body, perpendicular to ``axis`` with
+            constant length ``length`` (m), both by the constraints.
+        reaction, reaction_length : Vec, float
+            The same for the reacting body; None for the ground.
+        """
+        if not (axis.fixed or (len(axis.terms) == 1 and axis.homogeneous)):
+            raise ParameterError(f"{name}.axis", "expected a fixed axis or a coordinate unit vector")
+        for what, v in (("vector", vector), ("reaction", reaction)):
+            if v is not None and (v.fixed or not v.homogeneous):
+                raise ParameterError(f"{name}.{what}", "expected a moving body vector linear in q")
+        parts = [(vector, _positive(f"{name}.length", length), 1.0)]
+        if reaction is not None:
+            parts.append((reaction, _positive(f"{name}.reaction_length", reaction_length), -1.0))
+        self.torques.append((name, axis, parts))
+
+    def build(self, reach=None, parameters=None):
+        """The :class:`NaturalCoordinateModel` (dim = 3) of the system."""
+        n = 3 * len(self.blocks)
+        M, Q = np.zeros((n, n)), np.zeros(n)
+        for origin, basis, mass, c_bar, J in self.bodies:
+            M += body_mass(n, origin, basis, mass, c_bar, J)
+            Q += body_gravity(n, origin, basis, mass, c_bar, self.gravity)
+        for r, mass in self.point_masses:
+            M += body_mass(n, r, (), mass, np.zeros(0), np.zeros((0, 0)))
+            Q += body_gravity(n, r, (), mass, (), self.gravity)
+        if not self.torques:
+            raise ParameterError("torque", f"{self.name} has no actuator; add one with torque()")
+        E, W = np.zeros((len(self.torques), n, n)), np.zeros((len(self.torques), n, n, n))
+        for j, (_, axis, parts) in enumerate(self.torques):
+            for v, length, sign in parts:
+                Ej, Wj = torque_tensors(n, axis, v, length)
+                E[j] += sign * Ej
+                W[j] += sign * Wj
+        cons = [dot_constraint(n, a, b, value) for _, a, b, value in self.cons]
+        return NaturalCoordinateModel(
+            mass=M,
+            A=np.array([c[0] for c in cons]),
+            b=np.array([c[1] for c in cons]),
+            c=np.array([c[2] for c in cons]),
+            E=E,
+            gravity_force=Q,
+            input_names=tuple(t[0] for t in self.torques),
+            point_names=tuple(name for name, _ in self.points),
+            reach=reach,
+            name=self.name,
+            parameters=dict(parameters or {}),
+            W=W if np.any(W) else None,
+            dim=3,
+            point_index=tuple(3 * k for _, k in self.points),
+        )
+
+
+def _positive(field, value):
+    if not (np.isfinite(value) and value > 0):
+        raise ParameterError(field, f"expected a positive number, got {value!r}")
+    return float(value)
+
+
+def _vector(field, value):
+    a = np.asarray(value, dtype=float)
+    if a.shape != (3,) or not np.all(np.isfinite(a)):
+        raise ParameterError(field, f"expected 3 finite numbers, got {value!r}")
+    return a
+
+
+__all__ = ["SpatialSystem", "Vec"]
