@@ -62,6 +62,7 @@ def test_kinetic_energy_and_gravity_power_of_a_body_with_a_general_inertia_tenso
         q = np.concatenate([o + R @ p for p in body] + [R @ U_BODY])
         y = np.concatenate([v_o + np.cross(omega, R @ p) for p in body] + [np.cross(omega, R @ U_BODY)])
         v_c = v_o + np.cross(omega, R @ com)
+        assert abs(model.constraints(q)).max() < 1e-14  # |u| = 1
         T = 0.5 * mass * v_c @ v_c + 0.5 * omega @ (R @ inertia @ R.T) @ omega
         assert 0.5 * y @ model.mass @ y == pytest.approx(T, rel=1e-12)
         assert model.gravity_force @ y == pytest.approx(-mass * 9.81 * v_c[2], rel=1e-12, abs=1e-12)
