@@ -21,12 +21,17 @@ homogeneous in q.  Gravity acts along -z.  A torque about a fixed axis gives
 an input column linear in q; one about a moving joint axis a quadratic one
 (``W``).
 
-Example: a spherical pendulum driven about the vertical axis::
+Example: a pendulum hinged on a driven turntable::
 
-    s = SpatialSystem("pendulum", gravity=9.81)
-    top, tip = s.point("top", fixed=(0, 0, 0)), s.point("tip")
+    s = SpatialSystem("turntable", gravity=9.81)
+    top, tip, w = s.point("top", fixed=(0, 0, 0)), s.point("tip"), s.unit_vector("w")
+    z = s.axis((0, 0, 1))
+    s.revolute(z, w)  # the hinge axis w stays horizontal
+    s.body("table", top, [w, cross(z.const, w), z], np.eye(3), 2.0, (0, 0, 0), np.diag([0.01, 0.01, 0.02]))
     s.bar("rod", top, tip, length=0.5, mass=0.3)
-    s.torque("T", axis=s.axis((0, 0, 1)), vector=tip - top, length=0.5)
+    s.revolute(w, tip - top)  # the rod swings about w
+    s.torque("T", z, w, 1.0)  # ground -> table
+    model = s.build()
 """
 
 from __future__ import annotations
@@ -192,6 +197,9 @@ class SpatialSystem:
             Q += body_gravity(n, r, (), mass, (), self.gravity)
         if not self.torques:
             raise ParameterError("torque", f"{self.name} has no actuator; add one with torque()")
+        massless = [name for k, name in enumerate(self.blocks) if not np.any(M[3 * k : 3 * k + 3, 3 * k : 3 * k + 3])]
+        if massless:
+            raise ParameterError("mass", f"{self.name}: {massless} belong to no body with mass; M would be singular")
         E, W = np.zeros((len(self.torques), n, n)), np.zeros((len(self.torques), n, n, n))
         for j, (_, axis, parts) in enumerate(self.torques):
             for v, length, sign in parts:

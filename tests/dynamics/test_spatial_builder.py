@@ -136,6 +136,7 @@ def test_torques_do_the_virtual_work_of_the_rotations_they_act_on(rng):
     S, w, E = s.point("S", fixed=(0, 0, 0)), s.unit_vector("w"), s.point("E")
     z = s.axis((0, 0, 1))
     s.revolute(z, w)
+    s.body("table", S, [w, cross(z.const, w), z], np.eye(3), 2.0, (0, 0, 0), np.diag([0.01, 0.01, 0.02]))
     s.bar("link", S, E, 0.4, 1.0)
     s.revolute(w, E - S)
     s.torque("T1", z, w, 1.0)
@@ -204,3 +205,32 @@ def test_bad_numbers_are_refused_before_anything_runs():
         SYSTEMS["delta"].build(forearm_split=1.5)
     with pytest.raises(ParameterError, match="m_end"):
         SYSTEMS["spatial_arm"].build(m_end=-0.1)
+
+
+def test_a_coordinate_without_mass_is_refused():
+    s = SpatialSystem("massless")
+    a, b = s.point("a", fixed=(0, 0, 0)), s.point("b")
+    s.unit_vector("w")
+    s.bar("rod", a, b, 0.5, 1.0)
+    s.torque("T", s.axis((0, 0, 1)), b - a, 0.5)
+    with pytest.raises(ParameterError, match=r"\['w'\] belong to no body"):
+        s.build()
+
+
+def test_docs_spatial_builder_example_runs(capsys):
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[2] / "docs" / "systems.md").read_text()
+    code = re.search(r"<!-- spatial-builder-example -->\s*```python\n(.*?)```", text, re.S).group(1)
+    env = {}
+    exec(compile(code, "docs/systems.md", "exec"), env)
+    assert capsys.readouterr().out.split() == ["9", "7", "2", "True"]
+    model = env["model"]
+    # the rod hanging at 30 degrees from the vertical, the table turning: a consistent state steps
+    w, d = np.array([0.0, 1.0, 0.0]), 0.5 * np.array([np.sin(0.5), 0.0, -np.cos(0.5)])
+    q = np.concatenate([np.zeros(3), d, w])  # blocks in the order added: top, tip, w
+    y = project(model, q, np.concatenate([np.zeros(3), [0.1, 0.2, 0.1], [-0.3, 0, 0]]))[1]
+    assert np.abs(model.constraints(q)).max() < 1e-15
+    qdd, _ = model.accelerations(q, y, np.array([0.1, -0.2]))
+    np.testing.assert_allclose(model.constraint_jacobian(q) @ qdd, -model.constraint_velocity_term(q, y), atol=1e-12)
