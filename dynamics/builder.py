@@ -141,6 +141,15 @@ def _positive(field, value):
     return float(value)
 
 
+def check_parameters(system, gravity, **positive):
+    """Name a system's bad parameter before the builder sees it: each of ``positive`` > 0, ``gravity`` finite."""
+    for name, value in positive.items():
+        if not (np.isfinite(value) and value > 0):
+            raise ParameterError(name, f"expected a positive number for {system}, got {value!r}")
+    if not np.isfinite(gravity):
+        raise ParameterError("gravity", f"expected a finite number (m/s^2) for {system}, got {gravity!r}")
+
+
 def annulus_reach(center, r_min, r_max, margin=1e-3, what="the base"):
     """Workspace check: points within ``(r_min, r_max)`` of ``center`` with a margin.
 

@@ -18,15 +18,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from .builder import check_parameters as _check
 from .errors import ParameterError
 from .spatial import SpatialSystem
 from .spatial_terms import cross
-
-
-def _check(system, gravity, **positive):
-    from .systems import _check as check  # the planar systems' check; imported late (systems imports this)
-
-    check(system, gravity, **positive)
 
 
 def delta_directions(k):

@@ -14,18 +14,10 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from .builder import PlanarSystem, all_of, annulus_reach
+from .builder import check_parameters as _check
 from .errors import ParameterError, UnknownNameError
 from .servo import LinearServo, PointTracking, bar_orientation_row, point_rows
 from .spatial_systems import arm_servo, delta, delta_servo, spatial_arm
-
-
-def _check(system, gravity, **positive):
-    """Name the bad parameter (``two_link.m1``) before the builder sees it."""
-    for name, value in positive.items():
-        if not (np.isfinite(value) and value > 0):
-            raise ParameterError(name, f"expected a positive number for {system}, got {value!r}")
-    if not np.isfinite(gravity):
-        raise ParameterError("gravity", f"expected a finite number (m/s^2) for {system}, got {gravity!r}")
 
 
 def two_link_arm(m1=0.2, m2=0.2, L1=0.4, L2=0.4, gravity=0.0):
