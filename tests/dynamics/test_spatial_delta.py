@@ -178,3 +178,21 @@ def test_reach_agrees_with_the_forward_kinematics():
     assert ok.all()
     back = np.array([delta_elbow_solution(points, k, **_geometry(p))[1] for k in range(3)]).T
     np.testing.assert_allclose(back, theta, atol=1e-10)
+
+
+@pytest.mark.parametrize("strategy, limits", [("seed", 20.0), ("qp", 12.0)])
+def test_a_saturating_run_is_the_same_in_the_compiled_and_the_python_loop(strategy, limits):
+    """The Delta's torques are about fixed axes (no W): the compiled kernels take it, to the reference's 1e-9."""
+    from reduction.registry import make_strategy
+
+    entry = SYSTEMS["delta"]
+    model = entry.build()
+    servo = entry.servo(model, make_path("pick_and_place", cycle_time=0.5, t_start=0.1))
+    q0 = assemble(model, servo, entry.guess, np.zeros(3))
+    setup = RunSetup(model, servo, q0, h=0.002, duration=0.7, P=25.0, D=10.0, limits=limits)
+    py, cc = (simulate(setup, make_strategy(strategy), engine=engine) for engine in ("python", "compiled"))
+    assert (py.engine, cc.engine, py.status, cc.status) == ("python", "compiled", "ok", "ok")
+    assert py.held.sum() >= 30  # the limits shaped the run
+    np.testing.assert_array_equal(cc.held, py.held)
+    for name in ("q", "y", "u_cmd", "u", "servo_error"):
+        np.testing.assert_allclose(getattr(cc, name), getattr(py, name), rtol=0, atol=1e-9, equal_nan=True)
