@@ -196,3 +196,18 @@ def test_an_unreachable_path_is_refused_with_time_and_point():
     servo = entry.servo(model, make_path("pick_and_place", center=(0.7, 0.0, -0.2)))
     with pytest.raises(WorkspaceError, match=r"at t=[0-9.]+ s: point \(.*m from the shoulder"):
         simulate(RunSetup(model, servo, np.asarray(entry.guess, float), h=0.002, duration=1.0, P=25.0, D=10.0))
+
+
+# the rough pose selects the mode for paths in front of the arm (x > 0); behind it, give a pose there
+@pytest.mark.parametrize("center", [(0.45, 0.0, -0.2), (0.3, 0.3, 0.0), (0.4, -0.25, -0.3)])
+@pytest.mark.parametrize("heading", [0.0, 90.0])
+def test_assembly_from_the_rough_pose_reaches_the_path_start_elbow_up(center, heading):
+    entry = SYSTEMS["spatial_arm"]
+    model = entry.build()
+    servo = entry.servo(model, make_path("pick_and_place", center=center, heading=heading))
+    q = assemble(model, servo, entry.guess, [0.002, -0.001, 0.0])
+    np.testing.assert_allclose(model.constraints(q), 0, atol=1e-13)
+    np.testing.assert_allclose(servo.value(q, 0.0), [0.002, -0.001, 0.0], atol=1e-13)
+    S, E, end = (model.point(q, name) for name in ("shoulder", "elbow", "end"))
+    w = q[3:6]
+    assert np.cross(E - S, end - E) @ w > 0  # the elbow bent downwards (positive theta3): elbow up

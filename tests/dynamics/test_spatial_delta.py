@@ -196,3 +196,17 @@ def test_a_saturating_run_is_the_same_in_the_compiled_and_the_python_loop(strate
     np.testing.assert_array_equal(cc.held, py.held)
     for name in ("q", "y", "u_cmd", "u", "servo_error"):
         np.testing.assert_allclose(getattr(cc, name), getattr(py, name), rtol=0, atol=1e-9, equal_nan=True)
+
+
+@pytest.mark.parametrize("z", [-0.7, -0.9, -1.0])
+@pytest.mark.parametrize("heading", [0.0, 45.0, 90.0])
+def test_assembly_from_the_rough_pose_reaches_the_path_start_elbows_out(z, heading):
+    entry = SYSTEMS["delta"]
+    model = entry.build()
+    servo = entry.servo(model, make_path("pick_and_place", center=(0.0, 0.0, z), heading=heading))
+    q = assemble(model, servo, entry.guess, [0.002, -0.001, 0.0])
+    np.testing.assert_allclose(model.constraints(q), 0, atol=1e-13)
+    np.testing.assert_allclose(servo.value(q, 0.0), [0.002, -0.001, 0.0], atol=1e-13)
+    for k in range(3):
+        e = delta_directions(k)[0]
+        assert (model.point(q, f"E{k + 1}") - model.point(q, f"A{k + 1}")) @ e > 0  # the elbow points outwards
