@@ -146,8 +146,12 @@ def second_moments(name, frame, mass, com, inertia):
     com, inertia = np.asarray(com, dtype=float), np.asarray(inertia, dtype=float)
     if X.shape[0] != 3 or np.linalg.matrix_rank(X, tol=1e-12 * np.abs(X).max()) != X.shape[1]:
         raise ParameterError(f"{name}.frame", f"expected k <= 3 independent body vectors (k, 3), got {X.T.tolist()}")
-    if com.shape != (3,) or inertia.shape != (3, 3) or not np.allclose(inertia, inertia.T, rtol=0, atol=1e-14):
-        raise ParameterError(f"{name}.inertia", "expected com (3,) and a symmetric inertia tensor (3, 3) (kg m^2)")
+    if com.shape != (3,) or not np.all(np.isfinite(com)):
+        raise ParameterError(f"{name}.com", f"expected 3 finite numbers (m), got {com.tolist()}")
+    asymmetric = inertia.shape == (3, 3) and np.abs(inertia - inertia.T).max() > 1e-12 * np.abs(inertia).max()
+    if inertia.shape != (3, 3) or not np.all(np.isfinite(inertia)) or asymmetric:
+        raise ParameterError(f"{name}.inertia", "expected a finite symmetric inertia tensor (3, 3) (kg m^2)")
+    inertia = 0.5 * (inertia + inertia.T)
     J_com = np.trace(inertia) / 2 * np.eye(3) - inertia
     scale = max(np.trace(inertia), mass * (com @ com), 1e-300)
     if np.linalg.eigvalsh(J_com).min() < -1e-12 * scale:

@@ -193,6 +193,10 @@ def test_bad_numbers_are_refused_before_anything_runs():
         s.bar("rod", a, b, length=-1.0, mass=1.0)
     with pytest.raises(ParameterError, match="bad.c.fixed"):
         s.point("c", fixed=(0, np.nan, 0))
+    with pytest.raises(ParameterError, match=r"lump\.inertia.*symmetric"):
+        s.body("lump", a, [b - a], [[0.5, 0, 0]], 1.0, [0.25, 0, 0], [[0, 1e-3, 0], [0, 0, 0], [0, 0, 0]])
+    with pytest.raises(ParameterError, match=r"lump\.com"):
+        s.body("lump", a, [b - a], [[0.5, 0, 0]], 1.0, [np.nan, 0, 0], np.zeros((3, 3)))
     with pytest.raises(ParameterError, match="T.vector"):
         s.torque("T", s.axis((0, 0, 1)), s.axis((1, 0, 0)), 1.0)
     with pytest.raises(ParameterError, match="torque"):
