@@ -62,10 +62,12 @@ def delta(
     coordinates; per arm its length, its plane, its forearm), l = 3:
     ``u = [T1, T2, T3]`` (N m) about ``t_k``, positive lowering the arm.
 
-    The dimensions are those of a mid-size pick-and-place Delta (about an
-    ABB IRB 340's scale: forearms 0.8 m, work plane about 0.8-0.9 m below
-    the base); the masses are light carbon-fibre arms with a 0.3 kg
-    platform and gripper.  Lengths in m, masses in kg.
+    The dimensions are chosen at the scale of industrial pick-and-place
+    Deltas (the ABB IRB 340 / 360 class: forearms of about 0.8 m, the work
+    plane about 0.9 m below the base, where the standard 25/305/25 mm cycle
+    fits at any heading), not copied from a data sheet; the masses are light
+    carbon-fibre arms with a 0.3 kg platform and gripper.  Lengths in m,
+    masses in kg.
     """
     _check(
         "delta",
