@@ -161,7 +161,10 @@ class NaturalCoordinateModel(ConstrainedModel):
         if self.W is not None:
             if self.W.shape != (l, n, n, n):
                 raise ParameterError("tensors", f"{self.name}: W has shape {self.W.shape}, expected {(l, n, n, n)}")
+            if not np.allclose(self.W, self.W.swapaxes(2, 3), rtol=1e-12, atol=0.0):
+                raise ParameterError("tensors", f"{self.name}: W must be symmetric in its last two axes")
             object.__setattr__(self, "_W_rows", self.W.reshape(l * n * n, n))
+        object.__setattr__(self, "_W_sparse", quadratic_entries(self.W))
         if self.point_index is None:
             object.__setattr__(self, "point_index", tuple(self.dim * k for k in range(len(self.point_names))))
 
@@ -178,17 +181,21 @@ class NaturalCoordinateModel(ConstrainedModel):
         return self.E.shape[0]
 
     def kernel_data(self):
-        """``(M, A, b, c, E, Q)``: the constant tensors of :mod:`dynamics.compiled.kernels`."""
-        return self.mass, self.A, self.b, self.c, self.E, self.gravity_force
+        """``(M, A, b, c, E, Q, W_at, W_v)``: the constant tensors of :mod:`dynamics.compiled.kernels`.
+
+        ``W_at`` (k, 4) int64, ``W_v`` (k,): the nonzero entries of ``W``,
+        ``W[j, i, a, b] = W_v[z]`` at ``W_at[z] = (j, i, a, b)`` (both of
+        each symmetric pair), k = 0 for a model with linear inputs
+        (:func:`quadratic_entries`).
+        """
+        return (self.mass, self.A, self.b, self.c, self.E, self.gravity_force, *self._W_sparse)
 
     def accelerations(self, q, y, u):
-        if self.W is not None:
-            return ConstrainedModel.accelerations(self, q, y, u)
         # the generic ConstrainedModel.accelerations, fused and compiled; numba loads at the first call,
         # not when the model is built (``servoreduce validate`` builds models and never steps them)
         from .compiled.kernels import accelerations
 
-        return accelerations(q, y, u, self._mass_inverse(), self.A, self.b, self.E, self.gravity_force)
+        return accelerations(q, y, u, self._mass_inverse(), self.A, self.b, self.E, self.gravity_force, *self._W_sparse)
 
     accelerations.__doc__ = ConstrainedModel.accelerations.__doc__
 
@@ -255,8 +262,24 @@ class NaturalCoordinateModel(ConstrainedModel):
 
 
 def fused(model):
-    """Whether the compiled kernels of :mod:`dynamics.compiled` take ``model`` (its tensors, linear inputs)."""
-    return hasattr(model, "kernel_data") and getattr(model, "W", None) is None
+    """Whether the compiled kernels of :mod:`dynamics.compiled` take ``model`` (its constant tensors)."""
+    return hasattr(model, "kernel_data")
+
+
+def quadratic_entries(W):
+    """The nonzero entries of the quadratic input part ``W`` (l, n, n, n), or of none.
+
+    Returns
+    -------
+    at : ndarray of int64, shape (k, 4)
+        ``(j, i, a, b)`` of each nonzero ``W[j, i, a, b]`` (both entries of
+        a symmetric pair ``(a, b)``, ``(b, a)``); k = 0 when ``W`` is None.
+    values : ndarray, shape (k,)
+    """
+    if W is None:
+        return np.empty((0, 4), dtype=np.int64), np.empty(0)
+    at = np.argwhere(W != 0).astype(np.int64).reshape(-1, 4)
+    return np.ascontiguousarray(at), np.ascontiguousarray(W[tuple(at.T)], dtype=float)
 
 
 # --- natural-coordinate primitives -----------------------------------------

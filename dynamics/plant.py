@@ -41,8 +41,8 @@ class Plant:
         self.model, self.substeps, self.friction = model, int(substeps), friction
         self._compiled = compiled and fused(model)
         if self._compiled:
-            _, A, b, c, E, Q = model.kernel_data()
-            self._data = (model._mass_inverse(), A, b, c, E, Q, PROJECTION_ITER)
+            _, A, b, c, E, Q, W_at, W_v = model.kernel_data()
+            self._data = (model._mass_inverse(), A, b, c, E, Q, W_at, W_v, PROJECTION_ITER)
             # numba loads with the kernels, here
             from .compiled.kernels import plant_step, plant_step_friction
 

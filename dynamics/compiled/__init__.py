@@ -31,6 +31,7 @@ from . import cache, ctc, inplace, kernels, lu, sensing
 from .cache import dispatchers, forget_stale, index_path, source_digest
 from .ctc import CONVERGED, newton, newton_message, newton_work, sensitivity
 from .inplace import model_data, plant_step
+from .kernels import _add_quadratic_jacobian as quadratic_jacobian_dense
 from .kernels import _input_matrix as input_matrix_dense
 from .kernels import _phi_q as phi_q_dense
 from .kernels import plant_step as plant_step_dense
@@ -64,6 +65,7 @@ __all__ = [
     "phi_q_dense",
     "plant_step",
     "plant_step_dense",
+    "quadratic_jacobian_dense",
     "sensing",
     "sensing_data",
     "sensitivity",

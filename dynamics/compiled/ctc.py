@@ -96,7 +96,7 @@ def newton(q0, y0, y, lam, u, free, S, l_c, reduced, h, P, D, model, servo, tol,
             return CONVERGED, it, start
         if it == max_iter:
             return NO_CONVERGENCE, it, start
-        ctc_jacobian(u, lam, y, h, P, D, model, G, Phi, H, tf, J)
+        ctc_jacobian(u, lam, y, h, P, D, model, G, q, Phi, H, tf, J)
         _reduce_jacobian(J, S, free, nm, l, l_c, reduced, Jr)
         if not lu_factor(Jr, N, piv):
             return SINGULAR, it, start
@@ -176,7 +176,7 @@ def sensitivity(q0, y0, y, lam, u, h, P, D, model, servo, w, B, X):
     n, m, l = y.size, lam.size, u.size
     nm = n + m
     ctc_residual(q0, y0, y, lam, u, h, P, D, model, G, r, c_s, bias, R, q, dy, Phi, H, tf)
-    ctc_jacobian(u, lam, y, h, P, D, model, G, Phi, H, tf, J)
+    ctc_jacobian(u, lam, y, h, P, D, model, G, q, Phi, H, tf, J)
     for i in range(nm):
         for j in range(nm):
             Jr[i, j] = J[i, j]

@@ -7,12 +7,14 @@ allocates once per run, with the small LU of :mod:`dynamics.compiled.lu`.  Used 
 loop with the Python one, and ``tests/dynamics/test_inplace.py`` each kernel
 with :mod:`dynamics.compiled.kernels`.
 
-Model data, as one tuple ``model = (M, M_inv, A_at, A_v, b, c, E_at, E_v, Q, fb, fc, ws)``
+Model data, as one tuple ``model = (M, M_inv, A_at, A_v, b, c, E_at, E_v, W_at, W_v, Q, fb, fc, ws)``
 (:func:`model_data`): ``M``, ``M_inv`` (n, n); the constraint Hessians
 ``A`` (m, n, n) of ``phi_k = 1/2 q^T A_k q + b_k^T q + c_k`` as their
 nonzero entries, ``A[k, i, j] = A_v[z]`` at ``A_at[z] = (k, i, j)``;
 ``b`` (m, n), ``c`` (m,); the input tensors ``E`` (l, n, n) with
-``H[:, j] = E_j q`` likewise; ``Q`` (n,) the constant generalized force (N);
+``H[:, j] = E_j q`` likewise; the quadratic input part ``W`` (l, n, n, n),
+``H[i, j] += q^T W_ji q``, likewise (``W_at`` (k, 4): ``(j, i, a, b)``; k = 0
+for a model with linear inputs, :func:`dynamics.model.quadratic_entries`); ``Q`` (n,) the constant generalized force (N);
 ``fb``, ``fc`` (l,) and ``ws`` the joint friction ``tau_j = fb_j w_j + fc_j
 tanh(w_j / ws)``, ``w = H^T y`` (:mod:`dynamics.friction`), with ``fb``, ``fc``
 empty for none (that path is the friction-free one, unchanged).
@@ -35,17 +37,17 @@ def sparse(T):
 
 
 def model_data(model, friction=None):
-    """The tuple ``(M, M_inv, A_at, A_v, b, c, E_at, E_v, Q, fb, fc, ws)`` of a natural-coordinate model.
+    """The tuple ``(M, M_inv, A_at, A_v, b, c, E_at, E_v, W_at, W_v, Q, fb, fc, ws)`` of a natural-coordinate model.
 
     ``friction`` (:class:`dynamics.friction.Friction` or None): the joint
     friction the kernels apply to this model.
     """
-    M, A, b, c, E, Q = model.kernel_data()
+    M, A, b, c, E, Q, W_at, W_v = model.kernel_data()
     f = np.ascontiguousarray
     dense = [f(a, dtype=float) for a in (M, model._mass_inverse(), b, c, Q)]
     none = np.empty(0)
     fr = (none, none, 1.0) if friction is None else friction.coefficients(model.l)
-    return (*dense[:2], *sparse(A), *dense[2:4], *sparse(E), dense[4], *fr)
+    return (*dense[:2], *sparse(A), *dense[2:4], *sparse(E), W_at, W_v, dense[4], *fr)
 
 
 @njit(cache=True)
@@ -60,14 +62,16 @@ def phi_q(A_at, A_v, b, q, Phi):
 
 
 @njit(cache=True)
-def input_matrix(E_at, E_v, q, H):
-    """``H[:, j] = E_j q`` (n, l) into ``H``."""
+def input_matrix(E_at, E_v, W_at, W_v, q, H):
+    """``H[i, j] = (E_j q)_i + q^T W_ji q`` (n, l) into ``H``."""
     n, l = H.shape
     for i in range(n):
         for j in range(l):
             H[i, j] = 0.0
     for z in range(E_v.size):
         H[E_at[z, 1], E_at[z, 0]] += E_v[z] * q[E_at[z, 2]]
+    for z in range(W_v.size):
+        H[W_at[z, 1], W_at[z, 0]] += W_v[z] * q[W_at[z, 2]] * q[W_at[z, 3]]
 
 
 @njit(cache=True)
@@ -78,13 +82,13 @@ def ctc_residual(q0, y0, y, lam, u, h, P, D, model, G, r, c_s, bias, R, q, dy, P
     with friction, its torques ``tf[0]`` and slopes ``tf[1]`` (2, l) at ``y``
     in the work arrays for :func:`ctc_jacobian`.
     """
-    M, _, A_at, A_v, b, c, E_at, E_v, Q, fb, fc, ws = model
+    M, _, A_at, A_v, b, c, E_at, E_v, W_at, W_v, Q, fb, fc, ws = model
     n, m, l = q0.size, b.shape[0], u.size
     for i in range(n):
         q[i] = q0[i] + h * y[i]
         dy[i] = y[i] - y0[i]
     phi_q(A_at, A_v, b, q, Phi)
-    input_matrix(E_at, E_v, q, H)
+    input_matrix(E_at, E_v, W_at, W_v, q, H)
     if fb.size:
         _friction(H, y, fb, fc, ws, tf)
     for i in range(n):
@@ -115,9 +119,12 @@ def ctc_residual(q0, y0, y, lam, u, h, P, D, model, G, r, c_s, bias, R, q, dy, P
 
 
 @njit(cache=True)
-def ctc_jacobian(u, lam, y, h, P, D, model, G, Phi, H, tf, J):
-    """The full Jacobian (N, N) of :func:`ctc_residual` with respect to ``[y, lam, u]`` into ``J``."""
-    M, _, A_at, A_v, b, _, E_at, E_v, _, fb, _, _ = model
+def ctc_jacobian(u, lam, y, h, P, D, model, G, q, Phi, H, tf, J):
+    """The full Jacobian (N, N) of :func:`ctc_residual` with respect to ``[y, lam, u]`` into ``J``.
+
+    ``q``, ``Phi``, ``H`` and ``tf``: as :func:`ctc_residual` leaves them.
+    """
+    M, _, A_at, A_v, b, _, E_at, E_v, W_at, W_v, _, fb, _, _ = model
     n, m, l = M.shape[0], b.shape[0], u.size
     N = n + m + l
     for i in range(N):
@@ -132,6 +139,8 @@ def ctc_jacobian(u, lam, y, h, P, D, model, G, Phi, H, tf, J):
         J[E_at[z, 1], E_at[z, 2]] -= h * u[E_at[z, 0]] * E_v[z]
     if fb.size:
         _friction_jacobian(y, h, E_at, E_v, H, tf, J)
+    if W_v.size:
+        _quadratic_jacobian(u, q, y, h, W_at, W_v, H, tf, fb.size > 0, J)
     for i in range(n):
         for k in range(m):
             J[i, n + k] = Phi[k, i]
@@ -175,17 +184,36 @@ def _friction_jacobian(y, h, E_at, E_v, H, tf, J):
 
 
 @njit(cache=True)
+def _quadratic_jacobian(u, q, y, h, W_at, W_v, H, tf, friction, J):
+    """The terms of ``W`` in ``J_yy``: ``-h sum_j u_f,j 2 W_j q`` and, with friction, ``H diag(tau') dw/dy``'s.
+
+    ``u_f = u - tau`` (the inputs less the friction torques ``tf[0]``);
+    ``dw_j/dy_a`` gains ``h (2 W_j q)^T y``, ``w = H(q)^T y``, ``q = q0 + h y``.
+    """
+    n = q.size
+    for z in range(W_v.size):
+        j, i, a = W_at[z, 0], W_at[z, 1], W_at[z, 2]
+        dH = 2.0 * W_v[z] * q[W_at[z, 3]]  # this entry's part of dH[i, j]/dq_a
+        u_f = u[j] - tf[0, j] if friction else u[j]
+        J[i, a] -= h * u_f * dH
+        if friction:
+            c = h * tf[1, j] * dH * y[i]
+            for r in range(n):
+                J[r, a] += c * H[r, j]
+
+
+@njit(cache=True)
 def accelerations(q, y, u, model, qdd, w):
     """Forward dynamics ``qdd`` (n,) of ``M qdd + Phi_q^T lam = Q + H u``, ``Phi_q qdd = -Phi_q' y``.
 
     ``w = (Phi (m, n), H (n, l), W (n, m), S (m, m), f (n,), rhs (m,), piv (m,))``
     are work arrays.  Returns False if ``Phi_q M^-1 Phi_q^T`` is singular.
     """
-    _, M_inv, A_at, A_v, b, _, E_at, E_v, Q, fb, fc, ws = model
+    _, M_inv, A_at, A_v, b, _, E_at, E_v, W_at, W_v, Q, fb, fc, ws = model
     Phi, H, W, S, f, rhs, piv = w
     n, m, l = q.size, b.shape[0], u.size
     phi_q(A_at, A_v, b, q, Phi)
-    input_matrix(E_at, E_v, q, H)
+    input_matrix(E_at, E_v, W_at, W_v, q, H)
     for i in range(n):
         s = Q[i]
         for j in range(l):

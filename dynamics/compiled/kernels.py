@@ -6,7 +6,10 @@ fused into one call for models whose data are constant tensors:
 
 * ``Phi_q = A q + b`` with ``A`` (m, n, n), ``b`` (m, n);
   ``phi_k = 1/2 q^T A_k q + b_k^T q + c_k``;
-* ``H[:, j] = E_j q`` with ``E`` (l, n, n);
+* ``H[i, j] = (E_j q)_i + q^T W_ji q`` with ``E`` (l, n, n) and ``W``
+  (l, n, n, n) as its nonzero entries, ``W[j, i, a, b] = W_v[z]`` at
+  ``W_at[z] = (j, i, a, b)`` (:func:`dynamics.model.quadratic_entries`;
+  none for a model with linear inputs);
 * ``M`` constant, ``F = Q`` constant;
 * linear servo constraints ``phi_s = G q - r(t)``, ``G`` (l, n) constant.
 
@@ -33,7 +36,8 @@ def _phi_q(A, b, q):
 
 
 @njit(cache=True)
-def _input_matrix(E, q):
+def _input_matrix(E, W_at, W_v, q):
+    """``H`` (n, l): ``H[i, j] = (E_j q)_i + q^T W_ji q``."""
     l, n = E.shape[0], E.shape[1]
     H = np.empty((n, l))
     for j in range(l):
@@ -42,11 +46,20 @@ def _input_matrix(E, q):
             for k in range(n):
                 s += E[j, i, k] * q[k]
             H[i, j] = s
+    for z in range(W_v.size):
+        H[W_at[z, 1], W_at[z, 0]] += W_v[z] * q[W_at[z, 2]] * q[W_at[z, 3]]
     return H
 
 
 @njit(cache=True)
-def ctc_residual(q0, y0, y, lam, u, h, P, D, M, A, b, c, E, Q, G, r, c_s, bias, jacobian, fb, fc, ws):
+def _add_quadratic_jacobian(W_at, W_v, w, q, scale, K):
+    """``K += scale sum_j w_j 2 W_j q``: the quadratic part of ``d(H w)/dq`` (n, n), scaled."""
+    for z in range(W_v.size):
+        K[W_at[z, 1], W_at[z, 2]] += scale * 2.0 * w[W_at[z, 0]] * W_v[z] * q[W_at[z, 3]]
+
+
+@njit(cache=True)
+def ctc_residual(q0, y0, y, lam, u, h, P, D, M, A, b, c, E, Q, W_at, W_v, G, r, c_s, bias, jacobian, fb, fc, ws):
     """Residual ``[R5, R6, R7]`` and Jacobian of the CTC step (see :mod:`dynamics.ctc`).
 
     ``fb``, ``fc`` (l,) and ``ws``: the joint friction the step models
@@ -57,7 +70,7 @@ def ctc_residual(q0, y0, y, lam, u, h, P, D, M, A, b, c, E, Q, G, r, c_s, bias, 
     q = q0 + h * y
     dy = y - y0
     Phi = _phi_q(A, b, q)
-    H = _input_matrix(E, q)
+    H = _input_matrix(E, W_at, W_v, q)
     u_f = u  # the inputs less the friction torques
     slope = np.zeros(l)
     if fb.size:
@@ -74,16 +87,21 @@ def ctc_residual(q0, y0, y, lam, u, h, P, D, M, A, b, c, E, Q, G, r, c_s, bias, 
     if not jacobian:
         return R, np.empty((0, 0))
     J = np.zeros((N, N))
-    K = np.zeros((n, n))  # sum_k lam_k A_k - sum_j u_f,j E_j
+    K = np.zeros((n, n))  # sum_k lam_k A_k - sum_j u_f,j (E_j + 2 W_j q)
     for k in range(m):
         K += lam[k] * A[k]
     for j in range(l):
         K -= u_f[j] * E[j]
+    _add_quadratic_jacobian(W_at, W_v, u_f, q, -1.0, K)
     J[:n, :n] = M / h + h * K
-    if fb.size:  # + H diag(tau') dw/dy, dw_j/dy = (E_j q + h E_j^T y)^T
+    if fb.size:  # + H diag(tau') dw/dy, dw_j/dy = H[:, j] + h (E_j + 2 W_j q)^T y
+        dw = np.empty((l, n))
         for j in range(l):
-            dw = H[:, j] + h * (E[j].T @ y)
-            J[:n, :n] += slope[j] * np.outer(H[:, j], dw)
+            dw[j] = H[:, j] + h * (E[j].T @ y)
+        for z in range(W_v.size):  # (2 W_j q)^T y: d/dq_a of sum_i y_i q^T W_ji q
+            dw[W_at[z, 0], W_at[z, 2]] += 2.0 * h * W_v[z] * y[W_at[z, 1]] * q[W_at[z, 3]]
+        for j in range(l):
+            J[:n, :n] += slope[j] * np.outer(H[:, j], dw[j])
     J[:n, n : n + m] = Phi.T
     J[:n, n + m :] = -H
     J[n : n + m, :n] = Phi / h
@@ -92,10 +110,10 @@ def ctc_residual(q0, y0, y, lam, u, h, P, D, M, A, b, c, E, Q, G, r, c_s, bias, 
 
 
 @njit(cache=True)
-def accelerations(q, y, u, M_inv, A, b, E, Q):
+def accelerations(q, y, u, M_inv, A, b, E, Q, W_at, W_v):
     """``(qdd, lam)`` of ``M qdd + Phi_q^T lam = Q + H u``, ``Phi_q qdd = -Phi_q' y``."""
     Phi = _phi_q(A, b, q)
-    f = Q + _input_matrix(E, q) @ u
+    f = Q + _input_matrix(E, W_at, W_v, q) @ u
     W = M_inv @ Phi.T
     a0 = M_inv @ f
     m = b.shape[0]
@@ -125,9 +143,9 @@ def _project(q, y, M_inv, A, b, c, iterations):
 
 
 @njit(cache=True)
-def friction_inputs(q, y, u, E, fb, fc, ws):
+def friction_inputs(q, y, u, E, W_at, W_v, fb, fc, ws):
     """``u - tau(H(q)^T y)``: the inputs with the joints' friction torques (:mod:`dynamics.friction`)."""
-    H = _input_matrix(E, q)
+    H = _input_matrix(E, W_at, W_v, q)
     out = u.copy()
     for j in range(u.size):
         w = 0.0
@@ -138,23 +156,23 @@ def friction_inputs(q, y, u, E, fb, fc, ws):
 
 
 @njit(cache=True)
-def _stage(q, y, u, M_inv, A, b, E, Q, fb, fc, ws):
+def _stage(q, y, u, M_inv, A, b, E, Q, W_at, W_v, fb, fc, ws):
     """One RK4 stage's accelerations with the joints' friction."""
-    return accelerations(q, y, friction_inputs(q, y, u, E, fb, fc, ws), M_inv, A, b, E, Q)[0]
+    return accelerations(q, y, friction_inputs(q, y, u, E, W_at, W_v, fb, fc, ws), M_inv, A, b, E, Q, W_at, W_v)[0]
 
 
 @njit(cache=True)
-def plant_step_friction(q, y, u, dt, substeps, M_inv, A, b, c, E, Q, iterations, fb, fc, ws):
+def plant_step_friction(q, y, u, dt, substeps, M_inv, A, b, c, E, Q, W_at, W_v, iterations, fb, fc, ws):
     """RK4 substeps with projection and joint friction ``b`` = ``fb``, ``F_c`` = ``fc`` (l,), ``w_s`` = ``ws``."""
     dt = dt / substeps
     for _ in range(substeps):
-        a1 = _stage(q, y, u, M_inv, A, b, E, Q, fb, fc, ws)
+        a1 = _stage(q, y, u, M_inv, A, b, E, Q, W_at, W_v, fb, fc, ws)
         q2, y2 = q + 0.5 * dt * y, y + 0.5 * dt * a1
-        a2 = _stage(q2, y2, u, M_inv, A, b, E, Q, fb, fc, ws)
+        a2 = _stage(q2, y2, u, M_inv, A, b, E, Q, W_at, W_v, fb, fc, ws)
         q3, y3 = q + 0.5 * dt * y2, y + 0.5 * dt * a2
-        a3 = _stage(q3, y3, u, M_inv, A, b, E, Q, fb, fc, ws)
+        a3 = _stage(q3, y3, u, M_inv, A, b, E, Q, W_at, W_v, fb, fc, ws)
         q4, y4 = q + dt * y3, y + dt * a3
-        a4 = _stage(q4, y4, u, M_inv, A, b, E, Q, fb, fc, ws)
+        a4 = _stage(q4, y4, u, M_inv, A, b, E, Q, W_at, W_v, fb, fc, ws)
         q = q + dt / 6 * (y + 2 * y2 + 2 * y3 + y4)
         y = y + dt / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
         q, y = _project(q, y, M_inv, A, b, c, iterations)
@@ -162,7 +180,7 @@ def plant_step_friction(q, y, u, dt, substeps, M_inv, A, b, c, E, Q, iterations,
 
 
 @njit(cache=True)
-def plant_step(q, y, u, dt, substeps, M_inv, A, b, c, E, Q, iterations):
+def plant_step(q, y, u, dt, substeps, M_inv, A, b, c, E, Q, W_at, W_v, iterations):
     """RK4 substeps with projection (see :class:`dynamics.plant.Plant`), without friction.
 
     :func:`plant_step_friction` is the same with joint friction; this one is kept apart so the
@@ -170,13 +188,13 @@ def plant_step(q, y, u, dt, substeps, M_inv, A, b, c, E, Q, iterations):
     """
     dt = dt / substeps
     for _ in range(substeps):
-        a1 = accelerations(q, y, u, M_inv, A, b, E, Q)[0]
+        a1 = accelerations(q, y, u, M_inv, A, b, E, Q, W_at, W_v)[0]
         q2, y2 = q + 0.5 * dt * y, y + 0.5 * dt * a1
-        a2 = accelerations(q2, y2, u, M_inv, A, b, E, Q)[0]
+        a2 = accelerations(q2, y2, u, M_inv, A, b, E, Q, W_at, W_v)[0]
         q3, y3 = q + 0.5 * dt * y2, y + 0.5 * dt * a2
-        a3 = accelerations(q3, y3, u, M_inv, A, b, E, Q)[0]
+        a3 = accelerations(q3, y3, u, M_inv, A, b, E, Q, W_at, W_v)[0]
         q4, y4 = q + dt * y3, y + dt * a3
-        a4 = accelerations(q4, y4, u, M_inv, A, b, E, Q)[0]
+        a4 = accelerations(q4, y4, u, M_inv, A, b, E, Q, W_at, W_v)[0]
         q = q + dt / 6 * (y + 2 * y2 + 2 * y3 + y4)
         y = y + dt / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
         q, y = _project(q, y, M_inv, A, b, c, iterations)

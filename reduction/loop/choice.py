@@ -101,8 +101,6 @@ def compiled_reason(setup, strategy):
     ):
         if type(obj) is not cls:
             return f"{what} {type(obj).__name__} (it needs {cls.__name__})"
-        if getattr(obj, "W", None) is not None:
-            return f"{what} {obj.name} (its inputs are quadratic in q: torques between moving spatial bodies)"
     reason = _measurement_reason(setup.measurement)
     if reason is not None:
         return reason

@@ -18,6 +18,7 @@ import numpy as np
 from numba import njit
 
 from dynamics.compiled import input_matrix_dense as _input_matrix
+from dynamics.compiled import quadratic_jacobian_dense as _add_quadratic_jacobian
 from dynamics.compiled import phi_q_dense as _phi_q
 
 
@@ -171,17 +172,17 @@ def _mass_weighted(M_inv, Phi):
 
 
 @njit(cache=True)
-def _acc_jvp(q, y, u, Dq, Dy, Du, M_inv, A, b, E, Q):
+def _acc_jvp(q, y, u, Dq, Dy, Du, M_inv, A, b, E, Q, W_at, W_v):
     """Accelerations ``a`` of the plant and their derivatives ``Da`` along directions (n, d).
 
     ``M a + Phi^T lam = Q + H(q) u``, ``Phi a = -gamma``, ``gamma_k = y^T A_k y``.
-    With ``g = H Du + (sum_j u_j E_j - sum_k lam_k A_k) Dq``:
+    With ``g = H Du + (sum_j u_j (E_j + 2 W_j q) - sum_k lam_k A_k) Dq``:
     ``Dlam = S^{-1} (R_a Dq + 2 R_y Dy + W^T g)``, ``Da = M^{-1} g - W Dlam``,
     ``W = M^{-1} Phi^T``, ``S = Phi W``, ``R_v[k] = (A_k v)^T``.
     """
     n, m = q.size, b.shape[0]
     Phi = _phi_q(A, b, q)
-    H = _input_matrix(E, q)
+    H = _input_matrix(E, W_at, W_v, q)
     W, Ls = _mass_weighted(M_inv, Phi)
     a = _mv(M_inv, Q + _mv(H, u))  # a0, then a
     Ry = rows(A, y)
@@ -190,6 +191,7 @@ def _acc_jvp(q, y, u, Dq, Dy, Du, M_inv, A, b, E, Q):
         for k in range(m):
             a[i] -= W[i, k] * lam[k]
     Kc = _combine(E, u)
+    _add_quadratic_jacobian(W_at, W_v, u, q, 1.0, Kc)
     for k in range(m):
         for i in range(n):
             for j in range(n):
@@ -236,20 +238,20 @@ def _project_jvp(q, y, Dq, Dy, M_inv, A, b, c, iterations):
 
 
 @njit(cache=True)
-def step_jvp(q, y, u, Dq, Dy, Du, dt, substeps, M_inv, A, b, c, E, Q, iterations):
+def step_jvp(q, y, u, Dq, Dy, Du, dt, substeps, M_inv, A, b, c, E, Q, W_at, W_v, iterations):
     """One plant step (RK4 substeps with projection) and its derivative along (Dq, Dy, Du)."""
     dt = dt / substeps
     for _ in range(substeps):
-        a1, D1 = _acc_jvp(q, y, u, Dq, Dy, Du, M_inv, A, b, E, Q)
+        a1, D1 = _acc_jvp(q, y, u, Dq, Dy, Du, M_inv, A, b, E, Q, W_at, W_v)
         q2, y2 = _axpy(q, 0.5 * dt, y), _axpy(y, 0.5 * dt, a1)
         Dq2, Dy2 = _axpy(Dq, 0.5 * dt, Dy), _axpy(Dy, 0.5 * dt, D1)
-        a2, D2 = _acc_jvp(q2, y2, u, Dq2, Dy2, Du, M_inv, A, b, E, Q)
+        a2, D2 = _acc_jvp(q2, y2, u, Dq2, Dy2, Du, M_inv, A, b, E, Q, W_at, W_v)
         q3, y3 = _axpy(q, 0.5 * dt, y2), _axpy(y, 0.5 * dt, a2)
         Dq3, Dy3 = _axpy(Dq, 0.5 * dt, Dy2), _axpy(Dy, 0.5 * dt, D2)
-        a3, D3 = _acc_jvp(q3, y3, u, Dq3, Dy3, Du, M_inv, A, b, E, Q)
+        a3, D3 = _acc_jvp(q3, y3, u, Dq3, Dy3, Du, M_inv, A, b, E, Q, W_at, W_v)
         q4, y4 = _axpy(q, dt, y3), _axpy(y, dt, a3)
         Dq4, Dy4 = _axpy(Dq, dt, Dy3), _axpy(Dy, dt, D3)
-        a4, D4 = _acc_jvp(q4, y4, u, Dq4, Dy4, Du, M_inv, A, b, E, Q)
+        a4, D4 = _acc_jvp(q4, y4, u, Dq4, Dy4, Du, M_inv, A, b, E, Q, W_at, W_v)
         q, y = _rk4(q, dt / 6, y, y2, y3, y4), _rk4(y, dt / 6, a1, a2, a3, a4)
         Dq, Dy = _rk4(Dq, dt / 6, Dy, Dy2, Dy3, Dy4), _rk4(Dy, dt / 6, D1, D2, D3, D4)
         q, y, Dq, Dy = _project_jvp(q, y, Dq, Dy, M_inv, A, b, c, iterations)

@@ -46,7 +46,7 @@ FD_STEP = 1e-6
 
 
 @njit(cache=True)
-def rollout(q0, y0, U, dt, substeps, M_inv, A, b, c, E, Q, iterations):
+def rollout(q0, y0, U, dt, substeps, M_inv, A, b, c, E, Q, W_at, W_v, iterations):
     """States ``(q, y)`` each (N+1, n) of the plant driven by ``U`` (N, l) from ``(q0, y0)``.
 
     Stops at the first non-finite state (the rest stays NaN).
@@ -56,7 +56,7 @@ def rollout(q0, y0, U, dt, substeps, M_inv, A, b, c, E, Q, iterations):
     ys = np.full((N + 1, n), np.nan)
     qs[0], ys[0] = q0, y0
     for k in range(N):
-        q, y = plant_step(qs[k], ys[k], U[k], dt, substeps, M_inv, A, b, c, E, Q, iterations)
+        q, y = plant_step(qs[k], ys[k], U[k], dt, substeps, M_inv, A, b, c, E, Q, W_at, W_v, iterations)
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(y))):
             break
         qs[k + 1], ys[k + 1] = q, y
@@ -74,7 +74,7 @@ def tangent_basis(q, y, A, b):
 
 
 @njit(cache=True)
-def linearize(qs, ys, U, dt, substeps, M_inv, A, b, c, E, Q, iterations):
+def linearize(qs, ys, U, dt, substeps, M_inv, A, b, c, E, Q, W_at, W_v, iterations):
     """Tangent-linear plant map along a trajectory.
 
     Parameters
@@ -112,7 +112,9 @@ def linearize(qs, ys, U, dt, substeps, M_inv, A, b, c, E, Q, iterations):
         Dy[:, :r] = T[k, n:]
         for j in range(l):
             Du[j, r + j] = 1.0
-        _, _, Dq, Dy = step_jvp(qs[k], ys[k], U[k], Dq, Dy, Du, dt, substeps, M_inv, A, b, c, E, Q, iterations)
+        _, _, Dq, Dy = step_jvp(
+            qs[k], ys[k], U[k], Dq, Dy, Du, dt, substeps, M_inv, A, b, c, E, Q, W_at, W_v, iterations
+        )
         J = np.empty((2 * n, d))
         J[:n], J[n:] = Dq, Dy
         Z = mtm(T[k + 1], J)
@@ -150,8 +152,8 @@ def _servo_rows(servo, qs, t, T):
 
 class CompiledMap:
     def __init__(self, model, substeps, h):
-        _, A, b, c, E, Q = model.kernel_data()
-        self.data = (model._mass_inverse(), A, b, c, E, Q, PROJECTION_ITER)
+        _, A, b, c, E, Q, W_at, W_v = model.kernel_data()
+        self.data = (model._mass_inverse(), A, b, c, E, Q, W_at, W_v, PROJECTION_ITER)
         self.h, self.substeps = float(h), int(substeps)
 
     def rollout(self, q0, y0, U):

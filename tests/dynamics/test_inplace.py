@@ -62,7 +62,7 @@ def test_ctc_residual_and_jacobian_equal_the_generic_ones(rng, name, friction):
         t = rng.uniform(0, 5)
         G, r, c_s, bias = servo.linear_terms(t)
         inplace.ctc_residual(q0, y0, y, lam, u, ctc.h, ctc.P, ctc.D, data, G, r, c_s, bias, R, q, dy, Phi, H, tf)
-        inplace.ctc_jacobian(u, lam, y, ctc.h, ctc.P, ctc.D, data, G, Phi, H, tf, J)
+        inplace.ctc_jacobian(u, lam, y, ctc.h, ctc.P, ctc.D, data, G, q, Phi, H, tf, J)
         R_ref, J_ref = ctc.residual_jacobian(q0, y0, t, y, lam, u)
         R_fused, J_fused = ctc._fused_residual(q0, y0, t, y, lam, u)  # the dense kernel of the Python loop
         np.testing.assert_allclose(R_fused, R_ref, rtol=1e-11, atol=1e-9)

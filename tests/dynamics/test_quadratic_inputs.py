@@ -43,9 +43,9 @@ def test_input_matrix_jacobian_against_central_differences():
     np.testing.assert_allclose(model.input_matrix_jacobian(q, u), fd, rtol=1e-8, atol=1e-8)
 
 
-def test_a_model_with_quadratic_inputs_is_not_fused_and_steps_by_the_generic_solve():
+def test_a_model_with_quadratic_inputs_is_fused_and_its_compiled_accelerations_solve_the_dae():
     model, rng = _with_quadratic_inputs(2)
-    assert fused(two_link_arm()) and not fused(model)
+    assert fused(two_link_arm()) and fused(model)
     q, y, u = np.array([0, 0, 0.3, -0.2, 0.5, -0.5]), rng.normal(size=model.n), rng.normal(size=model.l)
     qdd, lam = model.accelerations(q, y, u)
     M, Phi_q = model.mass, model.constraint_jacobian(q)
@@ -58,3 +58,11 @@ def test_a_W_of_the_wrong_shape_is_refused():
     model = two_link_arm()
     with pytest.raises(ParameterError, match="W has shape"):
         replace(model, W=np.zeros((model.l, model.n, model.n)))
+
+
+def test_a_W_not_symmetric_in_its_last_two_axes_is_refused():
+    model = two_link_arm()
+    W = np.zeros((model.l, model.n, model.n, model.n))
+    W[0, 1, 2, 3] = 1.0
+    with pytest.raises(ParameterError, match="symmetric"):
+        replace(model, W=W)
