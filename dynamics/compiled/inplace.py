@@ -14,7 +14,8 @@ nonzero entries, ``A[k, i, j] = A_v[z]`` at ``A_at[z] = (k, i, j)``;
 ``b`` (m, n), ``c`` (m,); the input tensors ``E`` (l, n, n) with
 ``H[:, j] = E_j q`` likewise; the quadratic input part ``W`` (l, n, n, n),
 ``H[i, j] += q^T W_ji q``, likewise (``W_at`` (k, 4): ``(j, i, a, b)``; k = 0
-for a model with linear inputs, :func:`dynamics.model.quadratic_entries`); ``Q`` (n,) the constant generalized force (N);
+for a model with linear inputs, :func:`dynamics.model.quadratic_entries`);
+``Q`` (n,) the constant generalized force (N);
 ``fb``, ``fc`` (l,) and ``ws`` the joint friction ``tau_j = fb_j w_j + fc_j
 tanh(w_j / ws)``, ``w = H^T y`` (:mod:`dynamics.friction`), with ``fb``, ``fc``
 empty for none (that path is the friction-free one, unchanged).

@@ -18,8 +18,8 @@ import numpy as np
 from numba import njit
 
 from dynamics.compiled import input_matrix_dense as _input_matrix
-from dynamics.compiled import quadratic_jacobian_dense as _add_quadratic_jacobian
 from dynamics.compiled import phi_q_dense as _phi_q
+from dynamics.compiled import quadratic_jacobian_dense as _add_quadratic_jacobian
 
 
 @njit(cache=True)
