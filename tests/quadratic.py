@@ -31,3 +31,16 @@ class GenericModel(NaturalCoordinateModel):
 def generic(model):
     """The same model, its accelerations by :meth:`ConstrainedModel.accelerations` (the Python reference)."""
     return GenericModel(**{f.name: getattr(model, f.name) for f in fields(model)})
+
+
+class UnfusedModel(GenericModel):
+    """The same again, without ``kernel_data``: the CTC step and the plant take the generic, unfused code."""
+
+    @property
+    def kernel_data(self):
+        raise AttributeError("kernel_data: this model runs the generic model-interface code only")
+
+
+def unfused(model):
+    """``model`` as :class:`UnfusedModel` (the Python reference of every fused kernel)."""
+    return UnfusedModel(**{f.name: getattr(model, f.name) for f in fields(model)})
