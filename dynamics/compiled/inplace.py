@@ -7,15 +7,16 @@ allocates once per run, with the small LU of :mod:`dynamics.compiled.lu`.  Used 
 loop with the Python one, and ``tests/dynamics/test_inplace.py`` each kernel
 with :mod:`dynamics.compiled.kernels`.
 
-Model data, as one tuple ``model = (M, M_inv, A_at, A_v, b, c, E_at, E_v, W_at, W_v, Q, fb, fc, ws)``
+Model data, as one tuple ``model = (M, M_inv, A_at, A_v, b, c, E_at, E_v, Q, fb, fc, ws)``
 (:func:`model_data`): ``M``, ``M_inv`` (n, n); the constraint Hessians
 ``A`` (m, n, n) of ``phi_k = 1/2 q^T A_k q + b_k^T q + c_k`` as their
 nonzero entries, ``A[k, i, j] = A_v[z]`` at ``A_at[z] = (k, i, j)``;
-``b`` (m, n), ``c`` (m,); the input tensors ``E`` (l, n, n) with
-``H[:, j] = E_j q`` likewise; the quadratic input part ``W`` (l, n, n, n),
-``H[i, j] += q^T W_ji q``, likewise (``W_at`` (k, 4): ``(j, i, a, b)``; k = 0
-for a model with linear inputs, :func:`dynamics.model.quadratic_entries`);
-``Q`` (n,) the constant generalized force (N);
+``b`` (m, n), ``c`` (m,); the input columns ``H[i, j] = (E_j q)_i + q^T W_ji q``
+as the entries of ``E`` (l, n, n) and of ``W`` (l, n, n, n) in one list
+(:func:`input_entries`): ``E_at[z] = (j, i, a, -1)`` for ``E[j, i, a] = E_v[z]``,
+``E_at[z] = (j, i, a, b)`` for ``W[j, i, a, b] = E_v[z]`` (none for a model
+with linear inputs: one list keeps the tuple, its numba type and the planar
+step's cost as they were); ``Q`` (n,) the constant generalized force (N);
 ``fb``, ``fc`` (l,) and ``ws`` the joint friction ``tau_j = fb_j w_j + fc_j
 tanh(w_j / ws)``, ``w = H^T y`` (:mod:`dynamics.friction`), with ``fb``, ``fc``
 empty for none (that path is the friction-free one, unchanged).
@@ -38,7 +39,7 @@ def sparse(T):
 
 
 def model_data(model, friction=None):
-    """The tuple ``(M, M_inv, A_at, A_v, b, c, E_at, E_v, W_at, W_v, Q, fb, fc, ws)`` of a natural-coordinate model.
+    """The tuple ``(M, M_inv, A_at, A_v, b, c, E_at, E_v, Q, fb, fc, ws)`` of a natural-coordinate model.
 
     ``friction`` (:class:`dynamics.friction.Friction` or None): the joint
     friction the kernels apply to this model.
@@ -48,7 +49,17 @@ def model_data(model, friction=None):
     dense = [f(a, dtype=float) for a in (M, model._mass_inverse(), b, c, Q)]
     none = np.empty(0)
     fr = (none, none, 1.0) if friction is None else friction.coefficients(model.l)
-    return (*dense[:2], *sparse(A), *dense[2:4], *sparse(E), W_at, W_v, dense[4], *fr)
+    return (*dense[:2], *sparse(A), *dense[2:4], *input_entries(E, W_at, W_v), dense[4], *fr)
+
+
+def input_entries(E, W_at, W_v):
+    """The entries (k, 4) int64 and (k,) of ``E`` (l, n, n), ``(j, i, a, -1)``, then of ``W``, ``(j, i, a, b)``.
+
+    ``W_at``, ``W_v``: ``W``'s entries (:func:`dynamics.model.quadratic_entries`).
+    """
+    at, v = sparse(E)
+    at = np.concatenate([np.column_stack([at, np.full(len(at), -1, dtype=np.int64)]), W_at]).astype(np.int64)
+    return np.ascontiguousarray(at), np.ascontiguousarray(np.concatenate([v, W_v]), dtype=float)
 
 
 @njit(cache=True)
@@ -63,16 +74,23 @@ def phi_q(A_at, A_v, b, q, Phi):
 
 
 @njit(cache=True)
-def input_matrix(E_at, E_v, W_at, W_v, q, H):
-    """``H[i, j] = (E_j q)_i + q^T W_ji q`` (n, l) into ``H``."""
+def input_matrix(E_at, E_v, q, H):
+    """``H[i, j] = (E_j q)_i + q^T W_ji q`` (n, l) into ``H`` (the entries of :func:`input_entries`)."""
     n, l = H.shape
     for i in range(n):
         for j in range(l):
             H[i, j] = 0.0
     for z in range(E_v.size):
-        H[E_at[z, 1], E_at[z, 0]] += E_v[z] * q[E_at[z, 2]]
-    for z in range(W_v.size):
-        H[W_at[z, 1], W_at[z, 0]] += W_v[z] * q[W_at[z, 2]] * q[W_at[z, 3]]
+        b = E_at[z, 3]
+        s = E_v[z] * q[E_at[z, 2]]
+        H[E_at[z, 1], E_at[z, 0]] += s if b < 0 else s * q[b]
+
+
+@njit(cache=True)
+def _input_slope(E_at, E_v, q, z):
+    """Entry ``z``'s part of ``dH[i, j]/dq_a``: ``E_v[z]``, or ``2 E_v[z] q_b`` for one of ``W`` (symmetric)."""
+    b = E_at[z, 3]
+    return E_v[z] if b < 0 else 2.0 * E_v[z] * q[b]
 
 
 @njit(cache=True)
@@ -83,13 +101,13 @@ def ctc_residual(q0, y0, y, lam, u, h, P, D, model, G, r, c_s, bias, R, q, dy, P
     with friction, its torques ``tf[0]`` and slopes ``tf[1]`` (2, l) at ``y``
     in the work arrays for :func:`ctc_jacobian`.
     """
-    M, _, A_at, A_v, b, c, E_at, E_v, W_at, W_v, Q, fb, fc, ws = model
+    M, _, A_at, A_v, b, c, E_at, E_v, Q, fb, fc, ws = model
     n, m, l = q0.size, b.shape[0], u.size
     for i in range(n):
         q[i] = q0[i] + h * y[i]
         dy[i] = y[i] - y0[i]
     phi_q(A_at, A_v, b, q, Phi)
-    input_matrix(E_at, E_v, W_at, W_v, q, H)
+    input_matrix(E_at, E_v, q, H)
     if fb.size:
         _friction(H, y, fb, fc, ws, tf)
     for i in range(n):
@@ -125,7 +143,7 @@ def ctc_jacobian(u, lam, y, h, P, D, model, G, q, Phi, H, tf, J):
 
     ``q``, ``Phi``, ``H`` and ``tf``: as :func:`ctc_residual` leaves them.
     """
-    M, _, A_at, A_v, b, _, E_at, E_v, W_at, W_v, _, fb, _, _ = model
+    M, _, A_at, A_v, b, _, E_at, E_v, _, fb, _, _ = model
     n, m, l = M.shape[0], b.shape[0], u.size
     N = n + m + l
     for i in range(N):
@@ -136,12 +154,10 @@ def ctc_jacobian(u, lam, y, h, P, D, model, G, q, Phi, H, tf, J):
             J[i, j] = M[i, j] / h
     for z in range(A_v.size):  # + h (sum_k lam_k A_k - sum_j u_j E_j)
         J[A_at[z, 1], A_at[z, 2]] += h * lam[A_at[z, 0]] * A_v[z]
-    for z in range(E_v.size):
-        J[E_at[z, 1], E_at[z, 2]] -= h * u[E_at[z, 0]] * E_v[z]
+    for z in range(E_v.size):  # (E_j + 2 W_j q)[i, a]
+        J[E_at[z, 1], E_at[z, 2]] -= h * u[E_at[z, 0]] * _input_slope(E_at, E_v, q, z)
     if fb.size:
-        _friction_jacobian(y, h, E_at, E_v, H, tf, J)
-    if W_v.size:
-        _quadratic_jacobian(u, q, y, h, W_at, W_v, H, tf, fb.size > 0, J)
+        _friction_jacobian(q, y, h, E_at, E_v, H, tf, J)
     for i in range(n):
         for k in range(m):
             J[i, n + k] = Phi[k, i]
@@ -168,13 +184,17 @@ def _friction(H, y, fb, fc, ws, tf):
 
 
 @njit(cache=True)
-def _friction_jacobian(y, h, E_at, E_v, H, tf, J):
-    """``J_yy += h sum_j tau_j E_j + H diag(tau') dw/dy`` with ``dw_j/dy = (E_j q + h E_j^T y)^T``."""
+def _friction_jacobian(q, y, h, E_at, E_v, H, tf, J):
+    """``J_yy += h sum_j tau_j D_j + H diag(tau') dw/dy`` with ``dw_j/dy = (H[:, j] + h D_j^T y)^T``.
+
+    ``D_j = E_j + 2 W_j q = dH[:, j]/dq`` (the entries of :func:`input_entries`).
+    """
     n, l = H.shape
     for z in range(E_v.size):
         j, i, k = E_at[z, 0], E_at[z, 1], E_at[z, 2]
-        J[i, k] += h * tf[0, j] * E_v[z]
-        c = h * tf[1, j] * E_v[z] * y[i]  # h tau'_j (E_j^T y)_k, times H[a, j] for every row a
+        g = _input_slope(E_at, E_v, q, z)  # with W: E_j + 2 W_j q in place of E_j
+        J[i, k] += h * tf[0, j] * g
+        c = h * tf[1, j] * g * y[i]  # h tau'_j (E_j^T y)_k, times H[a, j] for every row a
         for a in range(n):
             J[a, k] += c * H[a, j]
     for j in range(l):
@@ -185,36 +205,17 @@ def _friction_jacobian(y, h, E_at, E_v, H, tf, J):
 
 
 @njit(cache=True)
-def _quadratic_jacobian(u, q, y, h, W_at, W_v, H, tf, friction, J):
-    """The terms of ``W`` in ``J_yy``: ``-h sum_j u_f,j 2 W_j q`` and, with friction, ``H diag(tau') dw/dy``'s.
-
-    ``u_f = u - tau`` (the inputs less the friction torques ``tf[0]``);
-    ``dw_j/dy_a`` gains ``h (2 W_j q)^T y``, ``w = H(q)^T y``, ``q = q0 + h y``.
-    """
-    n = q.size
-    for z in range(W_v.size):
-        j, i, a = W_at[z, 0], W_at[z, 1], W_at[z, 2]
-        dH = 2.0 * W_v[z] * q[W_at[z, 3]]  # this entry's part of dH[i, j]/dq_a
-        u_f = u[j] - tf[0, j] if friction else u[j]
-        J[i, a] -= h * u_f * dH
-        if friction:
-            c = h * tf[1, j] * dH * y[i]
-            for r in range(n):
-                J[r, a] += c * H[r, j]
-
-
-@njit(cache=True)
 def accelerations(q, y, u, model, qdd, w):
     """Forward dynamics ``qdd`` (n,) of ``M qdd + Phi_q^T lam = Q + H u``, ``Phi_q qdd = -Phi_q' y``.
 
     ``w = (Phi (m, n), H (n, l), W (n, m), S (m, m), f (n,), rhs (m,), piv (m,))``
     are work arrays.  Returns False if ``Phi_q M^-1 Phi_q^T`` is singular.
     """
-    _, M_inv, A_at, A_v, b, _, E_at, E_v, W_at, W_v, Q, fb, fc, ws = model
+    _, M_inv, A_at, A_v, b, _, E_at, E_v, Q, fb, fc, ws = model
     Phi, H, W, S, f, rhs, piv = w
     n, m, l = q.size, b.shape[0], u.size
     phi_q(A_at, A_v, b, q, Phi)
-    input_matrix(E_at, E_v, W_at, W_v, q, H)
+    input_matrix(E_at, E_v, q, H)
     for i in range(n):
         s = Q[i]
         for j in range(l):
