@@ -174,7 +174,7 @@ def test_accelerations_match_pinocchio_aba(rng, over):
         np.testing.assert_allclose(qdd, qdd_expected, rtol=0, atol=1e-9 * np.abs(qdd_expected).max())
 
 
-def test_ctc_tracks_a_pick_and_place_cycle_with_the_generic_solve():
+def test_ctc_tracks_a_pick_and_place_cycle():
     entry = SYSTEMS["spatial_arm"]
     model = entry.build()
     path = make_path("pick_and_place", center=(0.45, 0.0, -0.2), heading=90.0, cycle_time=1.0, t_start=0.1)
@@ -182,10 +182,30 @@ def test_ctc_tracks_a_pick_and_place_cycle_with_the_generic_solve():
     q0 = assemble(model, servo, entry.guess, np.zeros(3))
     res = simulate(RunSetup(model, servo, q0, h=0.002, duration=1.2, P=25.0, D=10.0))
     assert res.status == "ok", res.message
-    assert res.engine == "python"  # W: the compiled kernels do not take quadratic input columns yet
+    assert res.engine == "compiled"  # the compiled kernels take the quadratic input columns W
     assert np.abs([model.constraints(q) for q in res.q]).max() < 1e-12
     np.testing.assert_allclose(model.point(res.q, "end"), path.evaluate(res.t)[0], atol=5e-3)
     assert np.abs(res.servo_error[res.t > 1.15]).max() < 5e-4
+
+
+@pytest.mark.parametrize("strategy", ["seed", "qp"])
+def test_a_saturating_run_is_the_same_in_the_compiled_and_the_python_loop(strategy):
+    """Shoulder and elbow torques quadratic in q (W): the compiled kernels take them, to the reference's 1e-9."""
+    from reduction.registry import make_strategy
+
+    entry = SYSTEMS["spatial_arm"]
+    model = entry.build()
+    path = make_path("pick_and_place", center=(0.45, 0.0, -0.2), heading=90.0, cycle_time=1.0, t_start=0.1)
+    servo = entry.servo(model, path)
+    q0 = assemble(model, servo, entry.guess, np.zeros(3))
+    limits = np.array([6.0, 11.0, 1.0])  # N m: about 0.8 of the unlimited run's peaks (7.6, 14.1, 1.3)
+    setup = RunSetup(model, servo, q0, h=0.002, duration=1.2, P=25.0, D=10.0, limits=limits)
+    py, cc = (simulate(setup, make_strategy(strategy), engine=engine) for engine in ("python", "compiled"))
+    assert (py.engine, cc.engine, py.status, cc.status) == ("python", "compiled", "ok", "ok")
+    assert py.held.sum() >= 100  # the limits shaped the run
+    np.testing.assert_array_equal(cc.held, py.held)
+    for name in ("q", "y", "u_cmd", "u", "servo_error"):
+        np.testing.assert_allclose(getattr(cc, name), getattr(py, name), rtol=0, atol=1e-9, equal_nan=True)
 
 
 def test_an_unreachable_path_is_refused_with_time_and_point():
