@@ -6,7 +6,7 @@
   <= 2x an unsaturated one (``targets.py``);
 * the naive baseline (finite-difference Newton, ``solve_ivp`` plant) against the
   framework on case A, target >= 500x (``naive.py``);
-* us per closed-loop step against system size: two_link, three_link, five_bar
+* us per closed-loop step against system size: two_link, three_link, five_bar, delta, spatial_arm
   and a 10-link chain (``systems.py``);
 * per strategy variant: cost of ``reduce()``, of the whole saturated step
   (strategy + reduced Newton solves + servo cost) and what it adds over the
@@ -169,7 +169,7 @@ def bench_naive(repeat):
 
 
 def bench_systems(repeat):
-    """µs per closed-loop step of two_link, three_link, five_bar and a 10-link chain (``systems.py``)."""
+    """µs per closed-loop step of two_link, three_link, five_bar, delta, spatial_arm and a 10-link chain (``systems.py``)."""
     from systems import bench_systems as run
 
     run(repeat, figures=FIGURES)

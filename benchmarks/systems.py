@@ -1,8 +1,10 @@
 """Cost per closed-loop step against system size: ``python benchmarks/systems.py [--repeat 3] [--duration 10]``.
 
 For ``two_link`` (seed case A), ``three_link`` and ``five_bar`` (the scenarios of
-``studies/three_link.toml`` and ``studies/five_bar.toml``) and a 10-link serial
-chain (:func:`chain.chain`), all without torque limits (strategy ``none``):
+``studies/three_link.toml`` and ``studies/five_bar.toml``), the spatial ``delta``
+and ``spatial_arm`` (the first scenarios of ``studies/delta.toml`` and
+``studies/spatial_arm.toml``) and a 10-link serial chain (:func:`chain.chain`),
+all without torque limits (strategy ``none``):
 the whole ``simulate`` run divided by its steps, best of ``--repeat`` rounds
 (the systems timed in turns) after a warm-up round (numba cache warm), per engine when ``simulate`` takes an
 ``engine`` argument.  Prints n, m, l and µs per step.
@@ -23,6 +25,8 @@ STUDY_OF = {
     "two_link": ("seed_cases.toml", "A"),
     "three_link": ("three_link.toml", None),
     "five_bar": ("five_bar.toml", None),
+    "delta": ("delta.toml", None),
+    "spatial_arm": ("spatial_arm.toml", None),
 }
 
 

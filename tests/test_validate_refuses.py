@@ -11,7 +11,10 @@ SEED = str(ROOT / "studies" / "seed_cases.toml")
 
 BAD = [  # (--set item, what the one-line error must say)
     ("scenario.system=six_link", "unknown system 'six_link'"),
-    ("scenario.trajectory.kind=spiral", "trajectory.kind: expected one of ['arctan', 'pick_and_place', 'quintic', 'sinusoid']"),
+    (
+        "scenario.trajectory.kind=spiral",
+        "trajectory.kind: expected one of ['arctan', 'pick_and_place', 'quintic', 'sinusoid']",
+    ),
     ("scenario.trajectory.sped=3.0", "unexpected keyword argument 'sped'"),
     ("scenario.system_params.m9=1.0", "system_params.m9: two_link has no parameter(s) ['m9']"),
     ("scenario.plant.mismatch.m9=1.0", "plant.mismatch.m9"),
