@@ -169,7 +169,7 @@ def bench_naive(repeat):
 
 
 def bench_systems(repeat):
-    """µs per closed-loop step of two_link, three_link, five_bar, delta, spatial_arm and a 10-link chain (``systems.py``)."""
+    """µs per closed-loop step of the planar and spatial systems and a 10-link chain (``systems.py``)."""
     from systems import bench_systems as run
 
     run(repeat, figures=FIGURES)
