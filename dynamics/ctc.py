@@ -23,7 +23,7 @@ import numpy as np
 
 from ._linalg import solve
 from .model import fused as model_fused
-from .tolerances import MAX_ITER, TOL
+from .tolerances import MAX_ITER, PHI_ROUNDOFF, TOL
 
 
 def no_convergence_message(max_iter, t, start):
@@ -261,6 +261,7 @@ class CTCStep:
         message = ""
         converged = False
         it = 0
+        tol_phi = constraint_tolerance(self.tol, q0, self.h)
         for it in range(self.max_iter + 1):
             R, J = self._residual(q0, y0, t, y, lam, u)
             if reduced:
@@ -270,7 +271,7 @@ class CTCStep:
             if not np.isfinite(norm):
                 message = f"non-finite residual at t={t:.6g} s"
                 break
-            if norm <= self.tol:
+            if norm <= self.tol or (norm <= tol_phi and _rows_within(R, n, m, self.tol)):
                 converged = True
                 break
             if it == self.max_iter:
@@ -355,3 +356,20 @@ class CTCStep:
         nm = self.n + self.m
         _, J = self._residual(q0, y0, t, step.y, step.lam, step.u)
         return -J[nm:, :nm] @ solve(J[:nm, :nm], J[:nm, nm:])
+
+
+def constraint_tolerance(tol, q0, h):
+    """Newton tolerance (m/s^2) of the constraint rows ``phi(q) / h^2`` at the state ``q0`` (n,) and step ``h`` (s).
+
+    ``phi`` is computed to about ``eps (1 + |q|_inf^2)`` (m^2), so the rows
+    cannot be driven below ``PHI_ROUNDOFF`` times that over ``h^2``; the
+    tolerance is the larger of ``tol`` and that floor
+    (:data:`dynamics.tolerances.PHI_ROUNDOFF`).
+    """
+    scale = 1.0 + float(np.max(np.abs(q0))) ** 2
+    return max(tol, PHI_ROUNDOFF * np.finfo(float).eps * scale / (h * h))
+
+
+def _rows_within(R, n, m, tol):
+    """Whether every row of ``R`` but the constraint rows ``R[n:n + m]`` is within ``tol``."""
+    return bool(np.max(np.abs(R[:n]), initial=0.0) <= tol and np.max(np.abs(R[n + m :]), initial=0.0) <= tol)

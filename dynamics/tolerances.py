@@ -11,6 +11,11 @@ used them.  Pure numbers, no imports.
 
 #: Newton tolerance on the CTC residual's infinity norm (N and m/s^2 rows).
 TOL = 1e-9
+#: The CTC step's constraint rows are ``phi(q) / h^2``, and ``phi`` (a sum of products of coordinates) is
+#: computed to about ``eps (1 + |q|_inf^2)``: their Newton tolerance is
+#: ``max(TOL, PHI_ROUNDOFF eps (1 + |q0|_inf^2) / h^2)`` (:func:`dynamics.ctc.constraint_tolerance`), so a small
+#: step on a large system converges at round-off instead of stalling there (TOL itself at the seed's 2 ms).
+PHI_ROUNDOFF = 8.0
 #: Newton iteration limit per step.
 MAX_ITER = 25
 #: Gauss-Newton iterations of the plant's position projection.

@@ -13,6 +13,7 @@ import numpy as np
 from numba import njit
 
 from ..ctc import no_convergence_message
+from ..tolerances import PHI_ROUNDOFF
 from .inplace import ctc_jacobian, ctc_residual
 from .lu import lu_apply, lu_factor
 
@@ -84,6 +85,10 @@ def newton(q0, y0, y, lam, u, free, S, l_c, reduced, h, P, D, model, servo, tol,
     nm = n + m
     N = nm + l_c if reduced else nm + l
     start = 0.0
+    scale = 0.0
+    for i in range(n):
+        scale = max(scale, abs(q0[i]))
+    tol_phi = max(tol, PHI_ROUNDOFF * np.finfo(np.float64).eps * (1.0 + scale * scale) / (h * h))
     for it in range(max_iter + 1):
         ctc_residual(q0, y0, y, lam, u, h, P, D, model, G, r, c_s, bias, R, q, dy, Phi, H, tf)
         _reduce_residual(R, S, nm, l, l_c, reduced, Rr)
@@ -92,7 +97,7 @@ def newton(q0, y0, y, lam, u, free, S, l_c, reduced, h, P, D, model, servo, tol,
             start = norm
         if not finite:
             return NON_FINITE, it, start
-        if norm <= tol:
+        if norm <= tol or (norm <= tol_phi and _rows_within(Rr, n, m, N, tol)):
             return CONVERGED, it, start
         if it == max_iter:
             return NO_CONVERGENCE, it, start
@@ -111,6 +116,15 @@ def newton(q0, y0, y, lam, u, free, S, l_c, reduced, h, P, D, model, servo, tol,
                 u[j] -= Rr[c]
                 c += 1
     return NO_CONVERGENCE, max_iter, start
+
+
+@njit(cache=True)
+def _rows_within(Rr, n, m, N, tol):
+    """Whether every row of ``Rr[:N]`` but the constraint rows ``Rr[n:n + m]`` is within ``tol``."""
+    for i in range(N):
+        if (i < n or i >= n + m) and abs(Rr[i]) > tol:
+            return False
+    return True
 
 
 @njit(cache=True)
