@@ -15,7 +15,9 @@ systems in natural coordinates, where every term has a closed form:
   Hessians ``A_k`` are constant;
 * every input column is linear in ``q``, ``H(q)[:, j] = E_j q``, or, for a
   spatial torque between two moving bodies about a joint axis, quadratic:
-  ``H(q)[i, j] = (E_j q)_i + q^T W_ji q`` (:mod:`dynamics.spatial`);
+  ``H(q)[i, j] = (E_j q)_i + q^T W_ji q`` (:mod:`dynamics.spatial`), with a
+  constant part ``e[j, i]`` where fixed points are not coordinates
+  (:meth:`dynamics.spatial.SpatialSystem.build`);
 * ``C = 0`` and ``Q`` is constant (gravity).
 """
 
@@ -127,9 +129,17 @@ class NaturalCoordinateModel(ConstrainedModel):
         column is linear (the planar systems, torques about fixed axes).
     dim : int
         2 for a planar system, 3 for a spatial one.
-    point_index : tuple of int or None
+    point_index : tuple of (int or None) or None
         Index in ``q`` of each named point's first coordinate (its ``dim``
-        coordinates follow); None: ``dim * k`` for the k-th point.
+        coordinates follow), None for a point in ``fixed_points``; None:
+        ``dim * k`` for the k-th point.
+    e : ndarray, shape (l, n), or None
+        Constant part of the input columns:
+        ``H(q)[i, j] = e[j, i] + (E_j q)_i + q^T W[j, i] q``; None: zero
+        (every planar system).
+    fixed_points : dict
+        Name -> position (dim,) in m of each named point that is not in
+        ``q`` (a spatial system's fixed points).
     """
 
     mass: np.ndarray
@@ -147,6 +157,8 @@ class NaturalCoordinateModel(ConstrainedModel):
     W: np.ndarray | None = None
     dim: int = 2
     point_index: tuple | None = None
+    e: np.ndarray | None = None
+    fixed_points: dict = field(default_factory=dict)
 
     def __post_init__(self):
         n = self.mass.shape[0]
@@ -164,7 +176,9 @@ class NaturalCoordinateModel(ConstrainedModel):
             if not np.allclose(self.W, self.W.swapaxes(2, 3), rtol=1e-12, atol=0.0):
                 raise ParameterError("tensors", f"{self.name}: W must be symmetric in its last two axes")
             object.__setattr__(self, "_W_rows", self.W.reshape(l * n * n, n))
-        object.__setattr__(self, "_W_sparse", quadratic_entries(self.W))
+        if self.e is not None and self.e.shape != (l, n):
+            raise ParameterError("tensors", f"{self.name}: e has shape {self.e.shape}, expected {(l, n)}")
+        object.__setattr__(self, "_W_sparse", quadratic_entries(self.W, self.e))
         if self.point_index is None:
             object.__setattr__(self, "point_index", tuple(self.dim * k for k in range(len(self.point_names))))
 
@@ -185,7 +199,8 @@ class NaturalCoordinateModel(ConstrainedModel):
 
         ``W_at`` (k, 4) int64, ``W_v`` (k,): the nonzero entries of ``W``,
         ``W[j, i, a, b] = W_v[z]`` at ``W_at[z] = (j, i, a, b)`` (both of
-        each symmetric pair), k = 0 for a model with linear inputs
+        each symmetric pair), then those of ``e``, ``e[j, i] = W_v[z]`` at
+        ``(j, i, -1, -1)``; k = 0 for a model with linear inputs
         (:func:`quadratic_entries`).
         """
         return (self.mass, self.A, self.b, self.c, self.E, self.gravity_force, *self._W_sparse)
@@ -223,6 +238,8 @@ class NaturalCoordinateModel(ConstrainedModel):
         H = (self._E_rows @ q).reshape(self.l, q.size)
         if self.W is not None:
             H = H + ((self._W_rows @ q).reshape(self.l * q.size, q.size) @ q).reshape(self.l, q.size)
+        if self.e is not None:
+            H = H + self.e
         return H.T
 
     def input_matrix_jacobian(self, q, u):
@@ -233,7 +250,12 @@ class NaturalCoordinateModel(ConstrainedModel):
         return K
 
     def point(self, q, name):
-        """Coordinates (x, y) or (x, y, z) in m of the point ``name``; ``q`` (..., n)."""
+        """Coordinates (x, y) or (x, y, z) in m of the point ``name``; ``q`` (..., n).
+
+        A fixed point (``fixed_points``): its position, broadcast to (..., dim).
+        """
+        if name in self.fixed_points:
+            return np.broadcast_to(self.fixed_points[name], q.shape[:-1] + (self.dim,))
         i = self.point_index[self.point_names.index(name)]
         return q[..., i : i + self.dim]
 
@@ -266,20 +288,32 @@ def fused(model):
     return hasattr(model, "kernel_data")
 
 
-def quadratic_entries(W):
-    """The nonzero entries of the quadratic input part ``W`` (l, n, n, n), or of none.
+def quadratic_entries(W, e=None):
+    """The nonzero entries of the quadratic input part ``W`` (l, n, n, n) and the constant ``e`` (l, n).
+
+    Parameters
+    ----------
+    W : ndarray, shape (l, n, n, n), or None
+    e : ndarray, shape (l, n), or None
 
     Returns
     -------
     at : ndarray of int64, shape (k, 4)
         ``(j, i, a, b)`` of each nonzero ``W[j, i, a, b]`` (both entries of
-        a symmetric pair ``(a, b)``, ``(b, a)``); k = 0 when ``W`` is None.
+        a symmetric pair ``(a, b)``, ``(b, a)``), then ``(j, i, -1, -1)`` of
+        each nonzero ``e[j, i]``; k = 0 when both are None.
     values : ndarray, shape (k,)
     """
-    if W is None:
-        return np.empty((0, 4), dtype=np.int64), np.empty(0)
-    at = np.argwhere(W != 0).astype(np.int64).reshape(-1, 4)
-    return np.ascontiguousarray(at), np.ascontiguousarray(W[tuple(at.T)], dtype=float)
+    at, v = [np.empty((0, 4), dtype=np.int64)], [np.empty(0)]
+    if W is not None:
+        w = np.argwhere(W != 0).astype(np.int64).reshape(-1, 4)
+        at.append(w)
+        v.append(W[tuple(w.T)])
+    if e is not None:
+        c = np.argwhere(e != 0).astype(np.int64).reshape(-1, 2)
+        at.append(np.column_stack([c, np.full((len(c), 2), -1, dtype=np.int64)]))
+        v.append(e[tuple(c.T)])
+    return np.ascontiguousarray(np.concatenate(at)), np.ascontiguousarray(np.concatenate(v), dtype=float)
 
 
 # --- natural-coordinate primitives -----------------------------------------

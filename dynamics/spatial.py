@@ -15,11 +15,14 @@ the joints follow García de Jalón & Bayo (1994, ch. 3):
 * universal joint: a shared point, an axis on each body, the two axes
   perpendicular (:meth:`SpatialSystem.universal`).
 
-Fixed points are coordinates with three linear constraints (as in
-:class:`~dynamics.builder.PlanarSystem`), so the input columns stay
-homogeneous in q.  Gravity acts along -z.  A torque about a fixed axis gives
-an input column linear in q; one about a moving joint axis a quadratic one
-(``W``).
+Fixed points are not coordinates of the model: :meth:`SpatialSystem.build`
+substitutes their positions (the constraints' linear parts and constants
+take them in, the mass matrix and gravity lose their rows), so a torque on a
+body vector from a fixed point has a constant part ``e`` in its input
+column; ``build(keep_fixed=True)`` keeps them as coordinates held by three
+linear constraints each (as :class:`~dynamics.builder.PlanarSystem` does).
+Gravity acts along -z.  A torque about a fixed axis gives an input column
+linear in q; one about a moving joint axis a quadratic one (``W``).
 
 Example: a pendulum hinged on a driven turntable::
 
@@ -31,7 +34,7 @@ Example: a pendulum hinged on a driven turntable::
     s.bar("rod", top, tip, length=0.5, mass=0.3)
     s.revolute(w, tip - top)  # the rod swings about w
     s.torque("T", z, w, 1.0)  # ground -> table
-    model = s.build()
+    model = s.build()  # q = [tip, w] (n = 6, m = 4): top is in model.fixed_points
 """
 
 from __future__ import annotations
@@ -68,6 +71,7 @@ class SpatialSystem:
         self.name, self.gravity = name, float(gravity)
         self.blocks, self.points = [], []  # block names; (name, block) of the points
         self.bodies, self.point_masses, self.cons, self.torques = [], [], [], []
+        self.fixed = {}  # name -> (block, position (3,)) of the fixed points
 
     def _block(self, name):
         if name in self.blocks:
@@ -82,6 +86,7 @@ class SpatialSystem:
         r = coordinate(k)
         if fixed is not None:
             fixed = _vector(f"{self.name}.{name}.fixed", fixed)
+            self.fixed[name] = (k, fixed)
             for d in range(3):
                 e = np.zeros(3)
                 e[d] = 1.0
@@ -185,35 +190,48 @@ class SpatialSystem:
             parts.append((reaction, _positive(f"{name}.reaction_length", reaction_length), -1.0))
         self.torques.append((name, axis, parts))
 
-    def build(self, reach=None, parameters=None):
-        """The :class:`NaturalCoordinateModel` (dim = 3) of the system."""
+    def build(self, reach=None, parameters=None, keep_fixed=False):
+        """The :class:`NaturalCoordinateModel` (dim = 3) of the system.
+
+        Parameters
+        ----------
+        reach : callable or None
+            The model's workspace check (:class:`NaturalCoordinateModel`).
+        parameters : dict or None
+        keep_fixed : bool
+            Keep the fixed points as coordinates held by linear constraints
+            (n and m three larger per fixed point); False: substitute them
+            (:func:`eliminate_fixed`), the model's ``fixed_points``.
+        """
         n = 3 * len(self.blocks)
-        M, Q = np.zeros((n, n)), np.zeros(n)
-        for origin, basis, mass, c_bar, J in self.bodies:
-            M += body_mass(n, origin, basis, mass, c_bar, J)
-            Q += body_gravity(n, origin, basis, mass, c_bar, self.gravity)
-        for r, mass in self.point_masses:
-            M += body_mass(n, r, (), mass, np.zeros(0), np.zeros((0, 0)))
-            Q += body_gravity(n, r, (), mass, (), self.gravity)
         if not self.torques:
             raise ParameterError("torque", f"{self.name} has no actuator; add one with torque()")
-        massless = [name for k, name in enumerate(self.blocks) if not np.any(M[3 * k : 3 * k + 3, 3 * k : 3 * k + 3])]
-        if massless:
-            raise ParameterError("mass", f"{self.name}: {massless} belong to no body with mass; M would be singular")
+        fixed_blocks = set() if keep_fixed else {k for k, _ in self.fixed.values()}
+        M, Q = self._mass_and_gravity(n, fixed_blocks)
         E, W = np.zeros((len(self.torques), n, n)), np.zeros((len(self.torques), n, n, n))
         for j, (_, axis, parts) in enumerate(self.torques):
             for v, length, sign in parts:
                 Ej, Wj = torque_tensors(n, axis, v, length)
                 E[j] += sign * Ej
                 W[j] += sign * Wj
-        cons = [dot_constraint(n, a, b, value) for _, a, b, value in self.cons]
+        kept = [con for con in self.cons if keep_fixed or con[0] != "fixed"]
+        cons = [dot_constraint(n, a, b, value) for _, a, b, value in kept]
+        A, b, c = (np.array([con[k] for con in cons]) for k in range(3))
+        tensors = dict(mass=M, A=A, b=b, c=c, E=E, gravity_force=Q, W=W, e=None)
+        point_index = tuple(3 * k for _, k in self.points)
+        fixed_points = {}
+        if not keep_fixed and self.fixed:
+            q_f = np.zeros(n)
+            for k, value in self.fixed.values():
+                q_f[3 * k : 3 * k + 3] = value
+            free = np.array([i for i in range(n) if i // 3 not in fixed_blocks])
+            tensors = eliminate_fixed(self.name, tensors, free, q_f)
+            new = {int(i): k for k, i in enumerate(free)}
+            point_index = tuple(new.get(i) for i in point_index)
+            fixed_points = {name: value.copy() for name, (_, value) in self.fixed.items()}
+        W, e = tensors.pop("W"), tensors.pop("e")
         return NaturalCoordinateModel(
-            mass=M,
-            A=np.array([c[0] for c in cons]),
-            b=np.array([c[1] for c in cons]),
-            c=np.array([c[2] for c in cons]),
-            E=E,
-            gravity_force=Q,
+            **tensors,
             input_names=tuple(t[0] for t in self.torques),
             point_names=tuple(name for name, _ in self.points),
             reach=reach,
@@ -221,8 +239,81 @@ class SpatialSystem:
             parameters=dict(parameters or {}),
             W=W if np.any(W) else None,
             dim=3,
-            point_index=tuple(3 * k for _, k in self.points),
+            point_index=point_index,
+            e=e if e is not None and np.any(e) else None,
+            fixed_points=fixed_points,
         )
+
+    def _mass_and_gravity(self, n, fixed_blocks):
+        """``M`` (n, n) and ``Q`` (n,) of the bodies and point masses; an error for a coordinate block
+        outside ``fixed_blocks`` without mass."""
+        M, Q = np.zeros((n, n)), np.zeros(n)
+        for origin, basis, mass, c_bar, J in self.bodies:
+            M += body_mass(n, origin, basis, mass, c_bar, J)
+            Q += body_gravity(n, origin, basis, mass, c_bar, self.gravity)
+        for r, mass in self.point_masses:
+            M += body_mass(n, r, (), mass, np.zeros(0), np.zeros((0, 0)))
+            Q += body_gravity(n, r, (), mass, (), self.gravity)
+        massless = [
+            name
+            for k, name in enumerate(self.blocks)
+            if k not in fixed_blocks and not np.any(M[3 * k : 3 * k + 3, 3 * k : 3 * k + 3])
+        ]
+        if massless:
+            raise ParameterError("mass", f"{self.name}: {massless} belong to no body with mass; M would be singular")
+        return M, Q
+
+
+def eliminate_fixed(name, tensors, free, q_f, tol=1e-12):
+    """The model tensors in the free coordinates ``q = q_full[free]`` with ``q_full = S q + q_f``.
+
+    Parameters
+    ----------
+    name : str
+        The system, for the errors.
+    tensors : dict
+        ``mass`` (N, N), ``A`` (m, N, N), ``b`` (m, N), ``c`` (m,), ``E``
+        (l, N, N), ``gravity_force`` (N,), ``W`` (l, N, N, N), in all N
+        coordinates (``e`` is ignored: zero).
+    free : ndarray of int, shape (n,)
+        The coordinates kept, increasing.
+    q_f : ndarray, shape (N,)
+        The fixed coordinates' values (m), zero at the free ones.
+    tol : float
+        A constraint left constant must hold to this (|c|, in its units).
+
+    Returns
+    -------
+    dict
+        The same keys with n in place of N, and ``e`` (l, n): with
+        ``phi_k = 1/2 q^T A_k q + (b_k + A_k q_f)^T q + phi_k(q_f)`` and
+        ``H[i, j] = (E_j q_f + q_f^T W_j q_f)_i + ((E_j + 2 q_f^T W_j) q)_i
+        + q^T W_ji q`` at the free rows and columns (``W`` symmetric in its
+        last two axes).  The velocities of the fixed coordinates are zero,
+        so ``M`` and ``Q`` lose their rows and columns; constraints that
+        became constant are dropped (an error if they do not hold).
+    """
+    M, A, b, c = tensors["mass"], tensors["A"], tensors["b"], tensors["c"]
+    E, Q, W = tensors["E"], tensors["gravity_force"], tensors["W"]
+    f, ff = np.ix_(free, free), (slice(None), *np.ix_(free, free))
+    A_r, b_r = A[ff], (b + A @ q_f)[:, free]
+    c_r = 0.5 * np.einsum("kij,i,j->k", A, q_f, q_f) + b @ q_f + c
+    constant = ~(np.any(A_r != 0, axis=(1, 2)) | np.any(b_r != 0, axis=1))
+    if np.any(np.abs(c_r[constant]) > tol):
+        k = int(np.flatnonzero(constant & (np.abs(c_r) > tol))[0])
+        raise ParameterError("constraint", f"{name}: constraint {k} between fixed points fails by {c_r[k]:.3g}")
+    keep = ~constant
+    Wq = np.einsum("jiab,a->jib", W, q_f)
+    return dict(
+        mass=M[f],
+        A=A_r[keep],
+        b=b_r[keep],
+        c=c_r[keep],
+        E=(E + 2.0 * Wq)[ff],
+        gravity_force=Q[free],
+        W=W[(slice(None), *np.ix_(free, free, free))],
+        e=(E @ q_f + Wq @ q_f)[:, free],
+    )
 
 
 def _positive(field, value):
@@ -238,4 +329,4 @@ def _vector(field, value):
     return a
 
 
-__all__ = ["SpatialSystem", "Vec"]
+__all__ = ["SpatialSystem", "Vec", "eliminate_fixed"]

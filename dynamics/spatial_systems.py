@@ -57,9 +57,9 @@ def delta(
     mass with ``m_platform``).  Gravity along -z: the platform works below
     the base.
 
-    ``q = [A_1, A_2, A_3, E_1, E_2, E_3, P]`` (m, x y z each; the base points
-    are coordinates fixed by constraints), n = 21, m = 18 (9 fixed
-    coordinates; per arm its length, its plane, its forearm), l = 3:
+    ``q = [E_1, E_2, E_3, P]`` (m, x y z each; the base points A_k are
+    fixed, in the model's ``fixed_points``), n = 12, m = 9 (per arm its
+    length, its plane, its forearm), l = 3:
     ``u = [T1, T2, T3]`` (N m) about ``t_k``, positive lowering the arm.
 
     The dimensions are chosen at the scale of industrial pick-and-place
@@ -147,8 +147,8 @@ def spatial_arm(m1=1.5, m2=1.0, m3=0.6, m_end=0.25, L2=0.4, L3=0.35, turret_radi
     horizontal shoulder axis ``w``; the upper arm S -> E (length ``L2``, mass
     ``m2``) and the forearm E -> end (``L3``, ``m3``) are homogeneous slender
     bars turning about ``w``, and ``m_end`` is a point mass at the end (wrist
-    and payload).  ``q = [S, w, E, end]``, n = 12, m = 9 (S fixed, ``|w| = 1``,
-    ``w . z = 0``, two lengths, two bars perpendicular to w), l = 3:
+    and payload).  ``q = [w, E, end]``, n = 9, m = 6 (S fixed, in
+    the model's ``fixed_points``; ``|w| = 1``, ``w . z = 0``, two lengths, two bars perpendicular to w), l = 3:
     T1 about z (ground -> turret, linear in q), T2 about w (turret -> upper
     arm) and T3 about w (upper arm -> forearm), quadratic in q (``W``).
 

@@ -208,17 +208,16 @@ SYSTEMS = {
         delta,
         delta_servo,
         # elbows out, the platform at (0, 0, -0.9) m
-        (0.2, 0, 0, -0.1, 0.1732, 0, -0.1, -0.1732, 0, 0.47, 0, -0.222, -0.235, 0.407, -0.222, -0.235, -0.407, -0.222)
-        + (0, 0, -0.9),
-        "Delta robot, spatial, lumped parallelogram forearms (n=21, m=18, l=3); task: platform point x, y, z",
+        (0.47, 0, -0.222, -0.235, 0.407, -0.222, -0.235, -0.407, -0.222) + (0, 0, -0.9),
+        "Delta robot, spatial, lumped parallelogram forearms (n=12, m=9, l=3); task: platform point x, y, z",
     ),
     "spatial_arm": SystemEntry(
         "spatial_arm",
         spatial_arm,
         arm_servo,
         # yaw 0 (w along y), shoulder 0.3 rad above the horizontal, elbow bent 1.2 rad down
-        (0, 0, 0, 0, 1, 0, 0.382, 0, 0.118, 0.6, 0, -0.156),
-        "spatial serial arm, base yaw, shoulder, elbow, gravity (n=12, m=9, l=3); task: end point x, y, z",
+        (0, 1, 0, 0.382, 0, 0.118, 0.6, 0, -0.156),
+        "spatial serial arm, base yaw, shoulder, elbow, gravity (n=9, m=6, l=3); task: end point x, y, z",
     ),
 }
 

@@ -15,11 +15,14 @@ import numpy as np
 from dynamics.model import ConstrainedModel, NaturalCoordinateModel
 
 
-def with_quadratic_inputs(model, seed=0, scale=0.3):
-    """``model`` with ``W = scale * sym(N(0, 1))`` (l, n, n, n), symmetric in its last two axes."""
+def with_quadratic_inputs(model, seed=0, scale=0.3, constant=0.0):
+    """``model`` with ``W = scale * sym(N(0, 1))`` (l, n, n, n), symmetric in its last two axes, and,
+    for ``constant`` > 0, a constant part ``e = constant * N(0, 1)`` (l, n) of the input columns."""
     rng = np.random.default_rng(seed)
     W = rng.normal(size=(model.l, model.n, model.n, model.n))
-    return replace(model, W=scale * 0.5 * (W + W.swapaxes(2, 3)), name=f"{model.name}+W")
+    e = constant * rng.normal(size=(model.l, model.n)) if constant > 0 else None
+    name = f"{model.name}+W" + ("+e" if e is not None else "")
+    return replace(model, W=scale * 0.5 * (W + W.swapaxes(2, 3)), e=e, name=name)
 
 
 class GenericModel(NaturalCoordinateModel):

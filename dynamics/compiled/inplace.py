@@ -11,12 +11,12 @@ Model data, as one tuple ``model = (M, M_inv, A_at, A_v, b, c, E_at, E_v, Q, fb,
 (:func:`model_data`): ``M``, ``M_inv`` (n, n); the constraint Hessians
 ``A`` (m, n, n) of ``phi_k = 1/2 q^T A_k q + b_k^T q + c_k`` as their
 nonzero entries, ``A[k, i, j] = A_v[z]`` at ``A_at[z] = (k, i, j)``;
-``b`` (m, n), ``c`` (m,); the input columns ``H[i, j] = (E_j q)_i + q^T W_ji q``
-as the entries of ``E`` (l, n, n) and of ``W`` (l, n, n, n) in one list
+``b`` (m, n), ``c`` (m,); the input columns ``H[i, j] = e[j, i] + (E_j q)_i + q^T W_ji q``
+as the entries of ``E`` (l, n, n), of ``W`` (l, n, n, n) and of ``e`` (l, n) in one list
 (:func:`input_entries`): ``E_at[z] = (j, i, a, -1)`` for ``E[j, i, a] = E_v[z]``,
-``E_at[z] = (j, i, a, b)`` for ``W[j, i, a, b] = E_v[z]`` (none for a model
-with linear inputs: one list keeps the tuple, its numba type and the planar
-step's cost as they were); ``Q`` (n,) the constant generalized force (N);
+``E_at[z] = (j, i, a, b)`` for ``W[j, i, a, b] = E_v[z]``, ``E_at[z] = (j, i, -1, -1)``
+for ``e[j, i] = E_v[z]`` (none of the last two for a planar model: one list keeps
+the tuple, its numba type and the planar step's cost as they were); ``Q`` (n,) the constant generalized force (N);
 ``fb``, ``fc`` (l,) and ``ws`` the joint friction ``tau_j = fb_j w_j + fc_j
 tanh(w_j / ws)``, ``w = H^T y`` (:mod:`dynamics.friction`), with ``fb``, ``fc``
 empty for none (that path is the friction-free one, unchanged).
@@ -53,9 +53,10 @@ def model_data(model, friction=None):
 
 
 def input_entries(E, W_at, W_v):
-    """The entries (k, 4) int64 and (k,) of ``E`` (l, n, n), ``(j, i, a, -1)``, then of ``W``, ``(j, i, a, b)``.
+    """The entries (k, 4) int64 and (k,) of ``E`` (l, n, n), ``(j, i, a, -1)``, then of ``W``, ``(j, i, a, b)``,
+    and of ``e``, ``(j, i, -1, -1)``.
 
-    ``W_at``, ``W_v``: ``W``'s entries (:func:`dynamics.model.quadratic_entries`).
+    ``W_at``, ``W_v``: ``W``'s and ``e``'s entries (:func:`dynamics.model.quadratic_entries`).
     """
     at, v = sparse(E)
     at = np.concatenate([np.column_stack([at, np.full(len(at), -1, dtype=np.int64)]), W_at]).astype(np.int64)
@@ -81,9 +82,12 @@ def input_matrix(E_at, E_v, q, H):
         for j in range(l):
             H[i, j] = 0.0
     for z in range(E_v.size):
-        b = E_at[z, 3]
-        s = E_v[z] * q[E_at[z, 2]]
-        H[E_at[z, 1], E_at[z, 0]] += s if b < 0 else s * q[b]
+        a, b = E_at[z, 2], E_at[z, 3]
+        if a < 0:  # e[j, i]
+            H[E_at[z, 1], E_at[z, 0]] += E_v[z]
+        else:
+            s = E_v[z] * q[a]
+            H[E_at[z, 1], E_at[z, 0]] += s if b < 0 else s * q[b]
 
 
 @njit(cache=True)
@@ -154,8 +158,9 @@ def ctc_jacobian(u, lam, y, h, P, D, model, G, q, Phi, H, tf, J):
             J[i, j] = M[i, j] / h
     for z in range(A_v.size):  # + h (sum_k lam_k A_k - sum_j u_j E_j)
         J[A_at[z, 1], A_at[z, 2]] += h * lam[A_at[z, 0]] * A_v[z]
-    for z in range(E_v.size):  # (E_j + 2 W_j q)[i, a]
-        J[E_at[z, 1], E_at[z, 2]] -= h * u[E_at[z, 0]] * _input_slope(E_at, E_v, q, z)
+    for z in range(E_v.size):  # (E_j + 2 W_j q)[i, a]; e has none
+        if E_at[z, 2] >= 0:
+            J[E_at[z, 1], E_at[z, 2]] -= h * u[E_at[z, 0]] * _input_slope(E_at, E_v, q, z)
     if fb.size:
         _friction_jacobian(q, y, h, E_at, E_v, H, tf, J)
     for i in range(n):
@@ -192,6 +197,8 @@ def _friction_jacobian(q, y, h, E_at, E_v, H, tf, J):
     n, l = H.shape
     for z in range(E_v.size):
         j, i, k = E_at[z, 0], E_at[z, 1], E_at[z, 2]
+        if k < 0:  # e: no slope
+            continue
         g = _input_slope(E_at, E_v, q, z)  # with W: E_j + 2 W_j q in place of E_j
         J[i, k] += h * tf[0, j] * g
         c = h * tf[1, j] * g * y[i]  # h tau'_j (E_j^T y)_k, times H[a, j] for every row a

@@ -6,10 +6,12 @@ fused into one call for models whose data are constant tensors:
 
 * ``Phi_q = A q + b`` with ``A`` (m, n, n), ``b`` (m, n);
   ``phi_k = 1/2 q^T A_k q + b_k^T q + c_k``;
-* ``H[i, j] = (E_j q)_i + q^T W_ji q`` with ``E`` (l, n, n) and ``W``
-  (l, n, n, n) as its nonzero entries, ``W[j, i, a, b] = W_v[z]`` at
-  ``W_at[z] = (j, i, a, b)`` (:func:`dynamics.model.quadratic_entries`;
-  none for a model with linear inputs);
+* ``H[i, j] = e[j, i] + (E_j q)_i + q^T W_ji q`` with ``E`` (l, n, n), and
+  ``W`` (l, n, n, n) and ``e`` (l, n) as their nonzero entries,
+  ``W[j, i, a, b] = W_v[z]`` at ``W_at[z] = (j, i, a, b)`` and
+  ``e[j, i] = W_v[z]`` at ``W_at[z] = (j, i, -1, -1)``
+  (:func:`dynamics.model.quadratic_entries`; none for a model with linear
+  inputs);
 * ``M`` constant, ``F = Q`` constant;
 * linear servo constraints ``phi_s = G q - r(t)``, ``G`` (l, n) constant.
 
@@ -37,7 +39,7 @@ def _phi_q(A, b, q):
 
 @njit(cache=True)
 def _input_matrix(E, W_at, W_v, q):
-    """``H`` (n, l): ``H[i, j] = (E_j q)_i + q^T W_ji q``."""
+    """``H`` (n, l): ``H[i, j] = e[j, i] + (E_j q)_i + q^T W_ji q``."""
     l, n = E.shape[0], E.shape[1]
     H = np.empty((n, l))
     for j in range(l):
@@ -47,15 +49,17 @@ def _input_matrix(E, W_at, W_v, q):
                 s += E[j, i, k] * q[k]
             H[i, j] = s
     for z in range(W_v.size):
-        H[W_at[z, 1], W_at[z, 0]] += W_v[z] * q[W_at[z, 2]] * q[W_at[z, 3]]
+        a = W_at[z, 2]
+        H[W_at[z, 1], W_at[z, 0]] += W_v[z] if a < 0 else W_v[z] * q[a] * q[W_at[z, 3]]
     return H
 
 
 @njit(cache=True)
 def _add_quadratic_jacobian(W_at, W_v, w, q, scale, K):
-    """``K += scale sum_j w_j 2 W_j q``: the quadratic part of ``d(H w)/dq`` (n, n), scaled."""
+    """``K += scale sum_j w_j 2 W_j q``: the quadratic part of ``d(H w)/dq`` (n, n), scaled (``e``: none)."""
     for z in range(W_v.size):
-        K[W_at[z, 1], W_at[z, 2]] += scale * 2.0 * w[W_at[z, 0]] * W_v[z] * q[W_at[z, 3]]
+        if W_at[z, 2] >= 0:
+            K[W_at[z, 1], W_at[z, 2]] += scale * 2.0 * w[W_at[z, 0]] * W_v[z] * q[W_at[z, 3]]
 
 
 @njit(cache=True)
@@ -99,7 +103,8 @@ def ctc_residual(q0, y0, y, lam, u, h, P, D, M, A, b, c, E, Q, W_at, W_v, G, r, 
         for j in range(l):
             dw[j] = H[:, j] + h * (E[j].T @ y)
         for z in range(W_v.size):  # (2 W_j q)^T y: d/dq_a of sum_i y_i q^T W_ji q
-            dw[W_at[z, 0], W_at[z, 2]] += 2.0 * h * W_v[z] * y[W_at[z, 1]] * q[W_at[z, 3]]
+            if W_at[z, 2] >= 0:
+                dw[W_at[z, 0], W_at[z, 2]] += 2.0 * h * W_v[z] * y[W_at[z, 1]] * q[W_at[z, 3]]
         for j in range(l):
             J[:n, :n] += slope[j] * np.outer(H[:, j], dw[j])
     J[:n, n : n + m] = Phi.T

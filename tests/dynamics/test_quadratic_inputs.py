@@ -66,3 +66,19 @@ def test_a_W_not_symmetric_in_its_last_two_axes_is_refused():
     W[0, 1, 2, 3] = 1.0
     with pytest.raises(ParameterError, match="symmetric"):
         replace(model, W=W)
+
+
+def test_a_constant_part_adds_to_h_and_leaves_the_jacobian():
+    model, rng = _with_quadratic_inputs(3)
+    e = rng.normal(size=(model.l, model.n))
+    with_e = replace(model, e=e)
+    q, u = rng.normal(size=model.n), rng.normal(size=model.l)
+    np.testing.assert_allclose(with_e.input_matrix(q), model.input_matrix(q) + e.T, rtol=1e-14, atol=1e-14)
+    np.testing.assert_array_equal(with_e.input_matrix_jacobian(q, u), model.input_matrix_jacobian(q, u))
+    assert fused(with_e)
+
+
+def test_an_e_of_the_wrong_shape_is_refused():
+    model = two_link_arm()
+    with pytest.raises(ParameterError, match="e has shape"):
+        replace(model, e=np.zeros((model.n, model.l)))

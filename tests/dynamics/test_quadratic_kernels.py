@@ -1,6 +1,7 @@
-"""The compiled kernels take quadratic input columns ``H[i, j] = (E_j q)_i + q^T W_ji q``.
+"""The compiled kernels take quadratic input columns ``H[i, j] = e[j, i] + (E_j q)_i + q^T W_ji q``.
 
-On the two-link arm with a random symmetric ``W`` (:mod:`quadratic`), each
+On the two-link arm with a random symmetric ``W`` (:mod:`quadratic`), and
+again with a random constant part ``e`` beside it, each
 kernel against the generic model-interface code it fuses (the reference)
 and against central differences: the dense kernels of the Python loop
 (:mod:`dynamics.compiled.kernels`), the in-place ones of the compiled loop
@@ -25,11 +26,11 @@ FRICTIONS = {"none": None, "friction": Friction(viscous=0.05, coulomb=0.2, smoot
 H_STEP = 0.002
 
 
-@pytest.fixture(scope="module")
-def arm():
-    """The arm with ``W``, its point-tracking servo and a consistent configuration on the path."""
+@pytest.fixture(scope="module", params=["W", "W+e"])
+def arm(request):
+    """The arm with ``W`` (and ``e``), its point-tracking servo and a consistent configuration on the path."""
     entry = get_system("two_link")
-    model = with_quadratic_inputs(entry.build(), seed=3)
+    model = with_quadratic_inputs(entry.build(), seed=3, constant=0.5 if request.param == "W+e" else 0.0)
     servo = entry.servo(model, make_path("arctan", speed=3.0))
     return model, servo, assemble(model, servo, entry.guess, np.zeros(model.l))
 
@@ -47,13 +48,17 @@ def work(model):
 
 def test_the_quadratic_part_is_not_negligible(arm, rng):
     model, _, q0 = arm
+    e = np.zeros((model.l, model.n)) if model.e is None else model.e
     for q, _ in states(rng, model, q0):
         linear = np.einsum("jik,k->ij", model.E, q)
-        assert 0.05 < np.abs(model.input_matrix(q) - linear).max() / np.abs(linear).max() < 1.0
+        quadratic = np.einsum("jiab,a,b->ij", model.W, q, q)
+        np.testing.assert_allclose(model.input_matrix(q), e.T + linear + quadratic, rtol=1e-13, atol=1e-13)
+        assert 0.05 < np.abs(quadratic).max() / np.abs(linear).max() < 1.0
+        assert model.e is None or 0.05 < np.abs(e).max() / np.abs(linear).max() < 1.0
 
 
 def test_the_model_is_fused_and_its_data_type_is_a_planar_models(arm):
-    """One compilation serves both: W's entries have the same numba types with k = 0 entries or more."""
+    """One compilation serves both: W's and e's entries have the same numba types with k = 0 entries or more."""
     model, _, _ = arm
     planar = get_system("two_link").build()
     assert fused(model)
@@ -61,9 +66,12 @@ def test_the_model_is_fused_and_its_data_type_is_a_planar_models(arm):
     assert typeof(model_data(model)) == typeof(model_data(planar))
     at, v = model.kernel_data()[6:]
     assert at.shape == (v.size, 4) and v.size > 0 and planar.kernel_data()[7].size == 0
-    W = np.zeros_like(model.W)
-    np.add.at(W, tuple(at.T), v)
+    W, e, constant = np.zeros_like(model.W), np.zeros((model.l, model.n)), at[:, 2] < 0
+    np.add.at(W, tuple(at[~constant].T), v[~constant])
+    np.add.at(e, tuple(at[constant, :2].T), v[constant])
     np.testing.assert_array_equal(W, model.W)
+    np.testing.assert_array_equal(e, 0.0 if model.e is None else model.e)
+    assert np.all(at[constant, 3] < 0) and np.all(at[~constant] >= 0) and constant.any() == (model.e is not None)
 
 
 @pytest.mark.parametrize("friction", FRICTIONS)

@@ -20,6 +20,7 @@ reference) builds the same chain as RZ, RY, RY joints and its ABA gives
 
 import numpy as np
 import pytest
+from spatial_layout import LAYOUTS, build, in_layout
 
 from dynamics import make_path
 from dynamics.systems import SYSTEMS, assemble
@@ -101,12 +102,13 @@ def newton_euler_accelerations(theta, theta_d, tau, p):
     return np.linalg.solve(M, np.asarray(tau, float) - h)
 
 
-def natural_state(theta, theta_d, theta_dd, p):
+def natural_state(model, theta, theta_d, theta_dd, p):
+    """``(q, y, qdd)`` of ``model``, blocks ``[shoulder, w, elbow, end]`` (the shoulder if a coordinate)."""
     k = kinematics(theta, theta_d, theta_dd, p)
-    zero = np.zeros(3)
-    q = np.concatenate([zero, k["w"], k["d"], k["d"] + k["e"]])
-    y = np.concatenate([zero, k["w_d"], k["d_d"], k["d_d"] + k["e_d"]])
-    qdd = np.concatenate([zero, k["w_dd"], k["a_E"], k["a_end"]])
+    zero, names = np.zeros(3), ("shoulder", None, "elbow", "end")
+    q = in_layout(model, zip(names, [zero, k["w"], k["d"], k["d"] + k["e"]]))
+    y = in_layout(model, zip(names, [zero, k["w_d"], k["d_d"], k["d_d"] + k["e_d"]]))
+    qdd = in_layout(model, zip(names, [zero, k["w_dd"], k["a_E"], k["a_end"]]))
     return q, y, qdd
 
 
@@ -116,14 +118,16 @@ def random_cases(rng, count=20):
         yield theta, rng.normal(0, 2.0, 3), rng.normal(0, 3.0, 3)
 
 
+@pytest.mark.parametrize("keep_fixed", LAYOUTS)
 @pytest.mark.parametrize("over", PARAMETER_SETS)
-def test_accelerations_match_newton_euler_in_joint_angles(rng, over):
-    model = SYSTEMS["spatial_arm"].build(**over)
+def test_accelerations_match_newton_euler_in_joint_angles(rng, over, keep_fixed):
+    model = build("spatial_arm", keep_fixed, **over)
+    assert (model.n, model.m) == ((12, 9) if keep_fixed else (9, 6))
     p = model.parameters
     assert model.W is not None  # shoulder and elbow torques about the moving axis w
     for theta, theta_d, tau in random_cases(rng):
         theta_dd = newton_euler_accelerations(theta, theta_d, tau, p)
-        q, y, qdd_expected = natural_state(theta, theta_d, theta_dd, p)
+        q, y, qdd_expected = natural_state(model, theta, theta_d, theta_dd, p)
         assert np.abs(model.constraints(q)).max() < 1e-14
         assert np.abs(model.constraint_jacobian(q) @ y).max() < 1e-13
         qdd, _ = model.accelerations(q, y, tau)
@@ -135,7 +139,7 @@ def test_each_torque_and_gravity_separately():
     for tau, g in [(np.eye(3)[j], 0.0) for j in range(3)] + [(np.zeros(3), 9.81)]:
         model = SYSTEMS["spatial_arm"].build(gravity=g)
         p = model.parameters
-        q, y, qdd_expected = natural_state(theta, rest, newton_euler_accelerations(theta, rest, tau, p), p)
+        q, y, qdd_expected = natural_state(model, theta, rest, newton_euler_accelerations(theta, rest, tau, p), p)
         qdd, _ = model.accelerations(q, y, tau)
         np.testing.assert_allclose(qdd, qdd_expected, rtol=0, atol=1e-10 * np.abs(qdd_expected).max())
 
@@ -169,7 +173,7 @@ def test_accelerations_match_pinocchio_aba(rng, over):
     for theta, theta_d, tau in random_cases(rng):
         theta_dd = pin.aba(reference, data, theta, theta_d, tau).copy()
         np.testing.assert_allclose(theta_dd, newton_euler_accelerations(theta, theta_d, tau, p), rtol=1e-9, atol=1e-9)
-        q, y, qdd_expected = natural_state(theta, theta_d, theta_dd, p)
+        q, y, qdd_expected = natural_state(model, theta, theta_d, theta_dd, p)
         qdd, _ = model.accelerations(q, y, tau)
         np.testing.assert_allclose(qdd, qdd_expected, rtol=0, atol=1e-9 * np.abs(qdd_expected).max())
 
@@ -229,5 +233,5 @@ def test_assembly_from_the_rough_pose_reaches_the_path_start_elbow_up(center, he
     np.testing.assert_allclose(model.constraints(q), 0, atol=1e-13)
     np.testing.assert_allclose(servo.value(q, 0.0), [0.002, -0.001, 0.0], atol=1e-13)
     S, E, end = (model.point(q, name) for name in ("shoulder", "elbow", "end"))
-    w = q[3:6]
+    w = q[:3]  # q = [w, elbow, end]
     assert np.cross(E - S, end - E) @ w > 0  # the elbow bent downwards (positive theta3): elbow up

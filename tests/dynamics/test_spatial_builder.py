@@ -128,12 +128,15 @@ def rotate_about(axis, angle, v):
     return v + np.sin(angle) * K @ v + (1 - np.cos(angle)) * K @ K @ v
 
 
-def test_torques_do_the_virtual_work_of_the_rotations_they_act_on(rng):
+@pytest.mark.parametrize("keep_fixed", [False, True])
+def test_torques_do_the_virtual_work_of_the_rotations_they_act_on(rng, keep_fixed):
     """A chain ground -(T1 about z)- body 1 (vector w) -(T2 about w)- body 2 (vector d): turning body 2
     alone by dtheta about w does work T2 dtheta; turning both bodies about z (w with them) does T1 dtheta;
-    turning body 2 about an axis perpendicular to w does no work."""
+    turning body 2 about an axis perpendicular to w does no work.  The fixed point S off the origin, as
+    a coordinate (``keep_fixed``) or substituted."""
     s = SpatialSystem("chain", gravity=0.0)
-    S, w, E = s.point("S", fixed=(0, 0, 0)), s.unit_vector("w"), s.point("E")
+    S0 = np.array([0.1, -0.2, 0.3])
+    S, w, E = s.point("S", fixed=S0), s.unit_vector("w"), s.point("E")
     z = s.axis((0, 0, 1))
     s.revolute(z, w)
     s.body("table", S, [w, cross(z.const, w), z], np.eye(3), 2.0, (0, 0, 0), np.diag([0.01, 0.01, 0.02]))
@@ -141,19 +144,24 @@ def test_torques_do_the_virtual_work_of_the_rotations_they_act_on(rng):
     s.revolute(w, E - S)
     s.torque("T1", z, w, 1.0)
     s.torque("T2", w, E - S, 0.4, reaction=cross(z.const, w), reaction_length=1.0)
-    model = s.build()
-    assert model.W is not None and np.any(model.E[0]) and not np.any(model.E[1])
+    model = s.build(keep_fixed=keep_fixed)
+    assert model.W is not None and np.any(model.E[0]) and np.any(model.E[1]) != keep_fixed  # E_1: 2 W_1 S
+    assert model.n == 9 if keep_fixed else model.n == 6 and model.fixed_points.keys() == {"S"}
+    if not keep_fixed:  # the fixed point's position, broadcast
+        np.testing.assert_array_equal(model.point(np.zeros((4, model.n)), "S"), np.tile(S0, (4, 1)))
+    head = [S0] if keep_fixed else []
     for _ in range(5):
         psi, theta = rng.uniform(-np.pi, np.pi, 2)
         w0 = np.array([-np.sin(psi), np.cos(psi), 0.0])
         d0 = 0.4 * rotate_about(w0, theta, np.array([np.cos(psi), np.sin(psi), 0.0]))
-        q = np.concatenate([np.zeros(3), w0, d0])
+        q = np.concatenate([*head, w0, S0 + d0])
         assert np.abs(model.constraints(q)).max() < 1e-14
+        np.testing.assert_array_equal(model.point(q, "E"), S0 + d0)
         H, eps = model.input_matrix(q), 1e-6
 
         def moved(axis, angle, turn_w):
             w1 = rotate_about(axis, angle, w0) if turn_w else w0
-            return np.concatenate([np.zeros(3), w1, rotate_about(axis, angle, d0)])
+            return np.concatenate([*head, w1, S0 + rotate_about(axis, angle, d0)])
 
         z3 = np.array([0.0, 0.0, 1.0])
         n_perp = np.cross(w0, d0) / 0.4
@@ -229,12 +237,12 @@ def test_docs_spatial_builder_example_runs(capsys):
     code = re.search(r"<!-- spatial-builder-example -->\s*```python\n(.*?)```", text, re.S).group(1)
     env = {}
     exec(compile(code, "docs/systems.md", "exec"), env)
-    assert capsys.readouterr().out.split() == ["9", "7", "2", "True"]
+    assert capsys.readouterr().out.split()[:4] == ["6", "4", "2", "True"]
     model = env["model"]
     # the rod hanging at 30 degrees from the vertical, the table turning: a consistent state steps
     w, d = np.array([0.0, 1.0, 0.0]), 0.5 * np.array([np.sin(0.5), 0.0, -np.cos(0.5)])
-    q = np.concatenate([np.zeros(3), d, w])  # blocks in the order added: top, tip, w
-    y = project(model, q, np.concatenate([np.zeros(3), [0.1, 0.2, 0.1], [-0.3, 0, 0]]))[1]
+    q = np.concatenate([d, w])  # blocks in the order added: tip, w (top is fixed)
+    y = project(model, q, np.concatenate([[0.1, 0.2, 0.1], [-0.3, 0, 0]]))[1]
     assert np.abs(model.constraints(q)).max() < 1e-15
     qdd, _ = model.accelerations(q, y, np.array([0.1, -0.2]))
     np.testing.assert_allclose(model.constraint_jacobian(q) @ qdd, -model.constraint_velocity_term(q, y), atol=1e-12)

@@ -21,6 +21,7 @@ import re
 
 import numpy as np
 import pytest
+from spatial_layout import LAYOUTS, build, in_layout
 
 from dynamics import Plant, make_path
 from dynamics.errors import WorkspaceError
@@ -87,9 +88,12 @@ def angle_model(theta, theta_d, torque, p):
 def natural_state(model, p, theta, theta_d, torque):
     _, P, P_d, P_dd, E, E_d, E_dd = angle_model(theta, theta_d, torque, p)
     A = np.array([p["base"] * delta_directions(k)[0] for k in range(3)])
-    zero = np.zeros(9)
-    q = np.concatenate([A.ravel(), E.ravel(), P])
-    return q, np.concatenate([zero, E_d.ravel(), P_d]), np.concatenate([zero, E_dd.ravel(), P_dd])
+    names, zero = ("A1", "A2", "A3", "E1", "E2", "E3", "platform"), np.zeros((3, 3))
+
+    def blocks(a, e, P):  # [A_1, A_2, A_3, E_1, E_2, E_3, P], the A_k if coordinates
+        return in_layout(model, zip(names, [*a, *e, P]))
+
+    return blocks(A, E, P), blocks(zero, E_d, P_d), blocks(zero, E_dd, P_dd)
 
 
 def home_angles(p):
@@ -100,9 +104,12 @@ def _geometry(p):
     return {k: p[k] for k in ("base", "platform", "upper", "lower")}
 
 
+@pytest.mark.parametrize("keep_fixed", LAYOUTS)
 @pytest.mark.parametrize("over", PARAMETER_SETS)
-def test_accelerations_match_the_lumped_lagrange_model_in_actuated_angles(rng, over):
-    model = SYSTEMS["delta"].build(**over)
+def test_accelerations_match_the_lumped_lagrange_model_in_actuated_angles(rng, over, keep_fixed):
+    model = build("delta", keep_fixed, **over)
+    assert (model.n, model.m) == ((21, 18) if keep_fixed else (12, 9))
+    assert (model.e is None) == keep_fixed  # the torques on E_k - A_k: a constant part -t_k x A_k
     p = model.parameters
     theta0 = home_angles(p)
     for _ in range(15):
