@@ -201,6 +201,8 @@ def tracked_point_servo(model, path, point):
     """Servo rows ``G`` (3, n) on the x, y, z of ``point`` following a 3-D ``path``."""
     from .servo import LinearServo
 
+    if point in model.fixed_points:
+        raise ParameterError("point", f"{model.name}: {point!r} is fixed; expected a moving point to track")
     i = model.point_index[model.point_names.index(point)]
     G = np.zeros((3, model.n))
     G[:, i : i + 3] = np.eye(3)

@@ -127,3 +127,14 @@ def test_a_constraint_left_between_fixed_points_is_dropped_if_it_holds_and_refus
     assert system(0.5).build(keep_fixed=True).m == 8
     with pytest.raises(ParameterError, match="pinned: constraint 0 between fixed points fails by"):
         system(0.6).build()
+
+
+def test_a_fixed_point_answers_its_position_and_is_refused_as_a_task():
+    from dynamics.spatial_systems import tracked_point_servo
+
+    model = SYSTEMS["delta"].build()
+    q = np.tile(np.asarray(SYSTEMS["delta"].guess, float), (5, 1))
+    np.testing.assert_array_equal(model.point(q, "A2"), np.tile(model.fixed_points["A2"], (5, 1)))
+    np.testing.assert_array_equal(model.point(q, "E1"), q[:, :3])
+    with pytest.raises(ParameterError, match="'A1' is fixed"):
+        tracked_point_servo(model, make_path("pick_and_place", center=(0.0, 0.0, -0.9)), "A1")
