@@ -99,6 +99,13 @@ def closed_loop(scenario):
     return simulate(setup, strategy, preview=preview), setup
 
 
+#: Why a grid point without torque limits has no bound.
+UNLIMITED = (
+    "no torque limit: the offline optimum would be the unconstrained minimum of the ISE, "
+    "not a bound on how a strategy handles saturation"
+)
+
+
 def _is_causal(scenario):
     try:
         return bool(getattr(get_strategy(scenario.strategy), "causal", True))
@@ -149,7 +156,9 @@ def bound_point(item, max_iter=60, tol=1e-4, plugins=(), backend="riccati"):
                 res, setup = results[rid]
                 ise[rid] = integrated_squared_error(res.servo_error, setup.h, setup.weights) if res.success else np.nan
         causal = [(rid, sc) for rid, sc, _, _ in runs if _is_causal(sc) and np.isfinite(ise[rid])]
-        if not causal:
+        if not np.any(np.isfinite(np.asarray(runs[0][1].limits, dtype=float))):
+            row.update(status="unlimited", message=UNLIMITED)
+        elif not causal:
             row.update(status="no_start", message="no causal strategy run finished")
         else:
             rid, sc = min(causal, key=lambda c: ise[c[0]])

@@ -148,7 +148,7 @@ def _cmd_bound(args):
             )
     finally:
         executor.close()
-    missing = int(table["ise_bound"].isna().sum()) if len(table) else 0
+    missing = int((table["ise_bound"].isna() & (table["status"] != "unlimited")).sum()) if len(table) else 0
     print(f"{len(table)} grid points, {missing} without a bound -> {args.dir}/bound.parquet")
     return 1 if missing else 0
 
