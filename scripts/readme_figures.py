@@ -38,6 +38,7 @@ BLOCK_FILES = {
     "sweep-scale": ROOT / "docs" / "benchmarks.md",
     "sensors": ROOT / "docs" / "sensors.md",
     "sensors-five-bar": ROOT / "docs" / "sensors.md",
+    "spatial": ROOT / "docs" / "systems.md",
 }
 
 
@@ -253,6 +254,46 @@ def sensors_block(study="sensors", results=ROOT / "results"):
     return "\n".join(lines)
 
 
+def spatial_block(studies=("delta", "spatial_arm"), results=ROOT / "results"):
+    """The Markdown table of the spatial studies: per saturated grid point, the best per-step strategy and ``mpc``.
+
+    A grid point counts as saturated where ``none`` commands a torque beyond
+    its limit; the last row per study is its slowest cycle without limits.
+    """
+    from studies import report as rp
+
+    lines = [
+        "| study, cycle (s), limit (N m) | best per-step: tail max ‖s‖ (mm) | `mpc` | ratio | gap: best per-step, "
+        "`mpc` | failed |",
+        "|---|---|---|---|---|---|",
+    ]
+    for study in studies:
+        res = rp.load_results(results / study)
+        ok, runs = res.ok, res.runs
+        for (cycle, limit), g in ok.groupby(["trajectory.cycle_time", "limits"]):
+            none = g[g["strategy"] == "none"]
+            clipped = none[[c for c in none.columns if c.startswith("u") and c.endswith("_clip_steps")]]
+            if not np.isfinite(limit) or not (clipped.to_numpy() > 0).any():
+                continue
+            tail = g.groupby("variant")["norm_max_late"].mean() * 1e3
+            gap = g.groupby("variant")["gap"].mean()
+            per_step = [v for v in tail.index if not v.startswith("mpc")]
+            best, mpc = _best(tail[per_step].round(4)), next(v for v in tail.index if v.startswith("mpc"))
+            at = runs[(runs["trajectory.cycle_time"] == cycle) & (runs["limits"] == limit)]
+            failed = ", ".join(f"`{v}`" for v in sorted(at.loc[at["status"] != "ok", "strategy"])) or "-"
+            lines.append(
+                f"| `{study}` {cycle:g}, {limit:g} | {best} {tail[per_step].min():.1f} | {tail[mpc]:.1f} "
+                f"| {tail[mpc] / tail[per_step].min():.2f} | {gap[per_step].min():.1f}, {gap[mpc]:.1f} | {failed} |"
+            )
+        slow = ok[~np.isfinite(ok["limits"])]
+        slow = slow[slow["trajectory.cycle_time"] == slow["trajectory.cycle_time"].max()]
+        lines.append(
+            f"| `{study}` {slow['trajectory.cycle_time'].iloc[0]:g}, no limit | every strategy "
+            f"{slow['norm_max_late'].max() * 1e3:.2f} | | | | |"
+        )
+    return "\n".join(lines)
+
+
 if __name__ == "__main__":
     sys.path.insert(0, str(ROOT))
     write_block("seed-cases", seed_case_block(seed_results()))
@@ -260,7 +301,8 @@ if __name__ == "__main__":
     write_block("robustness", robustness_block())
     write_block("sensors", sensors_block("sensors"))
     write_block("sensors-five-bar", sensors_block("sensors_five_bar"))
+    write_block("spatial", spatial_block())
     print(
         "README.md: seed-cases block written; docs/findings.md: predictive and robustness blocks; "
-        "docs/sensors.md: the sensors blocks"
+        "docs/sensors.md: the sensors blocks; docs/systems.md: the spatial block"
     )

@@ -47,6 +47,13 @@ def test_sensors_tables_are_what_the_committed_results_give(name, study):
     )
 
 
+def test_spatial_table_is_what_the_committed_results_give():
+    rf = readme_figures()
+    assert rf.written_block("spatial") == rf.spatial_block(), (
+        "docs/systems.md spatial table is stale: run `python scripts/readme_figures.py`"
+    )
+
+
 def test_blocks_are_replaced_between_their_markers():
     rf = readme_figures()
     text = "a\n<!-- x:start -->\nold\n<!-- x:end -->\nb"
@@ -65,6 +72,7 @@ def test_every_block_stands_once_in_its_file_and_nowhere_else():
         "sweep-scale",
         "sensors",
         "sensors-five-bar",
+        "spatial",
     }
     pages = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
     for name, path in rf.BLOCK_FILES.items():
