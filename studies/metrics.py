@@ -173,6 +173,21 @@ def path_metrics(res, reference, transient=TRANSIENT, window=LAG_WINDOW):
     }
 
 
+def servo_path_metrics(res, servo):
+    """:func:`path_metrics` of a run whose first servo rows follow a path in the plane or in space, else ``{}``.
+
+    Parameters
+    ----------
+    res : SimulationResult
+    servo : LinearServo
+        Its ``path_axes`` (0, 1) or (0, 1, 2) name the rows that track the path.
+    """
+    axes = tuple(getattr(servo, "path_axes", ()))
+    if axes not in ((0, 1), (0, 1, 2)) or res.t.size <= 2:
+        return {}
+    return path_metrics(res, lambda t: servo.reference(t)[0][:, : len(axes)])
+
+
 def lag_at_edge(lag, behind, ahead, tol=LAG_EDGE_TOL):
     """Where a lag (s) sits at the search window's edge: ``behind`` (s) or ``-ahead`` (s), within ``tol``.
 

@@ -21,7 +21,7 @@ from reduction.registry import get_strategy, load_plugin, strategy_identity
 from .initial_state import check_initial_q
 from .limits import RunTimeout, interrupted, time_limit
 from .loop_parts import actuator_of, friction_of, measurement_of
-from .metrics import path_metrics, run_metrics
+from .metrics import run_metrics, servo_path_metrics
 from .spec import StorageSpec, spec_field
 
 #: Measurement fields left out of a run's parameters while unset, so runs without sensors keep their ids.
@@ -357,10 +357,7 @@ def execute(scenario, storage=None, plugins=(), timeout=None, override=(), engin
         return _failed(record, "error", f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=3)}", wall0)
     record.update(status=res.status, message=res.message, engine=res.engine)
     record.update(run_metrics(res, weights=scenario.weights))
-    servo = setup.servo
-    axes = tuple(getattr(servo, "path_axes", ()))
-    if axes in ((0, 1), (0, 1, 2)) and res.t.size > 2:  # a path in the plane or in space
-        record.update(path_metrics(res, lambda t: servo.reference(t)[0][:, : len(axes)]))
+    record.update(servo_path_metrics(res, setup.servo))
     record.update(
         wall_time=time.perf_counter() - wall0,
         controller_time=res.controller_time,
